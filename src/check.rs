@@ -1,0 +1,224 @@
+//! Checks a scene graph against the registry before anything is emitted, and
+//! reports every problem at once, each naming the node and the place in the
+//! graph file. Codes (`E001`…) are listed in `docs/diagnostics.md`.
+
+use crate::diag::{Diagnostic, Diagnostics};
+use crate::graph::SceneGraph;
+use crate::registry::{ParamType, Registry, Stage};
+use petgraph::visit::EdgeRef;
+use std::collections::BTreeSet;
+
+/// Every problem in `g`, or `Ok` when it can be compiled.
+pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
+    let mut d = Diagnostics(g.build_problems.clone());
+    let path = &g.path;
+    let mut composites = Vec::new();
+    for n in g.nodes() {
+        let Some(kind) = reg.kind(&n.kind) else {
+            let mut known: Vec<&str> = reg.kinds().map(|k| k.name.as_str()).collect();
+            known.retain(|k| k.split('.').next() == n.kind.split('.').next());
+            let mut diag = Diagnostic::new("E001", path, format!("unknown node kind `{}`", n.kind))
+                .at(n.spans.kind.clone(), "not a registered kind")
+                .node(n.id);
+            if !known.is_empty() {
+                diag = diag.note(format!("kinds of this stage: {}", known.join(", ")));
+            }
+            d.push(diag.note("`volgraph nodes` lists every kind"));
+            continue;
+        };
+        if kind.stage == Stage::Composite {
+            composites.push(n);
+        }
+        for (name, v) in &n.params {
+            let span = n.spans.params.get(name).cloned();
+            let Some(spec) = kind.param(name) else {
+                let names: Vec<&str> = kind.params.iter().map(|p| p.name.as_str()).collect();
+                d.push(
+                    Diagnostic::new("E002", path, format!("`{}` has no parameter `{name}`", kind.name))
+                        .at(span.or(n.spans.node.clone()), "unknown parameter")
+                        .node(n.id)
+                        .note(format!("its parameters: {}", if names.is_empty() { "none".into() } else { names.join(", ") })),
+                );
+                continue;
+            };
+            match spec.check(v) {
+                Ok(_) => {}
+                Err((false, e)) => {
+                    d.push(Diagnostic::new("E004", path, format!("parameter `{name}`: {e}")).at(span, "wrong type").node(n.id))
+                }
+                Err((true, e)) => {
+                    d.push(Diagnostic::new("E005", path, format!("parameter `{name}`: {e}")).at(span, "out of range").node(n.id))
+                }
+            }
+            if spec.ty == ParamType::Path
+                && let crate::value::Value::Str(p) = v
+            {
+                let full = g.resolve_path(p);
+                if !full.exists() {
+                    d.push(
+                        Diagnostic::new("E015", path, format!("parameter `{name}`: file `{}` does not exist", full.display()))
+                            .at(n.spans.params.get(name).cloned(), "missing file")
+                            .node(n.id)
+                            .note("paths are relative to the graph file's folder"),
+                    );
+                }
+            }
+            if spec.ty == ParamType::Tf
+                && let Ok(crate::value::Typed::Tf(src)) = spec.check(v)
+                && reg.resolve_tf(&src).is_none()
+            {
+                let names: Vec<&str> = reg.colormaps().map(|c| c.name.as_str()).chain(reg.presets().map(|p| p.name.as_str())).collect();
+                d.push(
+                    Diagnostic::new("E004", path, format!("parameter `{name}`: no colour map or modality preset is called {v}"))
+                        .at(n.spans.params.get(name).cloned(), "unknown transfer function")
+                        .node(n.id)
+                        .note(format!("known: {}", names.join(", "))),
+                );
+            }
+        }
+        for spec in &kind.params {
+            if spec.default.is_none() && !n.params.contains_key(&spec.name) {
+                d.push(
+                    Diagnostic::new("E003", path, format!("`{}` needs parameter `{}` ({})", kind.name, spec.name, spec.ty.describe()))
+                        .at(n.spans.node.clone(), "missing parameter")
+                        .node(n.id),
+                );
+            }
+        }
+        let inputs = g.input_map(n.id);
+        for (port, sources) in &inputs {
+            let span = n.spans.inputs.get(port).cloned().or(n.spans.node.clone());
+            let Some(pspec) = kind.input(port) else {
+                let ports: Vec<&str> = kind.inputs.iter().map(|p| p.name.as_str()).collect();
+                d.push(
+                    Diagnostic::new("E009", path, format!("`{}` has no input `{port}`", kind.name))
+                        .at(span, "unknown input")
+                        .node(n.id)
+                        .note(format!("its inputs: {}", if ports.is_empty() { "none".into() } else { ports.join(", ") })),
+                );
+                continue;
+            };
+            if !pspec.multi && sources.len() > 1 {
+                d.push(
+                    Diagnostic::new(
+                        "E007",
+                        path,
+                        format!(
+                            "input `{port}` of `{}` takes one source, but {} are connected ({})",
+                            kind.name,
+                            sources.len(),
+                            join_ids(sources)
+                        ),
+                    )
+                    .at(span.clone(), "two outputs into one input")
+                    .node(n.id),
+                );
+            }
+            for src in sources {
+                let Some(src_kind) = g.node(*src).and_then(|s| reg.kind(&s.kind)) else { continue };
+                match src_kind.output {
+                    Some(t) if t == pspec.ty => {}
+                    out => d.push(
+                        Diagnostic::new(
+                            "E008",
+                            path,
+                            format!(
+                                "input `{port}` of `{}` expects {}, but node {src} (`{}`) outputs {}",
+                                kind.name,
+                                pspec.ty.name(),
+                                src_kind.name,
+                                out.map_or("nothing", |t| t.name())
+                            ),
+                        )
+                        .at(span.clone(), "port type mismatch")
+                        .node(n.id),
+                    ),
+                }
+            }
+        }
+        for pspec in &kind.inputs {
+            if pspec.required && !inputs.contains_key(&pspec.name) {
+                d.push(
+                    Diagnostic::new(
+                        "E006",
+                        path,
+                        format!("input `{}` of `{}` is not connected (it needs {})", pspec.name, kind.name, pspec.ty.name()),
+                    )
+                    .at(n.spans.node.clone(), "missing input")
+                    .node(n.id),
+                );
+            }
+        }
+    }
+    // Cycles: report each node that lies on one.
+    for scc in petgraph::algo::tarjan_scc(&g.graph) {
+        let cyclic = scc.len() > 1
+            || scc.first().is_some_and(|ix| g.graph.edges_directed(*ix, petgraph::Direction::Outgoing).any(|e| e.target() == *ix));
+        if cyclic {
+            let mut ids: Vec<u32> = scc.iter().map(|ix| g.graph[*ix].id).collect();
+            ids.sort();
+            let first = g.node(ids[0]).expect("scc node exists");
+            d.push(
+                Diagnostic::new("E011", path, format!("the graph has a cycle through nodes {}", join_ids(&ids)))
+                    .at(first.spans.node.clone(), "on a cycle")
+                    .node(ids[0]),
+            );
+        }
+    }
+    match composites.len() {
+        0 => d.push(Diagnostic::new("E012", path, "the graph has no composite node (e.g. `composite.front_to_back`)").at(Some(0..0), "")),
+        1 => {}
+        _ => {
+            for n in &composites[1..] {
+                d.push(
+                    Diagnostic::new(
+                        "E013",
+                        path,
+                        format!(
+                            "the graph has {} composite nodes ({}); it needs exactly one",
+                            composites.len(),
+                            join_ids(&composites.iter().map(|n| n.id).collect::<Vec<_>>())
+                        ),
+                    )
+                    .at(n.spans.node.clone(), "second composite")
+                    .node(n.id),
+                );
+            }
+        }
+    }
+    // Every volume's subtree must reach a combine node.
+    for n in g.nodes() {
+        if reg.kind(&n.kind).map(|k| k.stage) != Some(Stage::Volume) {
+            continue;
+        }
+        let mut seen = BTreeSet::new();
+        let mut stack = vec![n.id];
+        let mut reaches = false;
+        while let Some(id) = stack.pop() {
+            if !seen.insert(id) {
+                continue;
+            }
+            for (c, _) in g.consumers(id) {
+                if g.node(c).and_then(|cn| reg.kind(&cn.kind)).map(|k| k.stage) == Some(Stage::Combine) {
+                    reaches = true;
+                }
+                stack.push(c);
+            }
+        }
+        if !reaches {
+            d.push(
+                Diagnostic::new("E014", path, "this volume's subtree does not reach a combine node, so it would never be drawn")
+                    .at(n.spans.node.clone(), "volume not combined")
+                    .node(n.id)
+                    .note("connect its classify/shade chain to a `combine.*` node's `in` input"),
+            );
+        }
+    }
+    // Diagnostics in file order, then by code, so output never flaps.
+    d.0.sort_by(|a, b| (a.span.as_ref().map(|s| s.start), a.code, &a.message).cmp(&(b.span.as_ref().map(|s| s.start), b.code, &b.message)));
+    if d.is_empty() { Ok(()) } else { Err(d) }
+}
+
+fn join_ids(ids: &[u32]) -> String {
+    ids.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", ")
+}

@@ -1,0 +1,373 @@
+//! Command-line front end (clap). Each subcommand loads what it needs,
+//! calls the library, and turns every error into text for stderr.
+
+use crate::diag::Diagnostics;
+use crate::graph::{SceneGraph, file as graph_file};
+use crate::registry::Registry;
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::{Path, PathBuf};
+
+#[derive(Parser, Debug)]
+#[command(name = "volgraph", version, about = "Compose multi-volume ray-casting shaders from a scene graph")]
+pub struct Cli {
+    /// Extra node directory (laid out like nodes/); repeatable. Also VOLGRAPH_NODES=dir1:dir2.
+    #[arg(long = "nodes", global = true, value_name = "DIR")]
+    pub nodes: Vec<PathBuf>,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Check a graph file and report every problem.
+    Check { graph: PathBuf },
+    /// Compile a graph to WGSL (validated by naga) or show its plan.
+    Compile {
+        graph: PathBuf,
+        #[arg(long, value_enum, default_value = "wgsl")]
+        emit: Emit,
+        /// Write to this file instead of stdout.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// List every node kind with its stage, doc and params, and the modality presets.
+    Nodes {
+        #[arg(long)]
+        json: bool,
+    },
+    /// Describe volume files: grid, spacing, affine, value range, percentiles, guessed modality.
+    Info {
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+    /// Render a graph, or volume files with a default graph (quick look), to a PNG.
+    Render(RenderArgs),
+    /// Measure compile, pipeline and frame times of a graph.
+    Bench(BenchArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    /// A graph file (.toml), or one or more volume files / DICOM folders.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Output PNG.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Image size, e.g. 512x512 (default: the graph's, or 512x512 for quick look).
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<[u32; 2]>,
+    /// Set a parameter: NODE_ID.PARAM=VALUE, scene.KEY=VALUE or camera.KEY=VALUE (TOML values).
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    pub set: Vec<String>,
+    #[command(flatten)]
+    pub quick: QuickArgs,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct QuickArgs {
+    /// Quick look: compositing mode.
+    #[arg(long, value_enum, default_value = "dvr")]
+    pub mode: crate::quicklook::Mode,
+    /// Quick look: view direction.
+    #[arg(long, value_enum, default_value = "3d")]
+    pub view: crate::quicklook::View,
+    /// Quick look: orthographic camera (with an axis view and no --size: one pixel per voxel).
+    #[arg(long)]
+    pub ortho: bool,
+    /// Quick look: window of the first volume as LO,HI (data units).
+    #[arg(long, value_parser = parse_window)]
+    pub window: Option<(f64, f64)>,
+    /// Quick look: modality preset for every file instead of guessing.
+    #[arg(long)]
+    pub modality: Option<String>,
+    /// Quick look: also write the graph that was built.
+    #[arg(long, value_name = "GRAPH")]
+    pub emit_graph: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    pub graph: PathBuf,
+    /// Frames to time.
+    #[arg(long, default_value_t = 20)]
+    pub frames: usize,
+    /// Image size (default: the graph's).
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<[u32; 2]>,
+    /// Only time the compiler (graph → validated WGSL); needs no GPU.
+    #[arg(long)]
+    pub compile_only: bool,
+    /// Set a parameter before measuring (as for render).
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    pub set: Vec<String>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_size(s: &str) -> Result<[u32; 2], String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or("expected WIDTHxHEIGHT, e.g. 512x512")?;
+    let w: u32 = w.trim().parse().map_err(|_| format!("bad width `{w}`"))?;
+    let h: u32 = h.trim().parse().map_err(|_| format!("bad height `{h}`"))?;
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err("width and height must be between 1 and 16384".into());
+    }
+    Ok([w, h])
+}
+
+fn parse_window(s: &str) -> Result<(f64, f64), String> {
+    let (lo, hi) = s.split_once(',').ok_or("expected LO,HI, e.g. -100,300")?;
+    let lo: f64 = lo.trim().parse().map_err(|_| format!("bad low `{lo}`"))?;
+    let hi: f64 = hi.trim().parse().map_err(|_| format!("bad high `{hi}`"))?;
+    if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+        return Err("the window needs LO < HI".into());
+    }
+    Ok((lo, hi))
+}
+
+/// Applies `--set` assignments; errors name the assignment.
+pub fn apply_sets(g: &mut SceneGraph, sets: &[String]) -> Result<(), String> {
+    for s in sets {
+        let (lhs, rhs) = s.split_once('=').ok_or_else(|| format!("--set {s}: expected NODE.PARAM=VALUE"))?;
+        let value = crate::value::Value::parse_cli(rhs.trim()).map_err(|e| format!("--set {s}: {e}"))?;
+        let (target, param) = lhs.trim().split_once('.').ok_or_else(|| format!("--set {s}: expected NODE.PARAM=VALUE"))?;
+        if target == "scene" || target == "camera" {
+            graph_file::set_setting(g, lhs.trim(), &value).map_err(|e| format!("--set {s}: {e}"))?;
+            continue;
+        }
+        let id: u32 = target.parse().map_err(|_| format!("--set {s}: `{target}` is not a node id (or scene/camera)"))?;
+        let node = g.node_mut(id).ok_or_else(|| format!("--set {s}: there is no node {id}"))?;
+        node.params.insert(param.to_string(), value);
+        node.spans.params.remove(param);
+    }
+    Ok(())
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Emit {
+    Wgsl,
+    Plan,
+}
+
+/// Text for stderr: rendered diagnostics with source lines.
+pub fn render_diags(d: &Diagnostics, g: Option<&SceneGraph>) -> String {
+    let sources: Vec<(PathBuf, String)> = g.and_then(|g| g.source.clone().map(|s| (g.path.clone(), s))).into_iter().collect();
+    d.render(&sources)
+}
+
+pub fn registry(dirs: &[PathBuf]) -> Result<Registry, String> {
+    Registry::with_dirs(dirs).map_err(|d| render_diags(&d, None))
+}
+
+pub fn load_graph(path: &Path) -> Result<SceneGraph, String> {
+    graph_file::load(path).map_err(|d| render_diags(&d, None))
+}
+
+pub fn run(cli: Cli) -> Result<(), String> {
+    match cli.command {
+        Command::Check { graph } => {
+            let reg = registry(&cli.nodes)?;
+            let g = load_graph(&graph)?;
+            crate::check::check(&g, &reg).map_err(|d| render_diags(&d, Some(&g)))?;
+            crate::compile::compile(&g, &reg).map_err(|d| render_diags(&d, Some(&g)))?;
+            eprintln!("{}: ok", graph.display());
+            Ok(())
+        }
+        Command::Compile { graph, emit, output } => {
+            let reg = registry(&cli.nodes)?;
+            let g = load_graph(&graph)?;
+            let c = crate::compile::compile(&g, &reg).map_err(|d| render_diags(&d, Some(&g)))?;
+            let text = match emit {
+                Emit::Wgsl => c.wgsl,
+                Emit::Plan => serde_json::to_string_pretty(&c.plan).map_err(|e| e.to_string())? + "\n",
+            };
+            write_output(output.as_deref(), text.as_bytes())
+        }
+        Command::Nodes { json } => {
+            let reg = registry(&cli.nodes)?;
+            print!("{}", if json { nodes_json(&reg) } else { nodes_text(&reg) });
+            Ok(())
+        }
+        Command::Info { files } => {
+            let reg = registry(&cli.nodes)?;
+            for f in files {
+                let v = crate::volume::load(&f).map_err(|e| e.to_string())?;
+                print!("{}", volume_info(&v, &reg));
+            }
+            Ok(())
+        }
+        Command::Render(args) => render_cmd(&cli.nodes, args),
+        Command::Bench(args) => crate::bench::run(&cli.nodes, args),
+    }
+}
+
+/// Whether the inputs are a graph file rather than volumes.
+pub fn is_graph_input(inputs: &[PathBuf]) -> bool {
+    inputs.len() == 1 && inputs[0].extension().and_then(|e| e.to_str()) == Some("toml")
+}
+
+/// The graph the inputs describe (a graph file, or a quick-look graph over
+/// volume files), with the renderer's volume cache filled on the way.
+pub fn input_graph(
+    inputs: &[PathBuf],
+    quick: &QuickArgs,
+    size: Option<[u32; 2]>,
+    reg: &Registry,
+    cache: &mut crate::render::VolumeCache,
+) -> Result<SceneGraph, String> {
+    if is_graph_input(inputs) {
+        return load_graph(&inputs[0]);
+    }
+    let graph_path = match &quick.emit_graph {
+        Some(p) => p.clone(),
+        None => std::env::current_dir().map_err(|e| e.to_string())?.join("quicklook.toml"),
+    };
+    let mut vols = Vec::new();
+    for f in inputs {
+        let abs = std::path::absolute(f).map_err(|e| format!("{}: {e}", f.display()))?;
+        let v = cache.get(&abs).map_err(|e| e.to_string())?;
+        vols.push((abs, v));
+    }
+    let files: Vec<(PathBuf, &crate::volume::Volume)> = vols.iter().map(|(p, v)| (p.clone(), v.as_ref())).collect();
+    let q = crate::quicklook::QuickLook {
+        mode: quick.mode,
+        view: quick.view,
+        ortho: quick.ortho,
+        window: quick.window,
+        modality: quick.modality.clone(),
+        size,
+    };
+    let g = crate::quicklook::build(&files, &q, reg, &graph_path)?;
+    if let Some(p) = &quick.emit_graph {
+        graph_file::save(&g, p).map_err(|e| format!("{}: cannot write graph: {e}", p.display()))?;
+        // Reload so paths and spans are exactly what the file says.
+        return load_graph(p);
+    }
+    Ok(g)
+}
+
+fn render_error(e: crate::render::RenderError, g: &SceneGraph) -> String {
+    match e {
+        crate::render::RenderError::Graph(d) => render_diags(&d, Some(g)),
+        other => other.to_string(),
+    }
+}
+
+fn render_cmd(dirs: &[PathBuf], args: RenderArgs) -> Result<(), String> {
+    let reg = registry(dirs)?;
+    let gpu = crate::render::Gpu::new().map_err(|e| e.to_string())?;
+    let mut renderer = crate::render::Renderer::with_gpu(gpu);
+    let mut g = input_graph(&args.inputs, &args.quick, args.size, &reg, &mut renderer.volumes)?;
+    apply_sets(&mut g, &args.set)?;
+    if let Some(s) = args.size {
+        g.scene.size = s;
+    }
+    let prepared = renderer.prepare(&g, &reg).map_err(|e| render_error(e, &g))?;
+    let img = renderer.render_image(&prepared, &g, g.scene.size).map_err(|e| render_error(e, &g))?;
+    save_png(&img, &args.output)?;
+    eprintln!("{}: {}×{} ({})", args.output.display(), img.width(), img.height(), renderer.gpu.describe());
+    Ok(())
+}
+
+/// Encodes a PNG and writes it atomically.
+pub fn save_png(img: &image::RgbaImage, path: &Path) -> Result<(), String> {
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| format!("cannot encode PNG: {e}"))?;
+    graph_file::write_atomic(path, &bytes).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}
+
+fn volume_info(v: &crate::volume::Volume, reg: &Registry) -> String {
+    let (lo, hi) = v.value_range();
+    let q = crate::quicklook::percentiles(v, &[1.0, 50.0, 99.0]);
+    let mut s = format!("{}\n", v.source.display());
+    s.push_str(&format!("  grid:      {} × {} × {} voxels, {} frame(s), stored as {}\n", v.dims[0], v.dims[1], v.dims[2], v.frames, v.voxels.type_name()));
+    s.push_str(&format!("  spacing:   {:.4} × {:.4} × {:.4} mm\n", v.spacing[0], v.spacing[1], v.spacing[2]));
+    s.push_str(&format!("  scaling:   value = stored × {} + {}\n", v.slope, v.intercept));
+    s.push_str(&format!("  values:    {lo} … {hi} (1st/50th/99th percentiles {:.4} / {:.4} / {:.4})\n", q[0], q[1], q[2]));
+    s.push_str("  affine (voxel → world mm, RAS):\n");
+    for r in 0..3 {
+        let row = v.affine.row(r);
+        s.push_str(&format!("    [{:10.4} {:10.4} {:10.4} {:10.4}]\n", row.x, row.y, row.z, row.w));
+    }
+    s.push_str(&format!("  hint:      {:?}; quick look uses preset `{}`\n", v.kind_hint, crate::quicklook::guess_modality(v, reg)));
+    s
+}
+
+fn write_output(path: Option<&Path>, bytes: &[u8]) -> Result<(), String> {
+    match path {
+        Some(p) => graph_file::write_atomic(p, bytes).map_err(|e| format!("{}: cannot write: {e}", p.display())),
+        None => {
+            use std::io::Write;
+            std::io::stdout().write_all(bytes).map_err(|e| format!("cannot write to stdout: {e}"))
+        }
+    }
+}
+
+fn nodes_text(reg: &Registry) -> String {
+    let mut s = String::new();
+    for k in reg.kinds() {
+        s.push_str(&format!("{}  [{}]\n    {}\n", k.name, k.stage.name(), k.doc));
+        for p in &k.params {
+            let mut line = format!("    - {}: {}", p.name, p.ty.describe());
+            if let Some(d) = &p.default {
+                line.push_str(&format!(", default {d}"));
+            } else {
+                line.push_str(", required");
+            }
+            if let Some((lo, hi)) = p.range {
+                line.push_str(&format!(", range {lo} ..= {hi}"));
+            }
+            if let Some(u) = &p.unit {
+                line.push_str(&format!(", {u}"));
+            }
+            s.push_str(&format!("{line}\n        {}\n", p.doc));
+        }
+        for r in &k.resources {
+            s.push_str(&format!("    * resource {} ({:?} from `{}`): {}\n", r.name, r.ty, r.param.as_deref().unwrap_or(""), r.doc));
+        }
+        s.push('\n');
+    }
+    s.push_str("Modality presets:\n");
+    for p in reg.presets() {
+        s.push_str(&format!("  {}  ({}; window {} / {}): {}\n", p.name, p.units, p.window.0, p.window.1, p.doc));
+    }
+    s.push_str("\nColour maps:\n");
+    for c in reg.colormaps() {
+        s.push_str(&format!("  {}: {}\n", c.name, c.doc));
+    }
+    s
+}
+
+fn nodes_json(reg: &Registry) -> String {
+    use serde_json::json;
+    let kinds: Vec<_> = reg
+        .kinds()
+        .map(|k| {
+            json!({
+                "kind": k.name,
+                "stage": k.stage.name(),
+                "doc": k.doc,
+                "contract": k.stage.signature(),
+                "params": k.params.iter().map(|p| json!({
+                    "name": p.name,
+                    "type": p.ty.describe(),
+                    "wgsl": p.ty.wgsl(),
+                    "default": p.default.as_ref().map(|d| d.to_string()),
+                    "range": p.range.map(|(a, b)| [a, b]),
+                    "unit": p.unit,
+                    "doc": p.doc,
+                })).collect::<Vec<_>>(),
+                "resources": k.resources.iter().map(|r| json!({"name": r.name, "type": format!("{:?}", r.ty), "param": r.param, "doc": r.doc})).collect::<Vec<_>>(),
+                "inputs": k.inputs.iter().map(|p| json!({"name": p.name, "type": p.ty.name(), "multi": p.multi, "required": p.required})).collect::<Vec<_>>(),
+                "output": k.output.map(|o| o.name()),
+                "manifest": k.manifest_path.display().to_string(),
+            })
+        })
+        .collect();
+    let presets: Vec<_> = reg
+        .presets()
+        .map(|p| json!({"name": p.name, "doc": p.doc, "units": p.units, "window": [p.window.0, p.window.1], "auto_window": p.auto_window.map(|(a, b)| [a, b])}))
+        .collect();
+    let maps: Vec<_> = reg.colormaps().map(|c| json!({"name": c.name, "doc": c.doc})).collect();
+    serde_json::to_string_pretty(&json!({"kinds": kinds, "presets": presets, "colormaps": maps})).unwrap_or_default() + "\n"
+}

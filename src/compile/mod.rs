@@ -1,0 +1,38 @@
+//! The compiler: checked graph → [`plan`] → [`emit`] (WGSL + source map) →
+//! [`validate`] (naga). Never touches wgpu.
+//!
+//! Set `VOLGRAPH_DUMP_WGSL=dir` to write every compiled shader to
+//! `dir/<structure hash>.wgsl` for debugging.
+
+pub mod emit;
+pub mod plan;
+pub mod validate;
+
+use crate::diag::Diagnostics;
+use crate::graph::SceneGraph;
+use crate::registry::Registry;
+pub use emit::{Origin, SourceMap};
+pub use plan::Plan;
+
+/// A compiled, validated shader and everything needed to feed it.
+#[derive(Debug, Clone)]
+pub struct Compiled {
+    pub plan: Plan,
+    pub wgsl: String,
+    pub source_map: SourceMap,
+    pub module: naga::Module,
+    pub info: naga::valid::ModuleInfo,
+}
+
+/// Checks, plans, emits and validates.
+pub fn compile(g: &SceneGraph, reg: &Registry) -> Result<Compiled, Diagnostics> {
+    crate::check::check(g, reg)?;
+    let plan = plan::plan(g, reg)?;
+    let (wgsl, source_map) = emit::emit(&plan, g, reg);
+    if let Ok(dir) = std::env::var("VOLGRAPH_DUMP_WGSL") {
+        let _ = std::fs::create_dir_all(&dir);
+        let _ = std::fs::write(std::path::Path::new(&dir).join(format!("{}.wgsl", plan.structure_hash)), &wgsl);
+    }
+    let (module, info) = validate::validate(&wgsl, &source_map, &plan, g)?;
+    Ok(Compiled { plan, wgsl, source_map, module, info })
+}

@@ -1,0 +1,325 @@
+//! The plan: what a checked graph compiles to, before any WGSL exists —
+//! passes, volume slots, one stage chain per combine input, the uniform
+//! layout of every node's parameters (WGSL alignment rules), the LUT atlas
+//! rows, the bindings, and a hash of the structure for pipeline caching.
+//! Parameter values play no part in any of it.
+
+use crate::diag::{Diagnostic, Diagnostics};
+use crate::graph::SceneGraph;
+use crate::registry::{NodeKind, ParamType, Registry, Stage};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Everything the emitter and the renderer need to know about a graph's structure.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Plan {
+    /// Render passes in execution order. Today every graph has one ray-casting
+    /// pass; passes that write a texture (a depth map, a mask volume) for a
+    /// later pass to read slot in here.
+    pub passes: Vec<PassPlan>,
+    /// Volume slot k ↔ texture binding `vol{k}` (group 1, binding k).
+    pub volumes: Vec<VolumeSlot>,
+    /// One chain per input of the combine node, in input order.
+    pub chains: Vec<Chain>,
+    pub combine: u32,
+    pub composite: u32,
+    pub ray: Option<u32>,
+    /// Interval nodes, intersected in this order.
+    pub intervals: Vec<u32>,
+    /// Every node instance that has code, in id order, with its kind.
+    pub instances: Vec<Instance>,
+    pub uniform: UniformLayout,
+    /// Rows of the transfer-function atlas, in row order.
+    pub luts: Vec<LutSlot>,
+    pub bindings: Vec<Binding>,
+    /// Hex digest of the structure (kinds, bodies, wiring, slot counts).
+    pub structure_hash: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PassPlan {
+    pub name: String,
+    /// What the pass writes: `"image"` for the final ray-casting pass.
+    pub writes: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VolumeSlot {
+    pub node: u32,
+    /// The `file` parameter as written (relative to the graph file).
+    pub file: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Chain {
+    pub volume_slot: usize,
+    pub volume: u32,
+    /// Transform nodes from the volume outwards.
+    pub transforms: Vec<u32>,
+    pub clips: Vec<u32>,
+    pub classify: u32,
+    /// Shade and modulate nodes after classify, in application order.
+    pub colour_ops: Vec<u32>,
+    pub needs_gradient: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Instance {
+    pub node: u32,
+    pub kind: String,
+    pub stage: String,
+    /// Where the node's parameter struct sits in the `Params` uniform, and
+    /// the bytes it occupies there (a multiple of 16, as uniforms require).
+    pub uniform_offset: u64,
+    pub uniform_size: u64,
+}
+
+/// Layout of the `Params` uniform: one struct member `n{id}` per instance.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct UniformLayout {
+    pub size: u64,
+    pub fields: Vec<UniformField>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct UniformField {
+    pub node: u32,
+    /// Parameter (or resource) name inside the node's struct.
+    pub name: String,
+    pub wgsl: String,
+    /// Byte offset from the start of the `Params` buffer.
+    pub offset: u64,
+    pub size: u64,
+    pub source: FieldSource,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum FieldSource {
+    Param,
+    /// The atlas row of LUT slot N.
+    LutRow(u32),
+    /// Filler for a kind without uniform parameters.
+    Unused,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LutSlot {
+    pub node: u32,
+    pub resource: String,
+    /// The tf parameter it is rasterized from.
+    pub param: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Binding {
+    pub group: u32,
+    pub binding: u32,
+    pub name: String,
+    pub what: String,
+}
+
+fn round_up(x: u64, a: u64) -> u64 {
+    x.div_ceil(a) * a
+}
+
+/// WGSL (align, size) of a uniform member type.
+pub fn align_size(wgsl: &str) -> (u64, u64) {
+    match wgsl {
+        "f32" | "i32" | "u32" => (4, 4),
+        "vec2f" => (8, 8),
+        "vec3f" => (16, 12),
+        "vec4f" => (16, 16),
+        "mat4x4f" => (16, 64),
+        other => unreachable!("no uniform parameter type {other}"),
+    }
+}
+
+/// Plans a graph that has passed `check`. Shapes the compiler cannot build
+/// (a combine that does not feed the composite, a classify whose input does
+/// not lead back to one volume…) are reported on the offending node.
+pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
+    let mut d = Diagnostics::default();
+    let kind_of = |id: u32| -> &NodeKind { reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind") };
+    let err = |id: u32, code: &'static str, msg: String| {
+        Diagnostic::new(code, &g.path, msg).at(g.node(id).and_then(|n| n.spans.node.clone()), "here").node(id)
+    };
+    let composite = g.nodes().find(|n| kind_of(n.id).stage == Stage::Composite).map(|n| n.id).expect("check ensures one composite");
+    let combine_src = g.inputs(composite, "in");
+    let combine = combine_src[0];
+    if kind_of(combine).stage != Stage::Combine {
+        return Err(Diagnostics(vec![err(
+            composite,
+            "P001",
+            format!("the composite's input must come straight from a combine node; node {combine} is `{}`", kind_of(combine).name),
+        )]));
+    }
+    let ray = g.inputs(composite, "ray").first().copied();
+    let intervals = g.inputs(composite, "intervals");
+
+    let mut volumes: Vec<VolumeSlot> = Vec::new();
+    let mut chains = Vec::new();
+    for src in g.inputs(combine, "in") {
+        // Walk up the colour part: shade/modulate … back to classify.
+        let mut colour_ops = Vec::new();
+        let mut cur = src;
+        while matches!(kind_of(cur).stage, Stage::Shade | Stage::Modulate) {
+            colour_ops.push(cur);
+            cur = g.inputs(cur, "in")[0];
+        }
+        if kind_of(cur).stage != Stage::Classify {
+            d.push(err(cur, "P002", format!("`{}` feeds a colour chain, which must start at a classify node", kind_of(cur).name)));
+            continue;
+        }
+        colour_ops.reverse();
+        let classify = cur;
+        // Walk up the field part: clips and transforms back to the volume.
+        let mut transforms = Vec::new();
+        let mut clips = Vec::new();
+        cur = g.inputs(classify, "in")[0];
+        loop {
+            match kind_of(cur).stage {
+                Stage::Transform => transforms.push(cur),
+                Stage::Clip => clips.push(cur),
+                _ => break,
+            }
+            cur = g.inputs(cur, "in")[0];
+        }
+        transforms.reverse();
+        clips.reverse();
+        let volume = cur;
+        let file = match g.node(volume).and_then(|n| n.params.get("file")) {
+            Some(crate::value::Value::Str(f)) => f.clone(),
+            _ => String::new(),
+        };
+        let volume_slot = match volumes.iter().position(|v| v.node == volume) {
+            Some(i) => i,
+            None => {
+                volumes.push(VolumeSlot { node: volume, file });
+                volumes.len() - 1
+            }
+        };
+        let needs_gradient = clips.iter().chain(&colour_ops).chain([&classify]).any(|id| kind_of(*id).needs_gradient);
+        chains.push(Chain { volume_slot, volume, transforms, clips, classify, colour_ops, needs_gradient });
+    }
+    if !d.is_empty() {
+        return Err(d);
+    }
+
+    // Instances with code or uniforms: every node on the drawn path, id order.
+    let mut used: Vec<u32> = chains
+        .iter()
+        .flat_map(|c| {
+            [c.volume, c.classify]
+                .into_iter()
+                .chain(c.transforms.iter().copied())
+                .chain(c.clips.iter().copied())
+                .chain(c.colour_ops.iter().copied())
+        })
+        .chain([combine, composite])
+        .chain(ray)
+        .chain(intervals.iter().copied())
+        .collect();
+    used.sort();
+    used.dedup();
+    let mut instances: Vec<Instance> = used
+        .iter()
+        .map(|id| Instance {
+            node: *id,
+            kind: kind_of(*id).name.clone(),
+            stage: kind_of(*id).stage.name().into(),
+            uniform_offset: 0,
+            uniform_size: 0,
+        })
+        .collect();
+
+    // Uniform layout and LUT rows.
+    let mut fields = Vec::new();
+    let mut luts = Vec::new();
+    let mut offset = 0u64;
+    for (inst, id) in instances.iter_mut().zip(&used) {
+        let kind = kind_of(*id);
+        let start = offset;
+        let mut local = 0u64;
+        let mut align = 4u64;
+        let mut place = |name: &str, wgsl: &str, source: FieldSource, fields: &mut Vec<UniformField>| {
+            let (a, s) = align_size(wgsl);
+            local = round_up(local, a);
+            align = align.max(a);
+            fields.push(UniformField { node: *id, name: name.into(), wgsl: wgsl.into(), offset: start + local, size: s, source });
+            local += s;
+        };
+        let mut any = false;
+        for p in kind.uniform_params() {
+            place(&p.name, p.ty.wgsl().expect("uniform param"), FieldSource::Param, &mut fields);
+            any = true;
+        }
+        for r in &kind.resources {
+            let row = luts.len() as u32;
+            luts.push(LutSlot { node: *id, resource: r.name.clone(), param: r.param.clone().unwrap_or_default() });
+            place(&r.name, "u32", FieldSource::LutRow(row), &mut fields);
+            any = true;
+        }
+        if !any {
+            place("unused", "u32", FieldSource::Unused, &mut fields);
+        }
+        // A struct member of struct type occupies roundUp(16, size) bytes in a uniform.
+        let size = round_up(local, align);
+        inst.uniform_offset = start;
+        inst.uniform_size = round_up(size, 16);
+        offset = start + inst.uniform_size;
+    }
+    let uniform = UniformLayout { size: offset.max(16), fields };
+
+    let mut bindings = vec![
+        Binding { group: 0, binding: 0, name: "frame".into(), what: "uniform Frame (camera, sizes, volume geometry)".into() },
+        Binding { group: 0, binding: 1, name: "params".into(), what: "uniform Params (every node's parameters)".into() },
+        Binding { group: 0, binding: 2, name: "lut_atlas".into(), what: "texture_2d<f32> transfer-function atlas".into() },
+    ];
+    for (k, v) in volumes.iter().enumerate() {
+        bindings.push(Binding {
+            group: 1,
+            binding: k as u32,
+            name: format!("vol{k}"),
+            what: format!("texture_3d<f32> of node {}", v.node),
+        });
+    }
+
+    let mut structure = String::new();
+    for inst in &instances {
+        let kind = kind_of(inst.node);
+        structure.push_str(&format!("{}:{}:{}\n", inst.node, kind.name, blake3::hash(kind.body.as_bytes()).to_hex()));
+        for p in &kind.params {
+            structure.push_str(&format!("  {}:{:?}\n", p.name, p.ty));
+        }
+        for r in &kind.resources {
+            structure.push_str(&format!("  res {}\n", r.name));
+        }
+    }
+    structure.push_str(&format!("{chains:?}|{combine}|{composite}|{ray:?}|{intervals:?}|{}\n", volumes.len()));
+    let structure_hash = blake3::hash(structure.as_bytes()).to_hex()[..16].to_string();
+
+    Ok(Plan {
+        passes: vec![PassPlan { name: "raycast".into(), writes: "image".into() }],
+        volumes,
+        chains,
+        combine,
+        composite,
+        ray,
+        intervals,
+        instances,
+        uniform,
+        luts,
+        bindings,
+        structure_hash,
+    })
+}
+
+/// Whether a parameter type lives in the uniform buffer.
+pub fn is_uniform(ty: &ParamType) -> bool {
+    ty.wgsl().is_some()
+}
+
+/// The uniform fields of node `id`, by name.
+pub fn fields_of(layout: &UniformLayout, id: u32) -> BTreeMap<&str, &UniformField> {
+    layout.fields.iter().filter(|f| f.node == id).map(|f| (f.name.as_str(), f)).collect()
+}

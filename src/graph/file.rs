@@ -1,0 +1,361 @@
+//! The graph (case) file: TOML, chosen because its parser reports the span
+//! of every value, so each diagnostic can point at its line and column.
+//!
+//! ```toml
+//! [scene]
+//! size = [256, 256]                 # output pixels
+//! background = [0.0, 0.0, 0.0, 1.0] # straight RGBA
+//! step = 0.5                        # sample distance ...
+//! step_unit = "voxel"               # ... in "mm" or as a fraction of the smallest voxel
+//! opacity_unit = 1.0                # mm over which a TF's opacity is reached
+//! light = [0.3, -1.0, 0.6]          # fixed light direction (world)
+//!
+//! [camera]
+//! projection = "perspective"        # or "orthographic"
+//! eye = [0.0, -600.0, 0.0]          # world mm (RAS)
+//! target = [0.0, 0.0, 0.0]
+//! up = [0.0, 0.0, 1.0]
+//! fov_y = 30.0                      # degrees (perspective)
+//! ortho_height = 250.0              # mm (orthographic)
+//! ortho_width = 197.0               # mm (orthographic; optional, else from the aspect ratio)
+//!
+//! [[node]]
+//! id = 1
+//! kind = "volume"
+//! params = { file = "../data/mni_icbm152_t1.nii.gz", modality = "mr-t1" }
+//!
+//! [[node]]
+//! id = 2
+//! kind = "classify.lut1d"
+//! inputs = { in = 1 }               # port = source id, or [ids] for ports taking several
+//! [node.params]
+//! tf = "gray"
+//! ```
+//!
+//! Saving writes the same layout, nodes in id order and keys sorted, so
+//! saving is deterministic and load → save → load gives an equal graph.
+//! Saves go to a temporary file that is then renamed over the target.
+
+use super::{Camera, Node, NodeSpans, Projection, SceneGraph, SettingSpans, StepUnit};
+use crate::diag::{Diagnostic, Diagnostics};
+use crate::value::Value;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+use toml::Spanned;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawGraph {
+    #[serde(default)]
+    scene: BTreeMap<String, Spanned<toml::Value>>,
+    #[serde(default)]
+    camera: BTreeMap<String, Spanned<toml::Value>>,
+    #[serde(default)]
+    node: Vec<Spanned<RawNode>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNode {
+    id: Spanned<i64>,
+    kind: Spanned<String>,
+    label: Option<String>,
+    #[serde(default)]
+    inputs: BTreeMap<String, Spanned<toml::Value>>,
+    #[serde(default)]
+    params: BTreeMap<String, Spanned<toml::Value>>,
+}
+
+/// Reads and parses a graph file. Syntax errors fail here; everything else
+/// (unknown kinds, bad values, missing inputs…) is found by `check`.
+pub fn load(path: &Path) -> Result<SceneGraph, Diagnostics> {
+    let bytes = std::fs::read(path).map_err(|e| one("G001", path, format!("cannot read graph file: {e}")))?;
+    let text = String::from_utf8(bytes).map_err(|_| one("G001", path, "graph file is not UTF-8 text".into()))?;
+    parse(path, &text)
+}
+
+fn one(code: &'static str, path: &Path, msg: String) -> Diagnostics {
+    Diagnostics(vec![Diagnostic::new(code, path, msg)])
+}
+
+/// Parses graph-file text; `path` names it in diagnostics and anchors relative paths.
+pub fn parse(path: &Path, text: &str) -> Result<SceneGraph, Diagnostics> {
+    let raw: RawGraph = toml::from_str(text).map_err(|e| {
+        Diagnostics(vec![Diagnostic::new("G002", path, format!("invalid graph file: {}", e.message().trim())).at(e.span(), "here")])
+    })?;
+    let mut g = SceneGraph::new(path);
+    g.source = Some(text.to_string());
+    let mut problems = Vec::new();
+    let mut spans = SettingSpans::default();
+    apply_settings(&mut g, path, &raw.scene, &raw.camera, &mut spans, &mut problems);
+    g.setting_spans = spans;
+
+    // Nodes first, then edges, so an input may name a node defined later.
+    let mut pending_edges = Vec::new();
+    for rn in &raw.node {
+        let span = rn.span();
+        let rn = rn.get_ref();
+        let id = match u32::try_from(*rn.id.get_ref()) {
+            Ok(id) => id,
+            Err(_) => {
+                problems.push(
+                    Diagnostic::new("G003", path, format!("node id {} must be a non-negative integer below 2^32", rn.id.get_ref()))
+                        .at(Some(rn.id.span()), "bad id"),
+                );
+                continue;
+            }
+        };
+        let mut params = BTreeMap::new();
+        let mut node_spans = NodeSpans { node: Some(span.clone()), kind: Some(rn.kind.span()), ..Default::default() };
+        for (name, v) in &rn.params {
+            node_spans.params.insert(name.clone(), v.span());
+            match Value::from_toml(v.get_ref()) {
+                Ok(val) => {
+                    params.insert(name.clone(), val);
+                }
+                Err(e) => problems.push(
+                    Diagnostic::new("E004", path, format!("parameter `{name}`: {e}")).at(Some(v.span()), "not a parameter value").node(id),
+                ),
+            }
+        }
+        let mut node_edges = Vec::new();
+        for (port, v) in &rn.inputs {
+            node_spans.inputs.insert(port.clone(), v.span());
+            let sources: Option<Vec<i64>> = match v.get_ref() {
+                toml::Value::Integer(i) => Some(vec![*i]),
+                toml::Value::Array(a) => a.iter().map(|x| x.as_integer()).collect(),
+                _ => None,
+            };
+            match sources {
+                Some(s) => {
+                    for (slot, src) in s.into_iter().enumerate() {
+                        node_edges.push((id, port.clone(), slot as u32, src, v.span()));
+                    }
+                }
+                None => problems.push(
+                    Diagnostic::new("E010", path, format!("input `{port}` must be a node id or a list of node ids"))
+                        .at(Some(v.span()), "expected node ids")
+                        .node(id),
+                ),
+            }
+        }
+        let node = Node { id, kind: rn.kind.get_ref().clone(), label: rn.label.clone(), params, spans: node_spans };
+        match g.add_node(node) {
+            Ok(_) => pending_edges.extend(node_edges),
+            Err(dup) => {
+                let first = g.node(id).and_then(|n| n.spans.node.clone());
+                let mut d = Diagnostic::new("E016", path, format!("duplicate node id {id}"))
+                    .at(Some(rn.id.span()), "this id is already used")
+                    .node(dup.id);
+                if let (Some(first), Some(src)) = (first, g.source.as_deref()) {
+                    let (l, c) = crate::diag::line_col(src, first.start);
+                    d = d.note(format!("first defined at line {l}, column {c}"));
+                }
+                problems.push(d);
+            }
+        }
+    }
+    for (to, port, slot, src, span) in pending_edges {
+        let ok = u32::try_from(src).ok().filter(|s| g.node(*s).is_some());
+        match ok {
+            Some(from) => {
+                let (a, b) = (g.index(from).expect("checked above"), g.index(to).expect("node was added"));
+                g.graph.add_edge(a, b, super::Edge { port, slot });
+            }
+            None => problems.push(
+                Diagnostic::new("E010", path, format!("input `{port}` names node {src}, which does not exist"))
+                    .at(Some(span), "no such node")
+                    .node(to),
+            ),
+        }
+    }
+    g.build_problems = problems;
+    Ok(g)
+}
+
+fn apply_settings(
+    g: &mut SceneGraph,
+    path: &Path,
+    scene: &BTreeMap<String, Spanned<toml::Value>>,
+    camera: &BTreeMap<String, Spanned<toml::Value>>,
+    spans: &mut SettingSpans,
+    problems: &mut Vec<Diagnostic>,
+) {
+    for (table, map) in [("scene", scene), ("camera", camera)] {
+        for (key, v) in map {
+            let name = format!("{table}.{key}");
+            spans.0.insert(name.clone(), v.span());
+            let result = Value::from_toml(v.get_ref()).and_then(|val| set_setting(g, &name, &val));
+            if let Err(e) = result {
+                problems.push(Diagnostic::new("E017", path, format!("`{name}`: {e}")).at(Some(v.span()), "bad setting"));
+            }
+        }
+    }
+}
+
+fn floats<const N: usize>(v: &Value) -> Result<[f32; N], String> {
+    match v.as_f64_list() {
+        Some(l) if l.len() == N && l.iter().all(|x| x.is_finite()) => Ok(std::array::from_fn(|i| l[i] as f32)),
+        _ => Err(format!("expected a list of {N} finite numbers, found {v}")),
+    }
+}
+
+fn positive(v: &Value) -> Result<f32, String> {
+    match v.as_f64() {
+        Some(x) if x.is_finite() && x > 0.0 => Ok(x as f32),
+        _ => Err(format!("expected a positive number, found {v}")),
+    }
+}
+
+/// Sets a scene or camera value by its dotted name (`scene.step`, `camera.eye`).
+pub fn set_setting(g: &mut SceneGraph, name: &str, v: &Value) -> Result<(), String> {
+    match name {
+        "scene.size" => {
+            let [w, h] = floats::<2>(v)?;
+            if !(w >= 1.0 && h >= 1.0 && w <= 16384.0 && h <= 16384.0 && w.fract() == 0.0 && h.fract() == 0.0) {
+                return Err("size must be two whole numbers between 1 and 16384".into());
+            }
+            g.scene.size = [w as u32, h as u32];
+        }
+        "scene.background" => {
+            let c = floats::<4>(v)?;
+            if c.iter().any(|x| !(0.0..=1.0).contains(x)) {
+                return Err("background components must lie in [0, 1]".into());
+            }
+            g.scene.background = c;
+        }
+        "scene.step" => g.scene.step = positive(v)?,
+        "scene.step_unit" => {
+            g.scene.step_unit = match v {
+                Value::Str(s) if s == "mm" => StepUnit::Mm,
+                Value::Str(s) if s == "voxel" => StepUnit::Voxel,
+                _ => return Err(format!("expected \"mm\" or \"voxel\", found {v}")),
+            }
+        }
+        "scene.opacity_unit" => g.scene.opacity_unit = positive(v)?,
+        "scene.light" => g.scene.light = nonzero(floats::<3>(v)?)?,
+        "camera.projection" => {
+            g.camera.projection = match v {
+                Value::Str(s) if s == "perspective" => Projection::Perspective,
+                Value::Str(s) if s == "orthographic" => Projection::Orthographic,
+                _ => return Err(format!("expected \"perspective\" or \"orthographic\", found {v}")),
+            }
+        }
+        "camera.eye" => g.camera.eye = floats::<3>(v)?,
+        "camera.target" => g.camera.target = floats::<3>(v)?,
+        "camera.up" => g.camera.up = nonzero(floats::<3>(v)?)?,
+        "camera.fov_y" => {
+            let f = positive(v)?;
+            if f >= 179.0 {
+                return Err("fov_y must be below 179 degrees".into());
+            }
+            g.camera.fov_y = f;
+        }
+        "camera.ortho_height" => g.camera.ortho_height = positive(v)?,
+        "camera.ortho_width" => g.camera.ortho_width = Some(positive(v)?),
+        _ => return Err(format!("unknown setting `{name}`")),
+    }
+    Ok(())
+}
+
+fn nonzero(v: [f32; 3]) -> Result<[f32; 3], String> {
+    if v.iter().all(|x| *x == 0.0) { Err("a direction cannot be zero".into()) } else { Ok(v) }
+}
+
+fn f3(v: [f32; 3]) -> String {
+    Value::List(v.iter().map(|x| Value::Float(*x as f64)).collect()).to_string()
+}
+
+/// The graph as graph-file text (deterministic).
+pub fn to_string(g: &SceneGraph) -> String {
+    let mut s = String::from("# volgraph case file\n\n[scene]\n");
+    let sc = &g.scene;
+    s.push_str(&format!("size = [{}, {}]\n", sc.size[0], sc.size[1]));
+    s.push_str(&format!("background = {}\n", Value::List(sc.background.iter().map(|x| Value::Float(*x as f64)).collect())));
+    s.push_str(&format!("step = {}\n", Value::Float(sc.step as f64)));
+    s.push_str(&format!(
+        "step_unit = \"{}\"\n",
+        match sc.step_unit {
+            StepUnit::Mm => "mm",
+            StepUnit::Voxel => "voxel",
+        }
+    ));
+    s.push_str(&format!("opacity_unit = {}\n", Value::Float(sc.opacity_unit as f64)));
+    s.push_str(&format!("light = {}\n", f3(sc.light)));
+    let c: &Camera = &g.camera;
+    s.push_str("\n[camera]\n");
+    s.push_str(&format!(
+        "projection = \"{}\"\n",
+        match c.projection {
+            Projection::Perspective => "perspective",
+            Projection::Orthographic => "orthographic",
+        }
+    ));
+    s.push_str(&format!("eye = {}\ntarget = {}\nup = {}\n", f3(c.eye), f3(c.target), f3(c.up)));
+    s.push_str(&format!("fov_y = {}\northo_height = {}\n", Value::Float(c.fov_y as f64), Value::Float(c.ortho_height as f64)));
+    if let Some(w) = c.ortho_width {
+        s.push_str(&format!("ortho_width = {}\n", Value::Float(w as f64)));
+    }
+    for n in g.nodes() {
+        s.push_str(&format!("\n[[node]]\nid = {}\nkind = {}\n", n.id, Value::Str(n.kind.clone())));
+        if let Some(l) = &n.label {
+            s.push_str(&format!("label = {}\n", Value::Str(l.clone())));
+        }
+        let inputs = g.input_map(n.id);
+        if !inputs.is_empty() {
+            let parts: Vec<String> = inputs
+                .iter()
+                .map(|(port, src)| {
+                    let v = if src.len() == 1 {
+                        src[0].to_string()
+                    } else {
+                        format!("[{}]", src.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", "))
+                    };
+                    format!("{} = {v}", key(port))
+                })
+                .collect();
+            s.push_str(&format!("inputs = {{ {} }}\n", parts.join(", ")));
+        }
+        if !n.params.is_empty() {
+            s.push_str("[node.params]\n");
+            for (k, v) in &n.params {
+                s.push_str(&format!("{} = {v}\n", key(k)));
+            }
+        }
+    }
+    s
+}
+
+/// A TOML key, quoted when it is not a bare key.
+fn key(k: &str) -> String {
+    if !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        k.to_string()
+    } else {
+        Value::Str(k.to_string()).to_string()
+    }
+}
+
+/// Saves atomically: writes a temporary file beside `path`, syncs it, then
+/// renames it over `path`, so a failed save never leaves a half-written case.
+pub fn save(g: &SceneGraph, path: &Path) -> std::io::Result<()> {
+    write_atomic(path, to_string(g).as_bytes())
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}

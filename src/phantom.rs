@@ -1,0 +1,114 @@
+//! Synthetic volumes (phantoms) and a small NIfTI-1 writer: the test
+//! scenes, benchmarks and examples build their data here, so every image
+//! test has a volume whose content is known in closed form.
+
+use glam::DMat4;
+use std::io::Write;
+use std::path::Path;
+
+/// A float volume in memory, before it is written.
+#[derive(Debug, Clone)]
+pub struct Phantom {
+    pub dims: [usize; 3],
+    /// Voxel index → world mm (RAS).
+    pub affine: DMat4,
+    /// x fastest.
+    pub values: Vec<f32>,
+}
+
+impl Phantom {
+    /// A volume of `dims` voxels of `spacing` mm with its first voxel at `origin`.
+    pub fn new(dims: [usize; 3], spacing: [f64; 3], origin: [f64; 3]) -> Phantom {
+        let affine = DMat4::from_cols_array(&[
+            spacing[0], 0.0, 0.0, 0.0, 0.0, spacing[1], 0.0, 0.0, 0.0, 0.0, spacing[2], 0.0, origin[0], origin[1], origin[2], 1.0,
+        ]);
+        Phantom { dims, affine, values: vec![0.0; dims[0] * dims[1] * dims[2]] }
+    }
+
+    /// Centred on the world origin.
+    pub fn centred(dims: [usize; 3], spacing: [f64; 3]) -> Phantom {
+        let origin = [0, 1, 2].map(|a| -(dims[a] as f64 - 1.0) * spacing[a] / 2.0);
+        Phantom::new(dims, spacing, origin)
+    }
+
+    pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
+        i + self.dims[0] * (j + self.dims[1] * k)
+    }
+
+    /// Sets every voxel from its world position (mm) and index.
+    pub fn fill(&mut self, f: impl Fn(glam::DVec3, [usize; 3]) -> f32) {
+        for k in 0..self.dims[2] {
+            for j in 0..self.dims[1] {
+                for i in 0..self.dims[0] {
+                    let w = (self.affine * glam::DVec4::new(i as f64, j as f64, k as f64, 1.0)).truncate();
+                    let ix = self.index(i, j, k);
+                    self.values[ix] = f(w, [i, j, k]);
+                }
+            }
+        }
+    }
+
+    /// Writes a NIfTI-1 single file (`.nii`), float32, with the affine as sform.
+    pub fn write_nifti(&self, path: &Path) -> std::io::Result<()> {
+        let mut h = vec![0u8; 352];
+        let put_i16 = |h: &mut Vec<u8>, at: usize, v: i16| h[at..at + 2].copy_from_slice(&v.to_le_bytes());
+        let put_f32 = |h: &mut Vec<u8>, at: usize, v: f32| h[at..at + 4].copy_from_slice(&v.to_le_bytes());
+        h[0..4].copy_from_slice(&348i32.to_le_bytes());
+        put_i16(&mut h, 40, 3);
+        for a in 0..3 {
+            put_i16(&mut h, 42 + 2 * a, self.dims[a] as i16);
+        }
+        for a in 3..7 {
+            put_i16(&mut h, 42 + 2 * a, 1);
+        }
+        put_i16(&mut h, 70, 16); // float32
+        put_i16(&mut h, 72, 32);
+        put_f32(&mut h, 76, 1.0);
+        for a in 0..3 {
+            put_f32(&mut h, 80 + 4 * a, self.affine.col(a).truncate().length() as f32);
+        }
+        put_f32(&mut h, 108, 352.0);
+        put_f32(&mut h, 112, 1.0);
+        put_i16(&mut h, 254, 1); // sform_code: scanner
+        for r in 0..3 {
+            for c in 0..4 {
+                put_f32(&mut h, 280 + 16 * r + 4 * c, self.affine.col(c)[r] as f32);
+            }
+        }
+        h[344..348].copy_from_slice(b"n+1\0");
+        let mut f = std::fs::File::create(path)?;
+        f.write_all(&h)?;
+        let bytes: Vec<u8> = self.values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        f.write_all(&bytes)?;
+        f.sync_all()
+    }
+}
+
+/// Manssour §3's first volume: a sphere of concentric layers (value rising
+/// towards the centre) with a thin square plate inside.
+pub fn layered_sphere(n: usize) -> Phantom {
+    let mut p = Phantom::centred([n; 3], [1.0; 3]);
+    let r = n as f64 * 0.45;
+    p.fill(|w, _| {
+        let d = w.length();
+        if w.z.abs() < 1.0 && w.x.abs() < r * 0.4 && w.y.abs() < r * 0.4 {
+            1.0
+        } else if d < r {
+            (0.25 + 0.5 * (1.0 - d / r)) as f32
+        } else {
+            0.0
+        }
+    });
+    p
+}
+
+/// Manssour §3's second volume: a cube of nested layers.
+pub fn layered_cube(n: usize) -> Phantom {
+    let mut p = Phantom::centred([n; 3], [1.0; 3]);
+    let h = n as f64 * 0.35;
+    p.fill(|w, _| {
+        let m = w.x.abs().max(w.y.abs()).max(w.z.abs());
+        if m < h { (0.3 + 0.6 * (1.0 - m / h)) as f32 } else { 0.0 }
+    });
+    p
+}

@@ -1,0 +1,447 @@
+//! Stage contracts: the fixed WGSL signature each stage's body must define,
+//! the prelude every body sees, and the namespacing that turns a kind's body
+//! into one instance's code (`classify` → `n12_classify`).
+//!
+//! | stage | the body defines |
+//! |---|---|
+//! | transform | `fn transform(p: Params) -> mat4x4f` — registration matrix, world ← file world |
+//! | clip | `fn clip(pos: vec3f, p: Params) -> Clip` |
+//! | classify | `fn classify(s: Sample, p: Params) -> vec4f` — straight RGBA |
+//! | shade | `fn shade(c: vec4f, s: Sample, view_dir: vec3f, p: Params) -> vec4f` |
+//! | modulate | `fn modulate(c: vec4f, s: Sample, p: Params) -> vec4f` |
+//! | combine | `fn combine(cs: array<vec4f, N>, ss: array<Sample, N>, p: Params) -> vec4f` (N = number of inputs) |
+//! | composite | `struct State`, `fn composite_init(p: Params) -> State`, `fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params) -> bool` (false stops the ray), `fn composite_finish(st: State, p: Params) -> vec4f` (premultiplied RGBA) |
+//! | ray | `fn ray(pixel: vec2f, p: Params) -> Ray` |
+//! | interval | `fn interval(ray: Ray, p: Params) -> Intervals` |
+//!
+//! `Params` is the struct the compiler declares from the kind's uniform
+//! parameters (bool and enum arrive as `u32`, a `lut1d` resource as its atlas
+//! row `u32`). Types such as `Sample`, `Clip`, `Ray`, `Intervals` and helpers
+//! such as `lut_lookup` come from the prelude (`src/wgsl/prelude.wgsl`).
+//! The `volume` stage has no body: its sampling code is generated per volume.
+
+use super::manifest::{NodeKind, PortSpec, PortType, is_ident};
+use crate::diag::{Diagnostic, Diagnostics, line_col};
+use std::collections::BTreeSet;
+
+/// The fixed prelude (types and helpers) every compiled shader starts with.
+pub const PRELUDE: &str = include_str!("../wgsl/prelude.wgsl");
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Stage {
+    Volume,
+    Transform,
+    Clip,
+    Classify,
+    Shade,
+    Modulate,
+    Combine,
+    Composite,
+    Ray,
+    Interval,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 10] = [
+        Stage::Volume,
+        Stage::Transform,
+        Stage::Clip,
+        Stage::Classify,
+        Stage::Shade,
+        Stage::Modulate,
+        Stage::Combine,
+        Stage::Composite,
+        Stage::Ray,
+        Stage::Interval,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Volume => "volume",
+            Stage::Transform => "transform",
+            Stage::Clip => "clip",
+            Stage::Classify => "classify",
+            Stage::Shade => "shade",
+            Stage::Modulate => "modulate",
+            Stage::Combine => "combine",
+            Stage::Composite => "composite",
+            Stage::Ray => "ray",
+            Stage::Interval => "interval",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Stage> {
+        Stage::ALL.into_iter().find(|st| st.name() == s)
+    }
+
+    /// Input ports and output type, fixed per stage.
+    pub fn ports(self) -> (Vec<PortSpec>, Option<PortType>) {
+        let port = |name: &str, ty, multi, required| PortSpec { name: name.into(), ty, multi, required };
+        match self {
+            Stage::Volume => (vec![], Some(PortType::Field)),
+            Stage::Transform | Stage::Clip => (vec![port("in", PortType::Field, false, true)], Some(PortType::Field)),
+            Stage::Classify => (vec![port("in", PortType::Field, false, true)], Some(PortType::Rgba)),
+            Stage::Shade | Stage::Modulate => (vec![port("in", PortType::Rgba, false, true)], Some(PortType::Rgba)),
+            Stage::Combine => (vec![port("in", PortType::Rgba, true, true)], Some(PortType::Rgba)),
+            Stage::Composite => (
+                vec![
+                    port("in", PortType::Rgba, false, true),
+                    port("ray", PortType::Ray, false, false),
+                    port("intervals", PortType::Intervals, true, false),
+                ],
+                None,
+            ),
+            Stage::Ray => (vec![], Some(PortType::Ray)),
+            Stage::Interval => (vec![], Some(PortType::Intervals)),
+        }
+    }
+
+    /// The functions a body of this stage must define, in call order.
+    pub fn entry_points(self) -> &'static [&'static str] {
+        match self {
+            Stage::Volume => &[],
+            Stage::Transform => &["transform"],
+            Stage::Clip => &["clip"],
+            Stage::Classify => &["classify"],
+            Stage::Shade => &["shade"],
+            Stage::Modulate => &["modulate"],
+            Stage::Combine => &["combine"],
+            Stage::Composite => &["composite_init", "composite", "composite_finish"],
+            Stage::Ray => &["ray"],
+            Stage::Interval => &["interval"],
+        }
+    }
+
+    /// The signature(s) a body must define, as shown in error messages.
+    pub fn signature(self) -> &'static str {
+        match self {
+            Stage::Volume => "(none: generated)",
+            Stage::Transform => "fn transform(p: Params) -> mat4x4f",
+            Stage::Clip => "fn clip(pos: vec3f, p: Params) -> Clip",
+            Stage::Classify => "fn classify(s: Sample, p: Params) -> vec4f",
+            Stage::Shade => "fn shade(c: vec4f, s: Sample, view_dir: vec3f, p: Params) -> vec4f",
+            Stage::Modulate => "fn modulate(c: vec4f, s: Sample, p: Params) -> vec4f",
+            Stage::Combine => "fn combine(cs: array<vec4f, N>, ss: array<Sample, N>, p: Params) -> vec4f",
+            Stage::Composite => {
+                "struct State; fn composite_init(p: Params) -> State; fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params) -> bool; fn composite_finish(st: State, p: Params) -> vec4f"
+            }
+            Stage::Ray => "fn ray(pixel: vec2f, p: Params) -> Ray",
+            Stage::Interval => "fn interval(ray: Ray, p: Params) -> Intervals",
+        }
+    }
+
+    /// Names the compiler provides to a body of this stage and namespaces
+    /// with the body's own (`Params`, and `N` for combine, `State` for composite).
+    fn provided_names(self) -> &'static [&'static str] {
+        match self {
+            Stage::Combine => &["Params", "N"],
+            _ => &["Params"],
+        }
+    }
+
+    /// A WGSL function that calls the body the way the compiled shader will;
+    /// naga validating it proves the body matches the contract.
+    fn contract_call(self) -> &'static str {
+        match self {
+            Stage::Volume => "",
+            Stage::Transform => "fn vg_contract(p: Params) -> mat4x4f { return transform(p); }",
+            Stage::Clip => "fn vg_contract(pos: vec3f, p: Params) -> Clip { return clip(pos, p); }",
+            Stage::Classify => "fn vg_contract(s: Sample, p: Params) -> vec4f { return classify(s, p); }",
+            Stage::Shade => "fn vg_contract(c: vec4f, s: Sample, v: vec3f, p: Params) -> vec4f { return shade(c, s, v, p); }",
+            Stage::Modulate => "fn vg_contract(c: vec4f, s: Sample, p: Params) -> vec4f { return modulate(c, s, p); }",
+            Stage::Combine => {
+                "fn vg_contract(cs: array<vec4f, N>, ss: array<Sample, N>, p: Params) -> vec4f { return combine(cs, ss, p); }"
+            }
+            Stage::Composite => {
+                "fn vg_contract(c: vec4f, ctx: SampleCtx, p: Params) -> vec4f { var st: State = composite_init(p); let go: bool = composite(&st, c, ctx, p); return composite_finish(st, p); }"
+            }
+            Stage::Ray => "fn vg_contract(pixel: vec2f, p: Params) -> Ray { return ray(pixel, p); }",
+            Stage::Interval => "fn vg_contract(r: Ray, p: Params) -> Intervals { return interval(r, p); }",
+        }
+    }
+}
+
+/// The declaration of a kind's `Params` struct under `struct_name`.
+pub fn params_struct(kind: &NodeKind, struct_name: &str) -> String {
+    let mut s = format!("struct {struct_name} {{\n");
+    let mut any = false;
+    for p in kind.uniform_params() {
+        s.push_str(&format!("    {}: {},\n", p.name, p.ty.wgsl().unwrap_or("u32")));
+        any = true;
+    }
+    for r in &kind.resources {
+        s.push_str(&format!("    {}: u32,\n", r.name));
+        any = true;
+    }
+    if !any {
+        // WGSL has no empty structs.
+        s.push_str("    unused: u32,\n");
+    }
+    s.push_str("}\n");
+    s
+}
+
+/// The module-scope bindings every shader (and every contract check) has.
+pub fn globals(volume_slots: usize) -> String {
+    let mut s = String::from(
+        "@group(0) @binding(0) var<uniform> frame: Frame;\n\
+         @group(0) @binding(2) var lut_atlas: texture_2d<f32>;\n",
+    );
+    for k in 0..volume_slots {
+        s.push_str(&format!("@group(1) @binding({k}) var vol{k}: texture_3d<f32>;\n"));
+    }
+    s
+}
+
+/// Checks a kind's body against its stage contract with naga.
+pub fn check_body(kind: &NodeKind) -> Result<(), Diagnostics> {
+    if kind.stage == Stage::Volume {
+        return Ok(());
+    }
+    let file = &kind.body_path;
+    let fail = |msg: String, span: Option<std::ops::Range<usize>>| {
+        Diagnostics(vec![Diagnostic::new("N020", file, msg).at(span, "here").note(format!(
+            "the {} contract is `{}`",
+            kind.stage.name(),
+            kind.stage.signature()
+        ))])
+    };
+    let names = declared_names(&kind.body);
+    if let Some(bad) = names.iter().find(|n| reserved(n)) {
+        return Err(fail(format!("body of `{}` declares `{bad}`: names starting `vg_` or `n<digits>_` are reserved", kind.name), None));
+    }
+    for p in kind.stage.provided_names() {
+        if names.contains(*p) {
+            return Err(fail(format!("body of `{}` declares `{p}`, which the compiler provides", kind.name), None));
+        }
+    }
+    for entry in kind.stage.entry_points() {
+        if !names.contains(*entry) {
+            return Err(fail(format!("body of `{}` does not define `{entry}`", kind.name), None));
+        }
+    }
+    if kind.body.contains("@group") || kind.body.contains("@binding") {
+        return Err(fail(format!("body of `{}` declares a binding: resources are declared in the manifest", kind.name), None));
+    }
+    let mut head = format!("const NV: u32 = 1u;\n{}{PRELUDE}\n", globals(1));
+    head.push_str(&params_struct(kind, "Params"));
+    if kind.stage == Stage::Combine {
+        head.push_str("const N: u32 = 2u;\n");
+    }
+    let body_start = head.len();
+    let source = format!("{head}{}\n{}\n", kind.body, kind.stage.contract_call());
+    let to_body = |span: std::ops::Range<usize>| -> Option<std::ops::Range<usize>> {
+        (span.start >= body_start && span.end <= body_start + kind.body.len()).then(|| span.start - body_start..span.end - body_start)
+    };
+    let module = naga::front::wgsl::parse_str(&source).map_err(|e| {
+        let span = e.labels().next().and_then(|(s, _)| s.to_range()).and_then(to_body);
+        fail(format!("body of `{}` does not parse: {}", kind.name, e.message()), span)
+    })?;
+    for entry in kind.stage.entry_points() {
+        if !module.functions.iter().any(|(_, f)| f.name.as_deref() == Some(*entry)) {
+            return Err(fail(format!("body of `{}` does not define `{entry}`", kind.name), None));
+        }
+    }
+    let mut validator = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty());
+    validator.validate(&module).map_err(|e| {
+        let span = e.spans().filter_map(|(s, _)| s.to_range().and_then(to_body)).min_by_key(|r| r.len());
+        let mut msg = format!("body of `{}` does not match its contract: {}", kind.name, error_chain(e.as_inner()));
+        if let Some(s) = &span {
+            let (l, c) = line_col(&kind.body, s.start);
+            msg.push_str(&format!(" (body line {l}, column {c})"));
+        }
+        fail(msg, span)
+    })?;
+    Ok(())
+}
+
+/// An error and its sources, on one line.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(inner) = src {
+        s.push_str(": ");
+        s.push_str(&inner.to_string());
+        src = inner.source();
+    }
+    s
+}
+
+fn reserved(name: &str) -> bool {
+    name.starts_with("vg_")
+        || (name.starts_with('n') && {
+            let digits: String = name[1..].chars().take_while(|c| c.is_ascii_digit()).collect();
+            !digits.is_empty() && name[1 + digits.len()..].starts_with('_')
+        })
+}
+
+/// A WGSL token as far as renaming cares: identifiers, and everything else.
+#[derive(Debug, PartialEq)]
+enum Token<'a> {
+    Ident(&'a str),
+    Comment(&'a str),
+    Other(&'a str),
+}
+
+/// Splits WGSL into identifiers and other text (comments, numbers,
+/// punctuation and whitespace are `Other`), so renaming never touches a
+/// comment or a number such as `1e5`.
+fn tokens(src: &str) -> Vec<Token<'_>> {
+    let bytes = src.as_bytes();
+    let mut out = Vec::new();
+    let mut i = 0;
+    let mut other_start = 0;
+    while i < bytes.len() {
+        let c = bytes[i];
+        if c == b'/' && matches!(bytes.get(i + 1), Some(b'/' | b'*')) {
+            if other_start < i {
+                out.push(Token::Other(&src[other_start..i]));
+            }
+            let start = i;
+            skip_comment(bytes, &mut i);
+            out.push(Token::Comment(&src[start..i]));
+            other_start = i;
+        } else if c.is_ascii_digit() {
+            while i < bytes.len() && (bytes[i].is_ascii_alphanumeric() || bytes[i] == b'_' || bytes[i] == b'.') {
+                // an exponent sign belongs to the number
+                if (bytes[i] == b'e' || bytes[i] == b'E') && matches!(bytes.get(i + 1), Some(b'+' | b'-')) {
+                    i += 1;
+                }
+                i += 1;
+            }
+        } else if c.is_ascii_alphabetic() || c == b'_' {
+            if other_start < i {
+                out.push(Token::Other(&src[other_start..i]));
+            }
+            let start = i;
+            while i < bytes.len() && (bytes[i].is_ascii_alphanumeric() || bytes[i] == b'_') {
+                i += 1;
+            }
+            out.push(Token::Ident(&src[start..i]));
+            other_start = i;
+        } else {
+            i += 1;
+        }
+    }
+    if other_start < bytes.len() {
+        out.push(Token::Other(&src[other_start..]));
+    }
+    out
+}
+
+fn skip_comment(bytes: &[u8], i: &mut usize) {
+    if bytes.get(*i + 1) == Some(&b'/') {
+        while *i < bytes.len() && bytes[*i] != b'\n' {
+            *i += 1;
+        }
+        return;
+    }
+    // Block comments nest in WGSL.
+    let mut depth = 0usize;
+    while *i < bytes.len() {
+        if bytes[*i] == b'/' && bytes.get(*i + 1) == Some(&b'*') {
+            depth += 1;
+            *i += 2;
+        } else if bytes[*i] == b'*' && bytes.get(*i + 1) == Some(&b'/') {
+            depth -= 1;
+            *i += 2;
+            if depth == 0 {
+                return;
+            }
+        } else {
+            *i += 1;
+        }
+    }
+}
+
+/// Names a body declares at module scope (`fn`, `struct`, `const`, `alias`,
+/// `var`, `override`).
+pub fn declared_names(body: &str) -> BTreeSet<String> {
+    let toks = tokens(body);
+    let mut names = BTreeSet::new();
+    let mut depth = 0i32;
+    for (i, t) in toks.iter().enumerate() {
+        match t {
+            Token::Other(text) => {
+                depth += text.matches('{').count() as i32 - text.matches('}').count() as i32;
+            }
+            Token::Ident(kw) if depth == 0 && matches!(*kw, "fn" | "struct" | "const" | "alias" | "override") => {
+                if let Some(Token::Ident(name)) = toks[i + 1..].iter().find(|t| matches!(t, Token::Ident(_))) {
+                    names.insert(name.to_string());
+                }
+            }
+            Token::Ident("var") if depth == 0 => {
+                // `var<private> name` or `var name`
+                if let Some(Token::Ident(name)) =
+                    toks[i + 1..].iter().find(|t| matches!(t, Token::Ident(n) if *n != "private" && *n != "workgroup"))
+                {
+                    names.insert(name.to_string());
+                }
+            }
+            _ => {}
+        }
+    }
+    names
+}
+
+/// Rewrites a body for node instance `id`: every name it declares and every
+/// compiler-provided name gets the reversible prefix `n{id}_`; member
+/// accesses (`p.opacity`) and everything else stay as written.
+pub fn namespace_body(body: &str, stage: Stage, id: u32) -> String {
+    let mut names = declared_names(body);
+    names.extend(stage.provided_names().iter().map(|s| s.to_string()));
+    let toks = tokens(body);
+    let mut out = String::with_capacity(body.len() + 64);
+    for (i, t) in toks.iter().enumerate() {
+        match t {
+            Token::Other(text) | Token::Comment(text) => out.push_str(text),
+            Token::Ident(name) => {
+                let member = i > 0 && matches!(&toks[i - 1], Token::Other(prev) if prev.trim_end().ends_with('.'));
+                if !member && names.contains(*name) && is_ident(name) {
+                    out.push_str(&instance_name(id, name));
+                } else {
+                    out.push_str(name);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// `n12_classify` for node 12's `classify`; [`parse_instance_name`] reverses it.
+pub fn instance_name(id: u32, name: &str) -> String {
+    format!("n{id}_{name}")
+}
+
+/// Splits `n12_classify` into (12, "classify").
+pub fn parse_instance_name(s: &str) -> Option<(u32, &str)> {
+    let rest = s.strip_prefix('n')?;
+    let (digits, name) = rest.split_once('_')?;
+    Some((digits.parse().ok()?, name))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn renaming_skips_members_comments_and_numbers() {
+        let body = "// classify here\nfn helper(x: f32) -> f32 { return x * 1e5; }\nfn classify(s: Sample, p: Params) -> vec4f { let helper2 = p.helper; return vec4f(helper(s.value)); }";
+        let out = namespace_body(body, Stage::Classify, 7);
+        assert!(out.contains("// classify here"));
+        assert!(out.contains("fn n7_helper(x: f32)"));
+        assert!(out.contains("fn n7_classify(s: Sample, p: n7_Params)"));
+        assert!(out.contains("p.helper;"), "member access must not be renamed: {out}");
+        assert!(out.contains("n7_helper(s.value)"));
+        assert!(out.contains("1e5"));
+        assert_eq!(parse_instance_name("n7_classify"), Some((7, "classify")));
+    }
+
+    #[test]
+    fn reserved_names() {
+        assert!(reserved("n3_x"));
+        assert!(reserved("vg_main"));
+        assert!(!reserved("normal"));
+        assert!(!reserved("n_x"));
+    }
+}

@@ -1,0 +1,447 @@
+//! Node-kind manifests: the TOML file that declares a kind's stage, doc,
+//! params, resources and WGSL body.
+//!
+//! ```toml
+//! kind = "classify.lut1d"
+//! stage = "classify"
+//! doc = "One-dimensional transfer function over a window."
+//! body = "lut1d.wgsl"                  # next to this file
+//! needs = ["gradient"]                 # optional: sample data the body reads
+//! [params.window_center]
+//! type = "f32"                         # f32 i32 u32 bool vec2f vec3f vec4f mat4x4f enum tf path string
+//! default = 0.5
+//! range = [-1e6, 1e6]                  # optional, inclusive
+//! unit = "value"
+//! doc = "Data value at the middle of the window."
+//! [resources.lut]
+//! type = "lut1d"                       # a row of the transfer-function atlas
+//! param = "tf"                         # rasterized from this tf parameter
+//! doc = "The colour/opacity table."
+//! ```
+
+use super::contract::Stage;
+use super::presets::TfSource;
+use crate::diag::{Diagnostic, Diagnostics};
+use crate::value::{Typed, Value, tf_points};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A node kind, loaded and checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeKind {
+    pub name: String,
+    pub stage: Stage,
+    pub doc: String,
+    /// In name order (the uniform layout follows it).
+    pub params: Vec<ParamSpec>,
+    pub resources: Vec<ResourceSpec>,
+    pub inputs: Vec<PortSpec>,
+    pub output: Option<PortType>,
+    /// The chain must compute gradients for this node (costs six extra samples).
+    pub needs_gradient: bool,
+    /// WGSL source of the body (empty for the `volume` source, whose sampling
+    /// code is generated).
+    pub body: String,
+    pub manifest_path: PathBuf,
+    pub body_path: PathBuf,
+}
+
+impl NodeKind {
+    pub fn param(&self, name: &str) -> Option<&ParamSpec> {
+        self.params.iter().find(|p| p.name == name)
+    }
+    pub fn input(&self, name: &str) -> Option<&PortSpec> {
+        self.inputs.iter().find(|p| p.name == name)
+    }
+    /// Params that live in the uniform buffer, in layout order.
+    pub fn uniform_params(&self) -> impl Iterator<Item = &ParamSpec> {
+        self.params.iter().filter(|p| p.ty.wgsl().is_some())
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamSpec {
+    pub name: String,
+    pub ty: ParamType,
+    pub default: Option<Value>,
+    pub range: Option<(f64, f64)>,
+    pub unit: Option<String>,
+    pub doc: String,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParamType {
+    F32,
+    I32,
+    U32,
+    Bool,
+    Vec2,
+    Vec3,
+    Vec4,
+    Mat4,
+    Enum(Vec<String>),
+    /// A transfer function: a colour-map or preset name, or [x, r, g, b, a] points.
+    Tf,
+    /// A file, relative to the graph file.
+    Path,
+    Str,
+}
+
+impl ParamType {
+    fn parse(name: &str, choices: Option<Vec<String>>) -> Result<ParamType, String> {
+        Ok(match name {
+            "f32" => ParamType::F32,
+            "i32" => ParamType::I32,
+            "u32" => ParamType::U32,
+            "bool" => ParamType::Bool,
+            "vec2f" => ParamType::Vec2,
+            "vec3f" => ParamType::Vec3,
+            "vec4f" => ParamType::Vec4,
+            "mat4x4f" => ParamType::Mat4,
+            "enum" => match choices {
+                Some(c) if !c.is_empty() => ParamType::Enum(c),
+                _ => return Err("an enum parameter needs a non-empty `choices` list".into()),
+            },
+            "tf" => ParamType::Tf,
+            "path" => ParamType::Path,
+            "string" => ParamType::Str,
+            other => {
+                return Err(format!(
+                    "unknown parameter type `{other}` (expected f32, i32, u32, bool, vec2f, vec3f, vec4f, mat4x4f, enum, tf, path or string)"
+                ));
+            }
+        })
+    }
+
+    /// The WGSL type of this parameter in the node's `Params` struct; `None`
+    /// for parameters that are not uniforms (tf, path, string).
+    pub fn wgsl(&self) -> Option<&'static str> {
+        Some(match self {
+            ParamType::F32 => "f32",
+            ParamType::I32 => "i32",
+            ParamType::U32 | ParamType::Bool | ParamType::Enum(_) => "u32",
+            ParamType::Vec2 => "vec2f",
+            ParamType::Vec3 => "vec3f",
+            ParamType::Vec4 => "vec4f",
+            ParamType::Mat4 => "mat4x4f",
+            ParamType::Tf | ParamType::Path | ParamType::Str => return None,
+        })
+    }
+
+    pub fn describe(&self) -> String {
+        match self {
+            ParamType::F32 => "a number (f32)".into(),
+            ParamType::I32 => "an integer (i32)".into(),
+            ParamType::U32 => "a non-negative integer (u32)".into(),
+            ParamType::Bool => "true or false".into(),
+            ParamType::Vec2 => "a list of 2 numbers".into(),
+            ParamType::Vec3 => "a list of 3 numbers".into(),
+            ParamType::Vec4 => "a list of 4 numbers".into(),
+            ParamType::Mat4 => "a 4x4 matrix (16 numbers, row by row)".into(),
+            ParamType::Enum(c) => format!("one of {}", c.iter().map(|c| format!("\"{c}\"")).collect::<Vec<_>>().join(", ")),
+            ParamType::Tf => "a colour-map or preset name, or a list of [x, r, g, b, a] points".into(),
+            ParamType::Path => "a file path (string)".into(),
+            ParamType::Str => "a string".into(),
+        }
+    }
+
+    /// Checks a value's type (not its range); `Err` says what was expected.
+    pub fn check(&self, v: &Value) -> Result<Typed, String> {
+        let wrong = || format!("expected {}, found {}", self.describe(), v.type_name());
+        let floats = |n: usize| -> Result<Typed, String> {
+            match v.as_f64_list() {
+                Some(list) if list.len() == n => Ok(Typed::Floats(list.iter().map(|x| *x as f32).collect())),
+                Some(list) => Err(format!("expected {}, found a list of {}", self.describe(), list.len())),
+                None => Err(wrong()),
+            }
+        };
+        match self {
+            ParamType::F32 => v.as_f64().map(|x| Typed::Floats(vec![x as f32])).ok_or_else(wrong),
+            ParamType::I32 => match v {
+                Value::Int(i) => i32::try_from(*i).map(Typed::I32).map_err(|_| format!("{i} does not fit in an i32")),
+                _ => Err(wrong()),
+            },
+            ParamType::U32 => match v {
+                Value::Int(i) => u32::try_from(*i).map(Typed::U32).map_err(|_| format!("{i} does not fit in a u32")),
+                _ => Err(wrong()),
+            },
+            ParamType::Bool => match v {
+                Value::Bool(b) => Ok(Typed::U32(*b as u32)),
+                _ => Err(wrong()),
+            },
+            ParamType::Vec2 => floats(2),
+            ParamType::Vec3 => floats(3),
+            ParamType::Vec4 => floats(4),
+            ParamType::Mat4 => {
+                // Written row by row (as people write matrices), stored column-major.
+                let Typed::Floats(rows) = floats(16)? else { unreachable!("floats() returns Floats") };
+                let mut cols = vec![0.0f32; 16];
+                for r in 0..4 {
+                    for c in 0..4 {
+                        cols[c * 4 + r] = rows[r * 4 + c];
+                    }
+                }
+                Ok(Typed::Floats(cols))
+            }
+            ParamType::Enum(choices) => match v {
+                Value::Str(s) => choices
+                    .iter()
+                    .position(|c| c == s)
+                    .map(|i| Typed::U32(i as u32))
+                    .ok_or_else(|| format!("`{s}` is not {}", self.describe())),
+                _ => Err(wrong()),
+            },
+            ParamType::Tf => match v {
+                Value::Str(s) => Ok(Typed::Tf(TfSource::Named(s.clone()))),
+                _ => tf_points(v).map(|p| Typed::Tf(TfSource::Points(p))),
+            },
+            ParamType::Path | ParamType::Str => match v {
+                Value::Str(s) => Ok(Typed::Text(s.clone())),
+                _ => Err(wrong()),
+            },
+        }
+    }
+}
+
+impl ParamSpec {
+    /// Checks type and range; the error says what is wrong with the value.
+    pub fn check(&self, v: &Value) -> Result<Typed, (bool, String)> {
+        let typed = self.ty.check(v).map_err(|e| (false, e))?;
+        if let (Some((lo, hi)), Typed::Floats(xs)) = (self.range, &typed)
+            && let Some(x) = xs.iter().find(|x| !(lo as f32..=hi as f32).contains(*x))
+        {
+            return Err((true, format!("{x} is outside the allowed range {lo} ..= {hi}")));
+        }
+        if let Some((lo, hi)) = self.range {
+            let int = match &typed {
+                Typed::I32(i) => Some(*i as f64),
+                Typed::U32(u) if matches!(self.ty, ParamType::U32) => Some(*u as f64),
+                _ => None,
+            };
+            if let Some(i) = int.filter(|i| !(lo..=hi).contains(i)) {
+                return Err((true, format!("{i} is outside the allowed range {lo} ..= {hi}")));
+            }
+        }
+        if let Typed::Floats(xs) = &typed
+            && xs.iter().any(|x| !x.is_finite())
+        {
+            return Err((true, "the value is not a finite number".into()));
+        }
+        Ok(typed)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResourceSpec {
+    pub name: String,
+    pub ty: ResourceType,
+    /// The parameter the resource is built from (a `tf` for a `lut1d`).
+    pub param: Option<String>,
+    pub doc: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResourceType {
+    /// One row of the transfer-function atlas; the body sees the row index
+    /// as a `u32` field of its `Params` named after the resource.
+    Lut1d,
+}
+
+/// What flows along an edge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum PortType {
+    /// A volume's scalar field (volume → transform → clip → classify).
+    Field,
+    /// Colour and opacity per sample.
+    Rgba,
+    Ray,
+    Intervals,
+}
+
+impl PortType {
+    pub fn name(self) -> &'static str {
+        match self {
+            PortType::Field => "field",
+            PortType::Rgba => "rgba",
+            PortType::Ray => "ray",
+            PortType::Intervals => "intervals",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PortSpec {
+    pub name: String,
+    pub ty: PortType,
+    /// Takes several sources (combine inputs, interval lists).
+    pub multi: bool,
+    pub required: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawManifest {
+    kind: String,
+    stage: String,
+    doc: String,
+    body: Option<String>,
+    #[serde(default)]
+    needs: Vec<String>,
+    #[serde(default)]
+    params: BTreeMap<String, RawParam>,
+    #[serde(default)]
+    resources: BTreeMap<String, RawResource>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawParam {
+    #[serde(rename = "type")]
+    ty: String,
+    default: Option<toml::Value>,
+    range: Option<[f64; 2]>,
+    unit: Option<String>,
+    choices: Option<Vec<String>>,
+    doc: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawResource {
+    #[serde(rename = "type")]
+    ty: String,
+    param: Option<String>,
+    doc: String,
+}
+
+/// Parses one manifest; `bodies` holds every `.wgsl` file of the same load.
+pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -> Result<NodeKind, Diagnostics> {
+    let err = |code, msg: String| Diagnostics(vec![Diagnostic::new(code, path, msg)]);
+    let raw: RawManifest = toml::from_str(text).map_err(|e| {
+        Diagnostics(vec![Diagnostic::new("N003", path, format!("invalid node manifest: {}", e.message())).at(e.span(), "here")])
+    })?;
+    let stage = Stage::parse(&raw.stage).ok_or_else(|| {
+        err("N004", format!("unknown stage `{}` (expected one of {})", raw.stage, Stage::ALL.map(|s| s.name()).join(", ")))
+    })?;
+    if !raw.kind.starts_with(stage.name()) {
+        return Err(err("N004", format!("kind `{}` must be named after its stage (`{}` or `{}.…`)", raw.kind, stage.name(), stage.name())));
+    }
+    if !raw.kind.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.') {
+        return Err(err("N004", format!("kind name `{}` may hold only letters, digits, `_` and `.`", raw.kind)));
+    }
+    let mut diags = Diagnostics::default();
+    let mut params = Vec::new();
+    for (name, rp) in raw.params {
+        if !is_ident(&name) {
+            diags.push(Diagnostic::new("N005", path, format!("parameter name `{name}` is not a WGSL identifier")));
+            continue;
+        }
+        let ty = match ParamType::parse(&rp.ty, rp.choices) {
+            Ok(t) => t,
+            Err(e) => {
+                diags.push(Diagnostic::new("N005", path, format!("parameter `{name}`: {e}")));
+                continue;
+            }
+        };
+        let default = match rp.default.as_ref().map(Value::from_toml).transpose() {
+            Ok(d) => d,
+            Err(e) => {
+                diags.push(Diagnostic::new("N005", path, format!("parameter `{name}`: default: {e}")));
+                continue;
+            }
+        };
+        let spec = ParamSpec { name: name.clone(), ty, default, range: rp.range.map(|[a, b]| (a, b)), unit: rp.unit, doc: rp.doc };
+        if let Some(d) = &spec.default
+            && let Err((_, e)) = spec.check(d)
+        {
+            diags.push(Diagnostic::new("N005", path, format!("parameter `{name}`: default: {e}")));
+            continue;
+        }
+        params.push(spec);
+    }
+    let mut resources = Vec::new();
+    for (name, rr) in raw.resources {
+        let ty = match rr.ty.as_str() {
+            "lut1d" => ResourceType::Lut1d,
+            other => {
+                diags.push(Diagnostic::new("N006", path, format!("resource `{name}`: unknown type `{other}` (expected lut1d)")));
+                continue;
+            }
+        };
+        let from_tf = rr.param.as_ref().and_then(|p| params.iter().find(|s| &s.name == p)).map(|s| s.ty == ParamType::Tf);
+        if from_tf != Some(true) {
+            diags.push(Diagnostic::new(
+                "N006",
+                path,
+                format!("resource `{name}`: a lut1d needs `param` naming a tf parameter of this kind"),
+            ));
+            continue;
+        }
+        if params.iter().any(|p| p.name == name) || !is_ident(&name) {
+            diags.push(Diagnostic::new(
+                "N006",
+                path,
+                format!("resource name `{name}` must be a WGSL identifier unlike any parameter name"),
+            ));
+            continue;
+        }
+        resources.push(ResourceSpec { name, ty, param: rr.param, doc: rr.doc });
+    }
+    let mut needs_gradient = false;
+    for n in &raw.needs {
+        match n.as_str() {
+            "gradient" => needs_gradient = true,
+            other => diags.push(Diagnostic::new("N007", path, format!("unknown need `{other}` (expected gradient)"))),
+        }
+    }
+    let (body, body_path) = match (&raw.body, stage) {
+        (None, Stage::Volume) => (String::new(), path.to_path_buf()),
+        (Some(_), Stage::Volume) => {
+            diags.push(Diagnostic::new("N008", path, "a volume source has no body: its sampling code is generated"));
+            (String::new(), path.to_path_buf())
+        }
+        (None, _) => {
+            diags.push(Diagnostic::new("N008", path, "missing `body = \"file.wgsl\"`"));
+            (String::new(), path.to_path_buf())
+        }
+        (Some(b), _) => {
+            let body_path = path.parent().unwrap_or(Path::new("")).join(b);
+            match bodies.get(body_path.as_path()) {
+                Some(t) => (t.to_string(), body_path),
+                None => {
+                    diags.push(Diagnostic::new(
+                        "N008",
+                        path,
+                        format!("body file `{}` not found next to the manifest", body_path.display()),
+                    ));
+                    (String::new(), body_path)
+                }
+            }
+        }
+    };
+    if !diags.is_empty() {
+        return Err(diags);
+    }
+    let (inputs, output) = stage.ports();
+    Ok(NodeKind {
+        name: raw.kind,
+        stage,
+        doc: raw.doc,
+        params,
+        resources,
+        inputs,
+        output,
+        needs_gradient,
+        body,
+        manifest_path: path.to_path_buf(),
+        body_path,
+    })
+}
+
+pub(crate) fn is_ident(s: &str) -> bool {
+    let mut chars = s.chars();
+    matches!(chars.next(), Some(c) if c.is_ascii_alphabetic() || c == '_')
+        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+        && s != "_"
+}

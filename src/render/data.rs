@@ -1,0 +1,236 @@
+//! The plain data a frame needs, computed on the CPU from the graph, the
+//! plan and the loaded volumes: camera matrices, sampling settings, volume
+//! geometry (the `Frame` uniform), every node's parameters packed by the
+//! plan's layout (the `Params` uniform), and the transfer-function atlas.
+//! The GPU renderer uploads it; the CPU reference ray caster reads it
+//! directly, so both see exactly the same numbers.
+
+use crate::compile::plan::{FieldSource, Plan};
+use crate::diag::{Diagnostic, Diagnostics};
+use crate::graph::{Projection, SceneGraph, StepUnit};
+use crate::registry::{Registry, presets};
+use crate::value::Typed;
+use crate::volume::Volume;
+use glam::{DVec4, Mat4, Vec3, Vec4};
+use std::collections::BTreeMap;
+
+/// Width of each transfer-function row in the atlas (texels).
+pub const LUT_WIDTH: usize = 256;
+/// Hard cap on samples per ray: a guard against hangs, far above any real ray.
+pub const MAX_SAMPLES_CAP: u32 = 1 << 20;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct VolumeGeom {
+    pub voxel_from_world: Mat4,
+    pub dims: [u32; 3],
+    pub frames: u32,
+    pub range: (f32, f32),
+}
+
+/// Everything in the `Frame` uniform.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameData {
+    pub world_from_clip: Mat4,
+    pub eye: Vec3,
+    pub orthographic: bool,
+    pub forward: Vec3,
+    pub light: Vec3,
+    pub size: [u32; 2],
+    pub background: [f32; 4],
+    pub step_mm: f32,
+    pub opacity_unit: f32,
+    pub max_samples: u32,
+    pub volumes: Vec<VolumeGeom>,
+}
+
+/// Camera matrices, sampling distance and volume geometry for one frame.
+pub fn frame_data(g: &SceneGraph, plan: &Plan, volumes: &[&Volume], size: [u32; 2]) -> FrameData {
+    let cam = &g.camera;
+    let eye = Vec3::from(cam.eye);
+    let target = Vec3::from(cam.target);
+    let mut forward = (target - eye).normalize_or_zero();
+    if forward == Vec3::ZERO {
+        forward = Vec3::Y;
+    }
+    let mut up = Vec3::from(cam.up).normalize_or_zero();
+    if up.cross(forward).length_squared() < 1e-8 {
+        // Up parallel to the view: pick any perpendicular so the matrix exists.
+        up = if forward.z.abs() < 0.9 { Vec3::Z } else { Vec3::Y };
+    }
+    let view = Mat4::look_to_rh(eye, forward, up);
+    let aspect = size[0] as f32 / size[1].max(1) as f32;
+    let proj = match cam.projection {
+        Projection::Perspective => Mat4::perspective_rh(cam.fov_y.to_radians(), aspect, 1.0, 10_000.0),
+        Projection::Orthographic => {
+            let hh = cam.ortho_height * 0.5;
+            let hw = cam.ortho_width.map_or(hh * aspect, |w| w * 0.5);
+            Mat4::orthographic_rh(-hw, hw, -hh, hh, -1000.0, 10_000.0)
+        }
+    };
+    let world_from_clip = (proj * view).inverse();
+
+    let mut min_spacing = f32::INFINITY;
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    let geoms: Vec<VolumeGeom> = volumes
+        .iter()
+        .map(|v| {
+            for s in v.spacing {
+                if s > 0.0 {
+                    min_spacing = min_spacing.min(s);
+                }
+            }
+            for corner in 0..8 {
+                let ijk = DVec4::new(
+                    if corner & 1 == 0 { -0.5 } else { v.dims[0] as f64 - 0.5 },
+                    if corner & 2 == 0 { -0.5 } else { v.dims[1] as f64 - 0.5 },
+                    if corner & 4 == 0 { -0.5 } else { v.dims[2] as f64 - 0.5 },
+                    1.0,
+                );
+                let w = (v.affine * ijk).truncate().as_vec3();
+                lo = lo.min(w);
+                hi = hi.max(w);
+            }
+            VolumeGeom {
+                voxel_from_world: v.world_to_voxel().as_mat4(),
+                dims: [v.dims[0] as u32, v.dims[1] as u32, v.dims[2] as u32],
+                frames: v.frames as u32,
+                range: v.value_range(),
+            }
+        })
+        .collect();
+    if !min_spacing.is_finite() {
+        min_spacing = 1.0;
+    }
+    let step_mm = match g.scene.step_unit {
+        StepUnit::Mm => g.scene.step,
+        StepUnit::Voxel => g.scene.step * min_spacing,
+    };
+    let diag = if hi.x >= lo.x { (hi - lo).length() } else { 1.0 };
+    // Generous: registration may scale a volume; the loop ends at the interval anyway.
+    let max_samples = ((8.0 * diag + 2000.0) / step_mm).ceil().clamp(1.0, MAX_SAMPLES_CAP as f32) as u32;
+    let _ = plan;
+    FrameData {
+        world_from_clip,
+        eye,
+        orthographic: cam.projection == Projection::Orthographic,
+        forward,
+        light: Vec3::from(g.scene.light).normalize_or_zero(),
+        size,
+        background: g.scene.background,
+        step_mm,
+        opacity_unit: g.scene.opacity_unit,
+        max_samples,
+        volumes: geoms,
+    }
+}
+
+fn push_vec4(out: &mut Vec<u8>, v: Vec4) {
+    out.extend_from_slice(bytemuck::cast_slice(&v.to_array()));
+}
+fn push_mat4(out: &mut Vec<u8>, m: &Mat4) {
+    out.extend_from_slice(bytemuck::cast_slice(&m.to_cols_array()));
+}
+
+/// The `Frame` uniform's bytes (layout of `struct Frame` in the prelude).
+pub fn frame_bytes(f: &FrameData) -> Vec<u8> {
+    let mut out = Vec::with_capacity(160 + 96 * f.volumes.len());
+    push_mat4(&mut out, &f.world_from_clip);
+    push_vec4(&mut out, f.eye.extend(if f.orthographic { 1.0 } else { 0.0 }));
+    push_vec4(&mut out, f.forward.extend(0.0));
+    push_vec4(&mut out, f.light.extend(0.0));
+    let (w, h) = (f.size[0] as f32, f.size[1] as f32);
+    push_vec4(&mut out, Vec4::new(w, h, 1.0 / w, 1.0 / h));
+    push_vec4(&mut out, Vec4::from(f.background));
+    push_vec4(&mut out, Vec4::new(f.step_mm, f.opacity_unit, f.max_samples as f32, 0.0));
+    for v in &f.volumes {
+        push_mat4(&mut out, &v.voxel_from_world);
+        push_vec4(&mut out, Vec4::new(v.dims[0] as f32, v.dims[1] as f32, v.dims[2] as f32, v.frames as f32));
+        push_vec4(&mut out, Vec4::new(v.range.0, v.range.1, 0.0, 0.0));
+    }
+    if f.volumes.is_empty() {
+        out.extend_from_slice(&[0u8; 96]);
+    }
+    out
+}
+
+/// Every parameter of node `id`, checked, with defaults filled in.
+pub fn node_params(g: &SceneGraph, reg: &Registry, id: u32) -> Result<BTreeMap<String, Typed>, Diagnostic> {
+    let node = g.node(id).ok_or_else(|| Diagnostic::new("E010", &g.path, format!("node {id} does not exist")))?;
+    let kind =
+        reg.kind(&node.kind).ok_or_else(|| Diagnostic::new("E001", &g.path, format!("unknown node kind `{}`", node.kind)).node(id))?;
+    let mut out = BTreeMap::new();
+    for spec in &kind.params {
+        let Some(v) = node.params.get(&spec.name).or(spec.default.as_ref()) else {
+            return Err(Diagnostic::new("E003", &g.path, format!("missing parameter `{}`", spec.name)).node(id));
+        };
+        let typed = spec.check(v).map_err(|(_, e)| {
+            Diagnostic::new("E004", &g.path, format!("parameter `{}`: {e}", spec.name))
+                .at(node.spans.params.get(&spec.name).cloned(), "bad value")
+                .node(id)
+        })?;
+        out.insert(spec.name.clone(), typed);
+    }
+    Ok(out)
+}
+
+/// The `Params` uniform's bytes, following the plan's layout.
+pub fn params_bytes(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<u8>, Diagnostics> {
+    let mut out = vec![0u8; plan.uniform.size as usize];
+    let mut d = Diagnostics::default();
+    let mut cache: BTreeMap<u32, BTreeMap<String, Typed>> = BTreeMap::new();
+    for f in &plan.uniform.fields {
+        let bytes: Vec<u8> = match &f.source {
+            FieldSource::Unused => vec![0; 4],
+            FieldSource::LutRow(row) => row.to_le_bytes().to_vec(),
+            FieldSource::Param => {
+                if let std::collections::btree_map::Entry::Vacant(slot) = cache.entry(f.node) {
+                    match node_params(g, reg, f.node) {
+                        Ok(p) => {
+                            slot.insert(p);
+                        }
+                        Err(e) => {
+                            d.push(e);
+                            continue;
+                        }
+                    }
+                }
+                match cache[&f.node].get(&f.name) {
+                    Some(Typed::Floats(xs)) => bytemuck::cast_slice(xs).to_vec(),
+                    Some(Typed::I32(i)) => i.to_le_bytes().to_vec(),
+                    Some(Typed::U32(u)) => u.to_le_bytes().to_vec(),
+                    _ => vec![0; f.size as usize],
+                }
+            }
+        };
+        let start = f.offset as usize;
+        let n = bytes.len().min(f.size as usize);
+        out[start..start + n].copy_from_slice(&bytes[..n]);
+    }
+    if d.is_empty() { Ok(out) } else { Err(d) }
+}
+
+/// One rasterized row per LUT slot of the plan (straight RGBA, LUT_WIDTH texels).
+pub fn lut_rows(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<Vec<[f32; 4]>>, Diagnostics> {
+    let mut rows = Vec::new();
+    let mut d = Diagnostics::default();
+    for slot in &plan.luts {
+        let params = match node_params(g, reg, slot.node) {
+            Ok(p) => p,
+            Err(e) => {
+                d.push(e);
+                continue;
+            }
+        };
+        match params.get(&slot.param) {
+            Some(Typed::Tf(src)) => match reg.resolve_tf(src) {
+                Some(points) => rows.push(presets::rasterize(&points, LUT_WIDTH)),
+                None => d.push(
+                    Diagnostic::new("E004", &g.path, format!("parameter `{}`: unknown transfer function", slot.param)).node(slot.node),
+                ),
+            },
+            _ => d.push(Diagnostic::new("E004", &g.path, format!("parameter `{}` is not a transfer function", slot.param)).node(slot.node)),
+        }
+    }
+    if d.is_empty() { Ok(rows) } else { Err(d) }
+}

@@ -1,0 +1,142 @@
+//! Parameter values: the untyped form a graph file holds ([`Value`]) and the
+//! checks that turn it into what a node's parameter type expects.
+
+use crate::registry::presets::{TfPoint, TfSource};
+use std::fmt;
+
+/// A parameter value as written in a graph file.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    Float(f64),
+    Int(i64),
+    Bool(bool),
+    Str(String),
+    List(Vec<Value>),
+}
+
+impl Value {
+    /// Converts a TOML value; tables and dates are not parameter values.
+    pub fn from_toml(v: &toml::Value) -> Result<Value, String> {
+        Ok(match v {
+            toml::Value::Float(f) => Value::Float(*f),
+            toml::Value::Integer(i) => Value::Int(*i),
+            toml::Value::Boolean(b) => Value::Bool(*b),
+            toml::Value::String(s) => Value::Str(s.clone()),
+            toml::Value::Array(a) => Value::List(a.iter().map(Value::from_toml).collect::<Result<_, _>>()?),
+            toml::Value::Table(_) => return Err("a table is not a parameter value".into()),
+            toml::Value::Datetime(_) => return Err("a date is not a parameter value".into()),
+        })
+    }
+
+    /// Parses a value written on the command line (`--set n3.opacity=0.5`):
+    /// TOML syntax, with a bare word taken as a string.
+    pub fn parse_cli(text: &str) -> Result<Value, String> {
+        let doc = format!("v = {text}");
+        match doc.parse::<toml::Table>() {
+            Ok(t) => t.get("v").map(Value::from_toml).unwrap_or_else(|| Err("no value".into())),
+            Err(_) if !text.is_empty() && text.chars().all(|c| c.is_alphanumeric() || "-_.:/".contains(c)) => {
+                Ok(Value::Str(text.to_string()))
+            }
+            Err(e) => Err(format!("`{text}` is not a value: {}", e.message())),
+        }
+    }
+
+    pub fn as_f64(&self) -> Option<f64> {
+        match self {
+            Value::Float(f) => Some(*f),
+            Value::Int(i) => Some(*i as f64),
+            _ => None,
+        }
+    }
+
+    /// The value as a list of numbers, if it is one.
+    pub fn as_f64_list(&self) -> Option<Vec<f64>> {
+        match self {
+            Value::List(items) => items.iter().map(Value::as_f64).collect(),
+            _ => None,
+        }
+    }
+
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Value::Float(_) => "a float",
+            Value::Int(_) => "an integer",
+            Value::Bool(_) => "a boolean",
+            Value::Str(_) => "a string",
+            Value::List(_) => "a list",
+        }
+    }
+}
+
+/// Writes the value in TOML syntax (floats always keep a decimal point or
+/// exponent, so they read back as floats).
+impl fmt::Display for Value {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Value::Float(x) => {
+                if x.is_nan() {
+                    write!(f, "nan")
+                } else if x.is_infinite() {
+                    write!(f, "{}", if *x > 0.0 { "inf" } else { "-inf" })
+                } else {
+                    write!(f, "{x:?}")
+                }
+            }
+            Value::Int(i) => write!(f, "{i}"),
+            Value::Bool(b) => write!(f, "{b}"),
+            Value::Str(s) => write!(f, "{}", toml::Value::String(s.clone())),
+            Value::List(items) => {
+                write!(f, "[")?;
+                for (i, v) in items.iter().enumerate() {
+                    if i > 0 {
+                        write!(f, ", ")?;
+                    }
+                    write!(f, "{v}")?;
+                }
+                write!(f, "]")
+            }
+        }
+    }
+}
+
+/// A value checked against its parameter type.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Typed {
+    /// f32, vecN, mat4 (column-major): the floats the uniform holds.
+    Floats(Vec<f32>),
+    I32(i32),
+    /// u32, bool (0/1) and enum (choice index).
+    U32(u32),
+    Tf(TfSource),
+    Text(String),
+}
+
+/// Reads transfer-function points `[[x, r, g, b, a], ...]` (x in [0, 1]).
+pub fn tf_points(v: &Value) -> Result<Vec<TfPoint>, String> {
+    let Value::List(items) = v else {
+        return Err(format!("expected a colour-map name or a list of [x, r, g, b, a] points, found {}", v.type_name()));
+    };
+    if items.len() < 2 {
+        return Err("a transfer function needs at least two points".into());
+    }
+    let mut points = Vec::with_capacity(items.len());
+    for (i, item) in items.iter().enumerate() {
+        let nums =
+            item.as_f64_list().filter(|n| n.len() == 5).ok_or_else(|| format!("point {i} must be [x, r, g, b, a] (five numbers)"))?;
+        if nums.iter().any(|n| !n.is_finite()) {
+            return Err(format!("point {i} has a value that is not finite"));
+        }
+        if nums.iter().any(|n| !(0.0..=1.0).contains(n)) {
+            return Err(format!("point {i}: x, r, g, b and a must each lie in [0, 1]"));
+        }
+        let p = TfPoint { x: nums[0] as f32, rgba: [nums[1] as f32, nums[2] as f32, nums[3] as f32, nums[4] as f32] };
+        if let Some(last) = points.last() {
+            let last: &TfPoint = last;
+            if p.x < last.x {
+                return Err(format!("point {i}: x must not decrease ({} after {})", p.x, last.x));
+            }
+        }
+        points.push(p);
+    }
+    Ok(points)
+}

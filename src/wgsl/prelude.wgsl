@@ -1,0 +1,208 @@
+// ---- volgraph prelude: fixed types and helpers every node body may use ----
+// (`NV`, the number of volume slots, is declared just above by the compiler.)
+
+const MAX_INTERVALS: u32 = 4u;
+const LUT_WIDTH: u32 = 256u;
+const PI: f32 = 3.14159265358979;
+
+// A ray in world millimetres; `dir` has unit length, so `t` is in mm.
+struct Ray {
+    origin: vec3f,
+    dir: vec3f,
+}
+
+// Up to MAX_INTERVALS sorted, disjoint [a, b] ranges of the ray parameter t.
+struct Intervals {
+    count: u32,
+    a: array<f32, 4>,
+    b: array<f32, 4>,
+}
+
+// One volume's sample at a point of the ray.
+struct Sample {
+    value: f32,      // real data value (after slope/intercept), trilinear
+    gradient: vec3f, // world-space gradient (value units per mm); zero unless the chain needs it
+    normal: vec3f,   // unit shading normal: -gradient direction, or the cut-face normal
+    pos: vec3f,      // world mm
+    voxel: vec3f,    // continuous voxel index (voxel centres at integers)
+    slot: u32,       // which volume slot of the graph
+    on_cut: u32,     // 1 when the sample lies on the face cut by a clip node
+}
+
+// What a clip node says about a point: keep it? how far inside (mm)? the cut
+// face's outward normal (used for shading when the sample lies on the cut face).
+struct Clip {
+    keep: bool,
+    dist: f32,
+    normal: vec3f,
+}
+
+// What the composite stage sees besides the combined colour.
+struct SampleCtx {
+    t: f32,          // ray parameter of the sample (mm from the ray origin)
+    step: f32,       // distance to the next sample (mm)
+    pos: vec3f,      // world mm
+    view_dir: vec3f, // unit vector from the sample towards the eye
+    index: u32,      // sample number along the ray, from 0
+    inside: u32,     // number of volume slots whose box contains the sample
+}
+
+struct VolumeInfo {
+    voxel_from_world: mat4x4f, // inverse of the file affine (voxel index <- world mm)
+    dims: vec4f,               // i, j, k extents; w: frames
+    range: vec4f,              // x: min value, y: max value
+}
+
+struct Frame {
+    world_from_clip: mat4x4f,  // inverse view-projection
+    eye: vec4f,                // xyz: eye (world mm); w: 0 perspective, 1 orthographic
+    forward: vec4f,            // camera viewing direction (unit)
+    light: vec4f,              // xyz: direction towards a fixed light (unit)
+    size: vec4f,               // width, height, 1/width, 1/height (pixels)
+    background: vec4f,         // straight RGBA
+    step: vec4f,               // x: sample distance (mm); y: opacity reference length (mm); z: max samples per ray
+    volumes: array<VolumeInfo, NV>,
+}
+
+fn intervals_empty() -> Intervals {
+    return Intervals(0u, array<f32, 4>(0.0, 0.0, 0.0, 0.0), array<f32, 4>(0.0, 0.0, 0.0, 0.0));
+}
+
+fn intervals_one(a: f32, b: f32) -> Intervals {
+    var r = intervals_empty();
+    if (b > a) {
+        r.count = 1u;
+        r.a[0] = a;
+        r.b[0] = b;
+    }
+    return r;
+}
+
+// Appends [a, b] (which must start at or after the last interval) to `r`.
+fn intervals_push(r: ptr<function, Intervals>, a: f32, b: f32) {
+    if (b <= a || (*r).count >= MAX_INTERVALS) {
+        return;
+    }
+    let n = (*r).count;
+    (*r).a[n] = a;
+    (*r).b[n] = b;
+    (*r).count = n + 1u;
+}
+
+// Set intersection of two interval lists (both sorted and disjoint).
+fn intervals_intersect(x: Intervals, y: Intervals) -> Intervals {
+    var r = intervals_empty();
+    for (var i = 0u; i < x.count; i++) {
+        for (var j = 0u; j < y.count; j++) {
+            intervals_push(&r, max(x.a[i], y.a[j]), min(x.b[i], y.b[j]));
+        }
+    }
+    return r;
+}
+
+// Entry and exit t of a ray through the box [lo, hi]; t0 > t1 when it misses.
+fn ray_box(origin: vec3f, dir: vec3f, lo: vec3f, hi: vec3f) -> vec2f {
+    let inv = 1.0 / dir;
+    let ta = (lo - origin) * inv;
+    let tb = (hi - origin) * inv;
+    let tmin = min(ta, tb);
+    let tmax = max(ta, tb);
+    return vec2f(max(max(tmin.x, tmin.y), tmin.z), min(min(tmax.x, tmax.y), tmax.z));
+}
+
+fn voxel_fetch(tex: texture_3d<f32>, i: vec3i) -> f32 {
+    let hi = vec3i(textureDimensions(tex)) - vec3i(1);
+    return textureLoad(tex, clamp(i, vec3i(0), hi), 0).x;
+}
+
+// Trilinear interpolation in voxel-index space (voxel centres at integers),
+// clamped at the edges. Done by hand so it is exact on every backend and
+// matches the CPU reference bit for bit in f32.
+fn voxel_trilinear(tex: texture_3d<f32>, v: vec3f) -> f32 {
+    let b = floor(v);
+    let f = v - b;
+    let i = vec3i(b);
+    let c000 = voxel_fetch(tex, i);
+    let c100 = voxel_fetch(tex, i + vec3i(1, 0, 0));
+    let c010 = voxel_fetch(tex, i + vec3i(0, 1, 0));
+    let c110 = voxel_fetch(tex, i + vec3i(1, 1, 0));
+    let c001 = voxel_fetch(tex, i + vec3i(0, 0, 1));
+    let c101 = voxel_fetch(tex, i + vec3i(1, 0, 1));
+    let c011 = voxel_fetch(tex, i + vec3i(0, 1, 1));
+    let c111 = voxel_fetch(tex, i + vec3i(1, 1, 1));
+    let x00 = mix(c000, c100, f.x);
+    let x10 = mix(c010, c110, f.x);
+    let x01 = mix(c001, c101, f.x);
+    let x11 = mix(c011, c111, f.x);
+    return mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z);
+}
+
+fn voxel_nearest(tex: texture_3d<f32>, v: vec3f) -> f32 {
+    return voxel_fetch(tex, vec3i(floor(v + vec3f(0.5))));
+}
+
+// Central-difference gradient in voxel-index space.
+fn voxel_gradient(tex: texture_3d<f32>, v: vec3f) -> vec3f {
+    let dx = voxel_trilinear(tex, v + vec3f(1.0, 0.0, 0.0)) - voxel_trilinear(tex, v - vec3f(1.0, 0.0, 0.0));
+    let dy = voxel_trilinear(tex, v + vec3f(0.0, 1.0, 0.0)) - voxel_trilinear(tex, v - vec3f(0.0, 1.0, 0.0));
+    let dz = voxel_trilinear(tex, v + vec3f(0.0, 0.0, 1.0)) - voxel_trilinear(tex, v - vec3f(0.0, 0.0, 1.0));
+    return 0.5 * vec3f(dx, dy, dz);
+}
+
+// Row `row` of the transfer-function atlas at x in [0, 1], linearly
+// interpolated between its LUT_WIDTH texels (texel i sits at i / (LUT_WIDTH - 1)).
+fn lut_lookup(row: u32, x: f32) -> vec4f {
+    let u = clamp(x, 0.0, 1.0) * f32(LUT_WIDTH - 1u);
+    let i0 = min(u32(floor(u)), LUT_WIDTH - 1u);
+    let i1 = min(i0 + 1u, LUT_WIDTH - 1u);
+    let f = u - f32(i0);
+    return mix(textureLoad(lut_atlas, vec2u(i0, row), 0), textureLoad(lut_atlas, vec2u(i1, row), 0), f);
+}
+
+// Maps a value through a window (centre, width) to [0, 1].
+fn window01(value: f32, center: f32, width: f32) -> f32 {
+    return clamp((value - center) / max(width, 1e-20) + 0.5, 0.0, 1.0);
+}
+
+fn luminance(c: vec3f) -> f32 {
+    return dot(c, vec3f(0.2126, 0.7152, 0.0722));
+}
+
+// General 4x4 inverse (cofactor expansion); used once per ray, not per sample.
+fn inverse4(m: mat4x4f) -> mat4x4f {
+    let a00 = m[0][0]; let a01 = m[0][1]; let a02 = m[0][2]; let a03 = m[0][3];
+    let a10 = m[1][0]; let a11 = m[1][1]; let a12 = m[1][2]; let a13 = m[1][3];
+    let a20 = m[2][0]; let a21 = m[2][1]; let a22 = m[2][2]; let a23 = m[2][3];
+    let a30 = m[3][0]; let a31 = m[3][1]; let a32 = m[3][2]; let a33 = m[3][3];
+    let b00 = a00 * a11 - a01 * a10;
+    let b01 = a00 * a12 - a02 * a10;
+    let b02 = a00 * a13 - a03 * a10;
+    let b03 = a01 * a12 - a02 * a11;
+    let b04 = a01 * a13 - a03 * a11;
+    let b05 = a02 * a13 - a03 * a12;
+    let b06 = a20 * a31 - a21 * a30;
+    let b07 = a20 * a32 - a22 * a30;
+    let b08 = a20 * a33 - a23 * a30;
+    let b09 = a21 * a32 - a22 * a31;
+    let b10 = a21 * a33 - a23 * a31;
+    let b11 = a22 * a33 - a23 * a32;
+    let det = b00 * b11 - b01 * b10 + b02 * b09 + b03 * b08 - b04 * b07 + b05 * b06;
+    let s = 1.0 / det;
+    return mat4x4f(
+        vec4f(a11 * b11 - a12 * b10 + a13 * b09, a02 * b10 - a01 * b11 - a03 * b09, a31 * b05 - a32 * b04 + a33 * b03, a22 * b04 - a21 * b05 - a23 * b03) * s,
+        vec4f(a12 * b08 - a10 * b11 - a13 * b07, a00 * b11 - a02 * b08 + a03 * b07, a32 * b02 - a30 * b05 - a33 * b01, a20 * b05 - a22 * b02 + a23 * b01) * s,
+        vec4f(a10 * b10 - a11 * b08 + a13 * b06, a01 * b08 - a00 * b10 - a03 * b06, a30 * b04 - a31 * b02 + a33 * b00, a21 * b02 - a20 * b04 - a23 * b00) * s,
+        vec4f(a11 * b07 - a10 * b09 - a12 * b06, a00 * b09 - a01 * b07 + a02 * b06, a31 * b01 - a30 * b03 - a32 * b00, a20 * b03 - a21 * b01 + a22 * b00) * s,
+    );
+}
+
+// The default ray when the graph has no ray node: through the pixel centre,
+// from the near plane, for both perspective and orthographic cameras.
+fn camera_ray(pixel: vec2f) -> Ray {
+    let ndc = vec2f(pixel.x * frame.size.z * 2.0 - 1.0, 1.0 - pixel.y * frame.size.w * 2.0);
+    let near = frame.world_from_clip * vec4f(ndc, 0.0, 1.0);
+    let far = frame.world_from_clip * vec4f(ndc, 1.0, 1.0);
+    let p0 = near.xyz / near.w;
+    let p1 = far.xyz / far.w;
+    return Ray(p0, normalize(p1 - p0));
+}

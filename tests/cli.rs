@@ -1,0 +1,124 @@
+//! The `volgraph` binary: exit codes (0 ok, 1 bad input, 2 usage), the
+//! diagnostics it prints, and the render / quick-look paths end to end.
+
+mod common;
+use common::*;
+use std::process::Command;
+
+fn volgraph(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_volgraph")).args(args).current_dir(root()).output().expect("run volgraph");
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn gpu_available() -> bool {
+    renderer().is_some()
+}
+
+#[test]
+fn check_and_compile_succeed_on_the_demo() {
+    let (code, _, err) = volgraph(&["check", "graphs/demo.toml"]);
+    assert_eq!(code, 0, "{err}");
+    let (code, wgsl, err) = volgraph(&["compile", "graphs/demo.toml"]);
+    assert_eq!(code, 0, "{err}");
+    let module = naga::front::wgsl::parse_str(&wgsl).expect("printed WGSL parses");
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
+        .validate(&module)
+        .expect("printed WGSL validates");
+    let (code, plan, _) = volgraph(&["compile", "graphs/demo.toml", "--emit", "plan"]);
+    assert_eq!(code, 0);
+    let plan: serde_json::Value = serde_json::from_str(&plan).expect("plan is JSON");
+    assert_eq!(plan["chains"].as_array().map(|c| c.len()), Some(2));
+}
+
+#[test]
+fn bad_input_exits_1_with_node_and_line() {
+    let (code, _, err) = volgraph(&["check", "tests/in/broken/out_of_range.toml"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("node 2") && err.contains("tests/in/broken/out_of_range.toml:12:22"), "{err}");
+    let (code, _, err) = volgraph(&["compile", "no/such/graph.toml"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("no/such/graph.toml"), "{err}");
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    assert_eq!(volgraph(&["frobnicate"]).0, 2);
+    assert_eq!(volgraph(&["render", "graphs/demo.toml"]).0, 2, "missing -o");
+    assert_eq!(volgraph(&["render", "graphs/demo.toml", "-o", "x.png", "--size", "big"]).0, 2);
+}
+
+#[test]
+fn nodes_lists_every_kind_as_json() {
+    let (code, out, _) = volgraph(&["nodes", "--json"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let kinds: Vec<&str> = v["kinds"].as_array().unwrap().iter().map(|k| k["kind"].as_str().unwrap()).collect();
+    for k in ["volume", "transform", "classify.lut1d", "shade.phong", "combine.linear", "composite.front_to_back", "composite.mip"] {
+        assert!(kinds.contains(&k), "{k} missing from {kinds:?}");
+    }
+    let (code, text, _) = volgraph(&["nodes"]);
+    assert_eq!(code, 0);
+    assert!(text.contains("composite.minip") && text.contains("Modality presets"));
+}
+
+#[test]
+fn quick_look_mip_renders_one_pixel_per_voxel_and_emits_a_graph() {
+    if !gpu_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("mip.png");
+    let graph = dir.path().join("mip.toml");
+    let (code, _, err) = volgraph(&[
+        "render",
+        "data/mni_icbm152_t1.nii.gz",
+        "--mode",
+        "mip",
+        "--view",
+        "axial",
+        "--ortho",
+        "-o",
+        png.to_str().unwrap(),
+        "--emit-graph",
+        graph.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let img = image::open(&png).unwrap().to_rgba8();
+    assert_eq!(img.dimensions(), (197, 233));
+    let lit = img.pixels().filter(|p| p.0[0] > 40).count();
+    assert!(lit > 197 * 233 / 4, "the MIP is nearly blank ({lit} bright pixels)");
+    // The emitted graph renders the identical image.
+    let png2 = dir.path().join("again.png");
+    let (code, _, err) = volgraph(&["render", graph.to_str().unwrap(), "-o", png2.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(image::open(&png2).unwrap().to_rgba8(), img);
+}
+
+#[test]
+fn render_errors_name_the_file_or_the_assignment() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("broken.nii");
+    std::fs::write(&bad, b"definitely not a volume").unwrap();
+    let out = dir.path().join("x.png");
+    let (code, _, err) = volgraph(&["render", bad.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("broken.nii"), "{err}");
+    if gpu_available() {
+        let (code, _, err) = volgraph(&["render", "graphs/demo.toml", "-o", out.to_str().unwrap(), "--set", "2.opacity=7"]);
+        assert_eq!(code, 1);
+        assert!(err.contains("opacity") && err.contains("node 2"), "{err}");
+        let (code, _, err) = volgraph(&["render", "graphs/demo.toml", "-o", out.to_str().unwrap(), "--set", "99.opacity=0.5"]);
+        assert_eq!(code, 1);
+        assert!(err.contains("no node 99"), "{err}");
+    }
+    assert!(!out.exists(), "a failed render must not leave an image");
+}
+
+#[test]
+fn bench_compile_only_reports_figures() {
+    let (code, out, err) = volgraph(&["bench", "graphs/demo.toml", "--compile-only", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["compile_ms"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["volumes"], 2);
+}

@@ -1,0 +1,57 @@
+//! Shared helpers for the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use volgraph::graph::{SceneGraph, file as graph_file};
+use volgraph::registry::Registry;
+use volgraph::render::Renderer;
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn registry() -> Registry {
+    Registry::builtin().unwrap_or_else(|d| panic!("built-in registry: {d}"))
+}
+
+/// A renderer on whatever adapter wgpu finds (lavapipe in CI). Without one the
+/// test fails with the install line, unless VOLGRAPH_SKIP_GPU=1 says to skip.
+pub fn renderer() -> Option<Renderer> {
+    match Renderer::new() {
+        Ok(r) => Some(r),
+        Err(e) if std::env::var_os("VOLGRAPH_SKIP_GPU").is_some() => {
+            eprintln!("skipping GPU test (VOLGRAPH_SKIP_GPU is set): {e}");
+            None
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// Parses graph text as if it were the file `dir/name`.
+pub fn graph_in(dir: &Path, name: &str, text: &str) -> SceneGraph {
+    let path = dir.join(name);
+    std::fs::write(&path, text).expect("write graph");
+    graph_file::load(&path).unwrap_or_else(|d| panic!("{}", d.render(&[])))
+}
+
+/// Largest per-channel difference between two images of the same size.
+pub fn max_diff(a: &image::RgbaImage, b: &image::RgbaImage) -> u8 {
+    assert_eq!(a.dimensions(), b.dimensions(), "image sizes differ");
+    a.as_raw().iter().zip(b.as_raw()).map(|(x, y)| x.abs_diff(*y)).max().unwrap_or(0)
+}
+
+/// Saves a PNG under target/test-images for people to look at.
+pub fn keep(img: &image::RgbaImage, name: &str) {
+    let dir = root().join("target/test-images");
+    let _ = std::fs::create_dir_all(&dir);
+    let _ = img.save(dir.join(name));
+}
+
+/// Renders on the GPU and on the CPU reference; returns both images.
+pub fn gpu_and_reference(r: &mut Renderer, g: &SceneGraph, reg: &Registry) -> (image::RgbaImage, image::RgbaImage) {
+    let p = r.prepare(g, reg).unwrap_or_else(|e| panic!("prepare: {e}"));
+    let gpu = r.render_image(&p, g, g.scene.size).unwrap_or_else(|e| panic!("render: {e}"));
+    let vols: Vec<&volgraph::volume::Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
+    let px = volgraph::reference::render(g, reg, p.plan(), &vols, g.scene.size).unwrap_or_else(|e| panic!("reference: {e}"));
+    (gpu, volgraph::reference::to_image(&px, g.scene.size))
+}

@@ -1,0 +1,108 @@
+//! Property tests (tier 5): random graphs built from the registry compile to
+//! naga-valid WGSL or return a typed error — never a panic; random bytes as a
+//! graph file or node file give a typed error.
+
+mod common;
+use common::*;
+use proptest::prelude::*;
+use std::path::Path;
+use volgraph::graph::file as graph_file;
+
+fn value_text(choice: u8, n: f64) -> String {
+    match choice % 7 {
+        0 => format!("{n:?}"),
+        1 => format!("{}", n as i64),
+        2 => "true".into(),
+        3 => "\"gray\"".into(),
+        4 => format!("[{n:?}, {n:?}, {n:?}]"),
+        5 => format!("[{n:?}, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]"),
+        _ => "[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 1.0, 1.0]]".into(),
+    }
+}
+
+prop_compose! {
+    fn random_graph()(
+        nodes in prop::collection::vec((any::<u8>(), prop::collection::vec((any::<u8>(), any::<u8>(), -10.0f64..10.0), 0..3), prop::collection::vec((any::<u8>(), any::<u8>()), 0..3)), 1..10)
+    ) -> String {
+        let reg = registry();
+        let kinds: Vec<_> = reg.kinds().cloned().collect();
+        let mut s = String::new();
+        let n = nodes.len();
+        for (i, (k, params, inputs)) in nodes.iter().enumerate() {
+            let kind = &kinds[*k as usize % kinds.len()];
+            s.push_str(&format!("[[node]]\nid = {}\nkind = \"{}\"\n", i + 1, kind.name));
+            let mut ins = Vec::new();
+            for (port, src) in inputs {
+                let port_name = kind.inputs.get(*port as usize % (kind.inputs.len().max(1))).map_or("in".to_string(), |p| p.name.clone());
+                if !ins.iter().any(|(p, _): &(String, usize)| *p == port_name) {
+                    ins.push((port_name, *src as usize % n + 1));
+                }
+            }
+            if !ins.is_empty() {
+                let parts: Vec<String> = ins.iter().map(|(p, src)| format!("{p} = {src}")).collect();
+                s.push_str(&format!("inputs = {{ {} }}\n", parts.join(", ")));
+            }
+            let mut ps = Vec::new();
+            if kind.name == "volume" {
+                ps.push("file = \"../data/nibabel/standard.nii.gz\"".to_string());
+            }
+            for (pi, choice, x) in params {
+                if let Some(p) = kind.params.get(*pi as usize % kind.params.len().max(1))
+                    && p.name != "file"
+                    && !ps.iter().any(|e| e.starts_with(&format!("{} =", p.name)))
+                {
+                    ps.push(format!("{} = {}", p.name, value_text(*choice, *x)));
+                }
+            }
+            if !ps.is_empty() {
+                s.push_str(&format!("params = {{ {} }}\n", ps.join(", ")));
+            }
+            s.push('\n');
+        }
+        s
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_graphs_compile_or_fail_cleanly(text in random_graph()) {
+        let reg = registry();
+        let path = root().join("graphs/fuzz.toml");
+        let g = graph_file::parse(&path, &text).expect("generated graphs are valid TOML");
+        match volgraph::compile::compile(&g, &reg) {
+            Ok(c) => {
+                prop_assert!(c.wgsl.contains("fn fs_main"));
+                // Round trip holds for any graph that compiles.
+                let again = graph_file::parse(&path, &graph_file::to_string(&g)).unwrap();
+                prop_assert!(again == g);
+            }
+            Err(d) => {
+                prop_assert!(!d.is_empty());
+                let _ = d.render(&[(path.clone(), text.clone())]);
+            }
+        }
+    }
+
+    #[test]
+    fn random_bytes_as_a_graph_file_give_an_error(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("g.toml");
+        std::fs::write(&p, &bytes).unwrap();
+        if let Ok(g) = graph_file::load(&p) {
+            let reg = registry();
+            let _ = volgraph::compile::compile(&g, &reg);
+        }
+    }
+
+    #[test]
+    fn random_text_as_a_node_file_gives_an_error(body in "\\PC{0,300}", manifest in "\\PC{0,200}") {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(dir.path().join("classify")).unwrap();
+        std::fs::write(dir.path().join("classify/x.toml"), format!("kind = \"classify.x\"\nstage = \"classify\"\ndoc = \"x\"\nbody = \"x.wgsl\"\n{manifest}")).unwrap();
+        std::fs::write(dir.path().join("classify/x.wgsl"), &body).unwrap();
+        let _ = volgraph::registry::Registry::with_dirs(&[dir.path().to_path_buf()]);
+        let _ = Path::new("");
+    }
+}

@@ -1,0 +1,254 @@
+//! GPU images (lavapipe in CI) against the CPU reference ray caster and
+//! against analytic expectations. Images land in target/test-images/.
+
+mod common;
+use common::*;
+use volgraph::phantom::Phantom;
+
+fn header(size: u32, projection: &str, eye: [f32; 3], extra: &str) -> String {
+    format!(
+        "[scene]\nsize = [{size}, {size}]\nbackground = [0.1, 0.1, 0.2, 1.0]\nstep = 0.5\nstep_unit = \"voxel\"\n{extra}\n\
+         [camera]\nprojection = \"{projection}\"\neye = [{}, {}, {}]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 0.0, 1.0]\nfov_y = 40.0\northo_height = 40.0\n",
+        eye[0], eye[1], eye[2]
+    )
+}
+
+fn chain(vol: u32, file: &str, tf: &str, center: f32, width: f32, shade: bool) -> String {
+    let mut s = format!(
+        "\n[[node]]\nid = {vol}\nkind = \"volume\"\nparams = {{ file = \"{file}\" }}\n\n[[node]]\nid = {}\nkind = \"classify.lut1d\"\ninputs = {{ in = {vol} }}\n[node.params]\ntf = {tf}\nwindow_center = {center:?}\nwindow_width = {width:?}\n",
+        vol + 1
+    );
+    if shade {
+        s.push_str(&format!("\n[[node]]\nid = {}\nkind = \"shade.phong\"\ninputs = {{ in = {} }}\n", vol + 2, vol + 1));
+    }
+    s
+}
+
+fn tail(combine: &str, inputs: &[u32], composite: &str) -> String {
+    let ins = inputs.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", ");
+    format!(
+        "\n[[node]]\nid = 90\nkind = \"{combine}\"\ninputs = {{ in = [{ins}] }}\n\n[[node]]\nid = 91\nkind = \"{composite}\"\ninputs = {{ in = 90 }}\n"
+    )
+}
+
+fn blob() -> Phantom {
+    let mut p = Phantom::centred([24, 20, 16], [1.0, 1.25, 1.5]);
+    p.fill(|w, _| {
+        let d = ((w.x / 9.0).powi(2) + (w.y / 10.0).powi(2) + (w.z / 9.0).powi(2)).sqrt();
+        (1.0 - d).max(0.0) as f32 + 0.15 * (w.x * 0.3).sin() as f32
+    });
+    p
+}
+
+#[test]
+fn front_to_back_shaded_matches_reference_perspective_and_ortho() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    blob().write_nifti(&dir.path().join("blob.nii")).unwrap();
+    for (projection, eye) in [("perspective", [40.0, -55.0, 30.0]), ("orthographic", [0.0, -60.0, 0.0])] {
+        let text = header(64, projection, eye, "")
+            + &chain(1, "blob.nii", "\"hot\"", 0.5, 1.0, true)
+            + &tail("combine.linear", &[3], "composite.front_to_back");
+        let g = graph_in(dir.path(), "g.toml", &text);
+        let (gpu, cpu) = gpu_and_reference(&mut r, &g, &reg);
+        keep(&gpu, &format!("ftb_{projection}_gpu.png"));
+        keep(&cpu, &format!("ftb_{projection}_cpu.png"));
+        let d = max_diff(&gpu, &cpu);
+        assert!(d <= 2, "{projection}: GPU and CPU reference differ by {d}/255");
+        // Not a blank picture: the blob covers a good part of the image.
+        let bg = image::Rgba([26u8, 26, 51, 255]);
+        let covered = gpu.pixels().filter(|p| **p != bg).count();
+        assert!(covered > 64 * 64 / 8, "{projection}: only {covered} pixels differ from the background");
+    }
+}
+
+#[test]
+fn two_volumes_with_different_grids_match_reference() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    blob().write_nifti(&dir.path().join("a.nii")).unwrap();
+    // A second grid: coarser, shifted, different extent.
+    let mut b = Phantom::new([10, 12, 9], [2.0, 1.5, 2.5], [-4.0, -10.0, -8.0]);
+    b.fill(|w, _| if (w - glam::DVec3::new(6.0, 0.0, 2.0)).length() < 7.0 { 0.9 } else { 0.0 });
+    b.write_nifti(&dir.path().join("b.nii")).unwrap();
+    for combine in ["combine.linear", "combine.max"] {
+        let text = header(48, "perspective", [-30.0, -50.0, 25.0], "")
+            + &chain(1, "a.nii", "\"gray\"", 0.5, 1.0, true)
+            + &chain(10, "b.nii", "\"red\"", 0.5, 1.0, false)
+            + &tail(combine, &[3, 11], "composite.front_to_back");
+        let g = graph_in(dir.path(), "g.toml", &text);
+        let (gpu, cpu) = gpu_and_reference(&mut r, &g, &reg);
+        keep(&gpu, &format!("two_{combine}_gpu.png"));
+        let d = max_diff(&gpu, &cpu);
+        assert!(d <= 2, "{combine}: GPU and CPU reference differ by {d}/255");
+    }
+}
+
+#[test]
+fn projections_match_reference() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    blob().write_nifti(&dir.path().join("blob.nii")).unwrap();
+    for composite in ["composite.mip", "composite.minip", "composite.average"] {
+        let text = header(48, "perspective", [35.0, -45.0, 20.0], "")
+            + &chain(1, "blob.nii", "\"gray_opaque\"", 0.5, 1.2, false)
+            + &tail("combine.max", &[2], composite);
+        let g = graph_in(dir.path(), "g.toml", &text);
+        let (gpu, cpu) = gpu_and_reference(&mut r, &g, &reg);
+        keep(&gpu, &format!("{composite}_gpu.png"));
+        let d = max_diff(&gpu, &cpu);
+        assert!(d <= 2, "{composite}: GPU and CPU reference differ by {d}/255");
+    }
+}
+
+#[test]
+fn transform_node_moves_the_volume_where_the_reference_says() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    blob().write_nifti(&dir.path().join("blob.nii")).unwrap();
+    let text = header(48, "perspective", [30.0, -60.0, 20.0], "")
+        + "\n[[node]]\nid = 1\nkind = \"volume\"\nparams = { file = \"blob.nii\" }\n\n[[node]]\nid = 5\nkind = \"transform\"\ninputs = { in = 1 }\n[node.params]\ntranslate = [4.0, 0.0, -3.0]\nrotate = [10.0, 20.0, 30.0]\nscale = [1.2, 0.9, 1.0]\n\n[[node]]\nid = 2\nkind = \"classify.lut1d\"\ninputs = { in = 5 }\n[node.params]\ntf = \"hot\"\n\n[[node]]\nid = 3\nkind = \"shade.phong\"\ninputs = { in = 2 }\n"
+        + &tail("combine.linear", &[3], "composite.front_to_back");
+    let g = graph_in(dir.path(), "g.toml", &text);
+    let (gpu, cpu) = gpu_and_reference(&mut r, &g, &reg);
+    keep(&gpu, "transform_gpu.png");
+    let d = max_diff(&gpu, &cpu);
+    assert!(d <= 2, "GPU and CPU reference differ by {d}/255");
+}
+
+/// A constant slab of opacity α seen face-on through n samples composites to
+/// 1 − (1 − α)ⁿ (opacity unit = sample distance, so no correction applies).
+#[test]
+fn constant_slab_composites_to_closed_form() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    let n = 10usize;
+    let mut p = Phantom::centred([8, 8, n], [1.0; 3]);
+    p.fill(|_, _| 1.0);
+    p.write_nifti(&dir.path().join("slab.nii")).unwrap();
+    let alpha = 0.2f32;
+    let text = "[scene]\nsize = [8, 8]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 1.0\nstep_unit = \"mm\"\nopacity_unit = 1.0\n\
+         [camera]\nprojection = \"orthographic\"\neye = [0.0, 0.0, 50.0]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 1.0, 0.0]\northo_height = 4.0\n"
+        .to_string()
+        + &format!("\n[[node]]\nid = 1\nkind = \"volume\"\nparams = {{ file = \"slab.nii\" }}\n\n[[node]]\nid = 2\nkind = \"classify.lut1d\"\ninputs = {{ in = 1 }}\n[node.params]\ntf = [[0.0, 1.0, 1.0, 1.0, {alpha:?}], [1.0, 1.0, 1.0, 1.0, {alpha:?}]]\n")
+        + "\n[[node]]\nid = 3\nkind = \"combine.linear\"\ninputs = { in = [2] }\n\n[[node]]\nid = 4\nkind = \"composite.front_to_back\"\ninputs = { in = 3 }\n[node.params]\nert = 1.0\n";
+    let g = graph_in(dir.path(), "slab.toml", &text);
+    let prep = r.prepare(&g, &reg).unwrap();
+    let img = r.render_image(&prep, &g, [8, 8]).unwrap();
+    let expected = 1.0 - (1.0 - alpha).powi(n as i32);
+    let want = (expected * 255.0).round() as i32;
+    for px in img.pixels() {
+        let got = px.0[0] as i32;
+        assert!((got - want).abs() <= 1, "pixel {got}, closed form {want} (1 - (1 - {alpha})^{n})");
+    }
+}
+
+/// An axis-aligned orthographic MIP of the MNI T1 equals the maximum over
+/// each voxel column, windowed to the data range (quick-look path).
+#[test]
+fn axial_ortho_mip_of_mni_t1_is_the_column_maximum() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let file = root().join("data/mni_icbm152_t1.nii.gz");
+    let vol = r.volumes.get(&file).unwrap();
+    let (lo, hi) = vol.value_range();
+    let q = volgraph::quicklook::QuickLook {
+        mode: volgraph::quicklook::Mode::Mip,
+        view: volgraph::quicklook::View::Axial,
+        ortho: true,
+        window: Some((lo as f64, hi as f64)),
+        modality: None,
+        size: None,
+    };
+    let g = volgraph::quicklook::build(&[(file.clone(), vol.as_ref())], &q, &reg, &root().join("quicklook.toml")).unwrap();
+    let [nx, ny, nz] = vol.dims;
+    assert_eq!(g.scene.size, [nx as u32, ny as u32], "one pixel per in-plane voxel");
+    let prep = r.prepare(&g, &reg).unwrap();
+    let img = r.render_image(&prep, &g, g.scene.size).unwrap();
+    keep(&img, "mni_axial_mip.png");
+    let mut worst = 0i32;
+    for row in 0..ny {
+        for i in 0..nx {
+            let j = ny - 1 - row; // anterior (+y, high j) at the top
+            let m = (0..nz).map(|k| vol.value(i, j, k, 0)).fold(f32::MIN, f32::max);
+            let want = (((m - lo) / (hi - lo)).clamp(0.0, 1.0) * 255.0).round() as i32;
+            let got = img.get_pixel(i as u32, row as u32).0[0] as i32;
+            worst = worst.max((got - want).abs());
+        }
+    }
+    assert!(worst <= 2, "MIP differs from the column maximum by up to {worst}/255");
+}
+
+#[test]
+fn parameter_edits_build_no_pipeline_and_change_the_image() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    blob().write_nifti(&dir.path().join("blob.nii")).unwrap();
+    let text = header(32, "perspective", [40.0, -55.0, 30.0], "")
+        + &chain(1, "blob.nii", "\"hot\"", 0.5, 1.0, true)
+        + &tail("combine.linear", &[3], "composite.front_to_back");
+    let mut g = graph_in(dir.path(), "g.toml", &text);
+    let mut prepared = None;
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    let builds = r.pipeline_builds();
+    let first = r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap();
+    let edits: Vec<(u32, &str, volgraph::value::Value)> = vec![
+        (2, "window_center", volgraph::value::Value::Float(0.3)),
+        (2, "tf", volgraph::value::Value::Str("winter".into())),
+        (3, "specular", volgraph::value::Value::Float(0.9)),
+        (91, "ert", volgraph::value::Value::Float(0.5)),
+    ];
+    let mut last = first.clone();
+    for (id, name, v) in edits {
+        g.node_mut(id).unwrap().params.insert(name.into(), v);
+        r.sync(&mut prepared, &g, &reg).unwrap();
+        let img = r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap();
+        assert_ne!(img, last, "editing {id}.{name} changed nothing");
+        last = img;
+    }
+    g.camera.eye = [-40.0, -55.0, 30.0];
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    assert_ne!(r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap(), last, "moving the camera changed nothing");
+    assert_eq!(r.pipeline_builds(), builds, "parameter edits built pipelines");
+}
+
+#[test]
+fn structure_edit_recompiles_and_undo_hits_the_cache() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    blob().write_nifti(&dir.path().join("blob.nii")).unwrap();
+    let text = header(32, "perspective", [40.0, -55.0, 30.0], "")
+        + &chain(1, "blob.nii", "\"hot\"", 0.5, 1.0, false)
+        + &tail("combine.linear", &[2], "composite.front_to_back");
+    let g = graph_in(dir.path(), "g.toml", &text);
+    let mut prepared = None;
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    let hash = prepared.as_ref().unwrap().structure_hash().to_string();
+    assert_eq!(r.pipeline_builds(), 1);
+    // Insert a shading node between classify and combine.
+    let mut edited = g.clone();
+    let _ = edited.add_node(volgraph::graph::Node {
+        id: 50,
+        kind: "shade.phong".into(),
+        label: None,
+        params: Default::default(),
+        spans: Default::default(),
+    });
+    edited.disconnect(90, "in");
+    edited.connect(2, 50, "in");
+    edited.connect(50, 90, "in");
+    r.sync(&mut prepared, &edited, &reg).unwrap();
+    let new_hash = prepared.as_ref().unwrap().structure_hash().to_string();
+    assert_ne!(new_hash, hash, "adding a node must change the structure hash");
+    assert_eq!(r.pipeline_builds(), 2);
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    assert_eq!(prepared.as_ref().unwrap().structure_hash(), hash, "removing it restores the old hash");
+    assert_eq!(r.pipeline_builds(), 2, "the old structure's pipeline is a cache hit");
+}
