@@ -21,6 +21,7 @@
 // error path, so their size is not worth boxing.
 #![allow(clippy::result_large_err)]
 
+pub mod autotf;
 pub mod bench;
 pub mod check;
 pub mod cli;
