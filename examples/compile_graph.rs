@@ -14,14 +14,21 @@ fn main() {
     };
     match compile::compile(&g, &reg) {
         Ok(c) => {
-            println!("structure {}: {} chains, {} volumes, {} WGSL lines", c.plan.structure_hash, c.plan.chains.len(), c.plan.volumes.len(), c.wgsl.lines().count());
+            println!(
+                "structure {}: {} chains, {} volumes, {} WGSL lines",
+                c.plan.structure_hash,
+                c.plan.chains.len(),
+                c.plan.volumes.len(),
+                c.wgsl.lines().count()
+            );
             let t = std::time::Instant::now();
             let n = 50;
             for _ in 0..n {
                 let _ = naga::front::wgsl::parse_str(&c.wgsl);
             }
             println!("naga parse: {:.3} ms", t.elapsed().as_secs_f64() * 1000.0 / n as f64);
-            let prelude = format!("const NV: u32 = 1u;\n{}{}", volgraph::registry::contract::globals(1), volgraph::registry::contract::PRELUDE);
+            let prelude =
+                format!("const NV: u32 = 1u;\n{}{}", volgraph::registry::contract::globals(1), volgraph::registry::contract::PRELUDE);
             let t = std::time::Instant::now();
             for _ in 0..n {
                 let _ = naga::front::wgsl::parse_str(&prelude);

@@ -98,6 +98,25 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
                 );
                 continue;
             };
+            if let (true, Some((lo, hi))) = (pspec.multi, kind.arity)
+                && !(lo as usize..=hi as usize).contains(&sources.len())
+            {
+                d.push(
+                    Diagnostic::new(
+                        "E018",
+                        path,
+                        format!(
+                            "`{}` takes {} inputs, but {} {} connected",
+                            kind.name,
+                            if lo == hi { lo.to_string() } else { format!("{lo} to {hi}") },
+                            sources.len(),
+                            if sources.len() == 1 { "is" } else { "are" }
+                        ),
+                    )
+                    .at(span.clone(), "wrong number of inputs")
+                    .node(n.id),
+                );
+            }
             if !pspec.multi && sources.len() > 1 {
                 d.push(
                     Diagnostic::new(

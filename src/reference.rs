@@ -6,7 +6,7 @@
 //! it models, in plain Rust with glam. A graph using a kind it does not model
 //! is an error, never a silent difference.
 
-use crate::compile::plan::Plan;
+use crate::compile::plan::{ExtraSource, Plan};
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::render::data::{self, FrameData};
@@ -86,6 +86,12 @@ impl Grid<'_> {
 struct Sample {
     value: f32,
     normal: Vec3,
+    pos: Vec3,
+}
+
+fn rotation3(deg: Vec3) -> Mat3 {
+    let r = deg * (std::f32::consts::PI / 180.0);
+    Mat3::from_rotation_z(r.z) * Mat3::from_rotation_y(r.y) * Mat3::from_rotation_x(r.x)
 }
 
 fn transform_matrix(p: &Params) -> Mat4 {
@@ -109,6 +115,81 @@ fn lut_lookup(row: &[[f32; 4]], x: f32) -> Vec4 {
     Vec4::from(row[i0]).lerp(Vec4::from(row[i1]), fr)
 }
 
+fn window01(v: f32, c: f32, w: f32) -> f32 {
+    ((v - c) / w.max(1e-20) + 0.5).clamp(0.0, 1.0)
+}
+
+fn luminance(c: Vec3) -> f32 {
+    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
+}
+
+fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// The value an extra input arrives as: a sample of another volume, or a
+/// control node's point / plane.
+#[derive(Clone, Copy)]
+enum Extra {
+    Field(Sample),
+    Plane { normal: Vec3, point: Vec3 },
+    Point(Vec3),
+}
+
+fn extra_field(x: &[Extra]) -> Sample {
+    match x.first() {
+        Some(Extra::Field(s)) => *s,
+        _ => Sample::default(),
+    }
+}
+
+struct ClipResult {
+    keep: bool,
+    dist: f32,
+    normal: Vec3,
+}
+
+fn clip_eval(kind: &str, p: &Params, pos: Vec3, x: &[Extra]) -> ClipResult {
+    match kind {
+        "clip.plane" => {
+            let Some(Extra::Plane { normal, point }) = x.first().copied() else {
+                return ClipResult { keep: true, dist: f32::MAX, normal: Vec3::ZERO };
+            };
+            let len = normal.length();
+            if len < 1e-9 {
+                return ClipResult { keep: true, dist: 3.4e38, normal: Vec3::ZERO };
+            }
+            let flip = u(p, "flip") == 1;
+            let n = if flip { -normal / len } else { normal / len };
+            let off = if flip { -f(p, "offset") } else { f(p, "offset") };
+            let d = (pos - point).dot(n) - off;
+            ClipResult { keep: d <= 0.0, dist: -d, normal: n }
+        }
+        _ => {
+            // clip.box
+            let r = rotation3(v3(p, "rotate"));
+            let local = r.transpose() * (pos - v3(p, "center"));
+            let q = local.abs() - 0.5 * v3(p, "size");
+            let mut axis = 0;
+            if q.y > q.x && q.y >= q.z {
+                axis = 1;
+            } else if q.z > q.x && q.z > q.y {
+                axis = 2;
+            }
+            let mut outward = Vec3::ZERO;
+            outward[axis] = if local[axis] >= 0.0 { 1.0 } else { -1.0 };
+            let face = r * outward;
+            let inside = -q.max_element();
+            if u(p, "keep") == 0 {
+                ClipResult { keep: inside >= 0.0, dist: inside, normal: face }
+            } else {
+                ClipResult { keep: inside <= 0.0, dist: q.max(Vec3::ZERO).length(), normal: -face }
+            }
+        }
+    }
+}
+
 fn phong(c: Vec4, s: &Sample, view: Vec3, p: &Params, light: Vec3) -> Vec4 {
     if s.normal.length_squared() < 0.25 {
         return c;
@@ -122,11 +203,115 @@ fn phong(c: Vec4, s: &Sample, view: Vec3, p: &Params, light: Vec3) -> Vec4 {
     rgb.min(Vec3::ONE).extend(c.w)
 }
 
+fn focus(c: Vec4, s: &Sample, p: &Params, x: &[Extra]) -> Vec4 {
+    let Some(Extra::Point(point)) = x.first().copied() else { return c };
+    let d = ((s.pos - point).length() - f(p, "radius")).max(0.0) / f(p, "width");
+    let fo = match u(p, "falloff") {
+        0 => (1.0 - d).clamp(0.0, 1.0),
+        1 => 1.0 - smoothstep(0.0, 1.0, d),
+        _ => (-0.5 * d * d).exp(),
+    };
+    let mix = |a: f32, b: f32, t: f32| a + (b - a) * t;
+    let grey = Vec3::splat(luminance(c.truncate()));
+    let rgb = grey.lerp(c.truncate(), mix(f(p, "min_saturation"), 1.0, fo));
+    rgb.extend(c.w * mix(f(p, "min_opacity"), 1.0, fo))
+}
+
+fn combine(kind: &str, p: &Params, cs: &[Vec4]) -> Vec4 {
+    let blend = |skip: Option<usize>, weights: Option<Vec4>| {
+        let mut rgb = Vec3::ZERO;
+        let mut alpha = 0.0;
+        for (i, col) in cs.iter().enumerate() {
+            if Some(i) == skip {
+                continue;
+            }
+            let wgt = match weights {
+                Some(w) if i < 4 => w[i],
+                _ => 1.0,
+            };
+            let ai = col.w * wgt;
+            rgb += col.truncate() * ai;
+            alpha += ai;
+        }
+        if alpha <= 0.0 { Vec4::ZERO } else { (rgb / alpha).extend(alpha.min(1.0)) }
+    };
+    match kind {
+        "combine.linear" => blend(None, Some(v4(p, "weights"))),
+        "combine.opacity_color" => {
+            let (a, b) = (cs[0], cs[cs.len() - 1]);
+            let mut w = f(p, "color_weight");
+            if u(p, "follow_color_opacity") == 1 {
+                w *= b.w;
+            }
+            a.truncate().lerp(b.truncate(), w).extend(a.w)
+        }
+        "combine.threshold_override" => {
+            let k = (u(p, "override_input").max(1) as usize).min(cs.len()) - 1;
+            if cs[k].w > f(p, "level") { cs[k] } else { blend(Some(k), None) }
+        }
+        _ => {
+            // combine.max
+            let (rgb, alpha) = cs.iter().fold((Vec3::ZERO, 0.0f32), |(rgb, a), c| (rgb.max(c.truncate() * c.w), a.max(c.w)));
+            if alpha <= 0.0 { Vec4::ZERO } else { (rgb / alpha).min(Vec3::ONE).extend(alpha) }
+        }
+    }
+}
+
 enum Composite {
     FrontToBack { acc: Vec4, ert: f32 },
     Mip(Vec4),
     Minip(Vec4, bool),
     Average(Vec4, f32),
+    FirstHit { hit: Vec4, threshold: f32 },
+}
+
+const MODELLED: &[&str] = &[
+    "volume",
+    "transform",
+    "clip.plane",
+    "clip.box",
+    "classify.lut1d",
+    "classify.masked",
+    "shade.phong",
+    "modulate.focus",
+    "combine.linear",
+    "combine.max",
+    "combine.opacity_color",
+    "combine.threshold_override",
+    "composite.front_to_back",
+    "composite.mip",
+    "composite.minip",
+    "composite.average",
+    "composite.first_hit",
+    "control.plane",
+    "control.point",
+];
+
+struct NodeModel {
+    kind: String,
+    params: Params,
+    /// Indices into the chain's extras, in argument order.
+    extras: Vec<usize>,
+    /// Atlas rows of the node's LUT resources, by resource name.
+    luts: BTreeMap<String, usize>,
+}
+
+enum ExtraModel {
+    Field { slot: usize, m: Mat4, interpolation: u32 },
+    Plane { normal: Vec3, point: Vec3 },
+    Point(Vec3),
+}
+
+struct ChainModel {
+    slot: usize,
+    m: Mat4,
+    interpolation: u32,
+    classify_gradient: bool,
+    ops_gradient: bool,
+    clips: Vec<NodeModel>,
+    classify: NodeModel,
+    ops: Vec<NodeModel>,
+    extras: Vec<ExtraModel>,
 }
 
 /// Renders `g` on the CPU; straight-alpha float RGBA per pixel, row by row.
@@ -135,64 +320,77 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
     let luts = data::lut_rows(plan, g, reg).map_err(|d| d.to_string())?;
     let params = |id: u32| data::node_params(g, reg, id).map_err(|d| d.to_string());
     let kind = |id: u32| g.node(id).map(|n| n.kind.clone()).unwrap_or_default();
-    let lut_row_of = |id: u32| plan.luts.iter().position(|l| l.node == id).unwrap_or(0);
     if plan.ray.is_some() || !plan.intervals.is_empty() {
         return Err("the reference does not model ray or interval nodes yet".into());
     }
+    for inst in &plan.instances {
+        if !MODELLED.contains(&inst.kind.as_str()) {
+            return Err(format!("the reference does not model `{}`", inst.kind));
+        }
+    }
+    let needs_gradient = |id: u32| reg.kind(&kind(id)).is_some_and(|k| k.needs_gradient);
+    let registration = |ts: &[u32]| -> Result<Mat4, String> {
+        let mut m = Mat4::IDENTITY;
+        for t in ts {
+            m = transform_matrix(&params(*t)?) * m;
+        }
+        Ok(m)
+    };
     let frames: Vec<Vec<f32>> = volumes.iter().map(|v| v.frame_f32(0)).collect();
     let grids: Vec<Grid> = volumes
         .iter()
         .zip(&frames)
         .map(|(v, vals)| Grid { dims: [v.dims[0] as i32, v.dims[1] as i32, v.dims[2] as i32], values: vals })
         .collect();
-    struct ChainModel {
-        slot: usize,
-        m: Mat4,
-        gradient: bool,
-        interpolation: u32,
-        classify: (String, Params, usize),
-        ops: Vec<(String, Params)>,
-    }
     let mut chains = Vec::new();
     for c in &plan.chains {
-        let mut reg_m = Mat4::IDENTITY;
-        for t in &c.transforms {
-            if kind(*t) != "transform" {
-                return Err(format!("the reference does not model `{}`", kind(*t)));
-            }
-            reg_m = transform_matrix(&params(*t)?) * reg_m;
+        let model = |id: u32| -> Result<NodeModel, String> {
+            Ok(NodeModel {
+                kind: kind(id),
+                params: params(id)?,
+                extras: c.extras.iter().enumerate().filter(|(_, e)| e.node == id).map(|(j, _)| j).collect(),
+                luts: plan.luts.iter().enumerate().filter(|(_, l)| l.node == id).map(|(row, l)| (l.resource.clone(), row)).collect(),
+            })
+        };
+        let mut extras = Vec::new();
+        for e in &c.extras {
+            extras.push(match &e.source {
+                ExtraSource::Field { volume_slot, volume, transforms } => ExtraModel::Field {
+                    slot: *volume_slot,
+                    m: frame.volumes[*volume_slot].voxel_from_world * registration(transforms)?.inverse(),
+                    interpolation: u(&params(*volume)?, "interpolation"),
+                },
+                ExtraSource::Control { node, ty } => {
+                    let p = params(*node)?;
+                    if ty == "Plane" {
+                        ExtraModel::Plane { normal: v3(&p, "normal"), point: v3(&p, "point") }
+                    } else {
+                        ExtraModel::Point(v3(&p, "pos"))
+                    }
+                }
+            });
         }
-        if !c.clips.is_empty() {
-            return Err("the reference does not model clip nodes yet".into());
-        }
-        let ck = kind(c.classify);
-        if ck != "classify.lut1d" {
-            return Err(format!("the reference does not model `{ck}`"));
-        }
-        let mut ops = Vec::new();
-        for op in &c.colour_ops {
-            let k = kind(*op);
-            if k != "shade.phong" {
-                return Err(format!("the reference does not model `{k}`"));
-            }
-            ops.push((k, params(*op)?));
-        }
+        let classify_gradient = needs_gradient(c.classify) || c.clips.iter().any(|id| needs_gradient(*id));
         chains.push(ChainModel {
             slot: c.volume_slot,
-            m: frame.volumes[c.volume_slot].voxel_from_world * reg_m.inverse(),
-            gradient: c.needs_gradient,
+            m: frame.volumes[c.volume_slot].voxel_from_world * registration(&c.transforms)?.inverse(),
             interpolation: u(&params(c.volume)?, "interpolation"),
-            classify: (ck, params(c.classify)?, lut_row_of(c.classify)),
-            ops,
+            classify_gradient,
+            ops_gradient: c.colour_ops.iter().any(|id| needs_gradient(*id)),
+            clips: c.clips.iter().map(|id| model(*id)).collect::<Result<_, _>>()?,
+            classify: model(c.classify)?,
+            ops: c.colour_ops.iter().map(|id| model(*id)).collect::<Result<_, _>>()?,
+            extras,
         });
     }
     let combine_kind = kind(plan.combine);
     let combine_p = params(plan.combine)?;
     let composite_kind = kind(plan.composite);
     let composite_p = params(plan.composite)?;
-    if !matches!(combine_kind.as_str(), "combine.linear" | "combine.max") {
-        return Err(format!("the reference does not model `{combine_kind}`"));
-    }
+    let dims_of = |slot: usize| Vec3::new(grids[slot].dims[0] as f32, grids[slot].dims[1] as f32, grids[slot].dims[2] as f32);
+    let inside_box = |v: Vec3, slot: usize| v.cmpge(Vec3::splat(-0.5)).all() && v.cmple(dims_of(slot) - Vec3::splat(0.5)).all();
+    let sample =
+        |slot: usize, v: Vec3, interpolation: u32| if interpolation == 1 { grids[slot].nearest(v) } else { grids[slot].trilinear(v) };
 
     let (w, h) = (size[0] as usize, size[1] as usize);
     let mut out = Vec::with_capacity(w * h);
@@ -207,15 +405,14 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             let dir = (far.truncate() / far.w - origin).normalize();
             let mut tmin = f32::MAX;
             let mut tmax = f32::MIN;
+            let ray_in = |m: &Mat4| ((*m * origin.extend(1.0)).truncate(), (*m * dir.extend(0.0)).truncate());
             let rays: Vec<(Vec3, Vec3)> = chains
                 .iter()
                 .map(|c| {
-                    let o = (c.m * origin.extend(1.0)).truncate();
-                    let d = (c.m * dir.extend(0.0)).truncate();
-                    let dims = Vec3::new(grids[c.slot].dims[0] as f32, grids[c.slot].dims[1] as f32, grids[c.slot].dims[2] as f32);
+                    let (o, d) = ray_in(&c.m);
                     let inv = Vec3::ONE / d;
                     let ta = (Vec3::splat(-0.5) - o) * inv;
-                    let tb = (dims - Vec3::splat(0.5) - o) * inv;
+                    let tb = (dims_of(c.slot) - Vec3::splat(0.5) - o) * inv;
                     let (lo, hi) = (ta.min(tb), ta.max(tb));
                     let (t0, t1) = (lo.x.max(lo.y).max(lo.z), hi.x.min(hi.y).min(hi.z));
                     if t0 <= t1 {
@@ -225,6 +422,10 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                     (o, d)
                 })
                 .collect();
+            let extra_rays: Vec<Vec<Option<(Vec3, Vec3)>>> = chains
+                .iter()
+                .map(|c| c.extras.iter().map(|e| if let ExtraModel::Field { m, .. } = e { Some(ray_in(m)) } else { None }).collect())
+                .collect();
             let a = tmin.max(0.0);
             let step = frame.step_mm;
             let mut comp = match composite_kind.as_str() {
@@ -232,58 +433,92 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 "composite.mip" => Composite::Mip(Vec4::ZERO),
                 "composite.minip" => Composite::Minip(Vec4::ONE, false),
                 "composite.average" => Composite::Average(Vec4::ZERO, 0.0),
-                other => return Err(format!("the reference does not model `{other}`")),
+                _ => Composite::FirstHit { hit: Vec4::ZERO, threshold: f(&composite_p, "threshold") },
             };
             if tmax > a {
                 let mut t = a + 0.5 * step;
                 let mut index = 0u32;
                 while t <= tmax && index < frame.max_samples {
+                    let pos = origin + t * dir;
                     let mut inside = 0u32;
                     let mut cols = Vec::with_capacity(chains.len());
-                    for (c, (o, d)) in chains.iter().zip(&rays) {
+                    for ((c, (o, d)), xr) in chains.iter().zip(&rays).zip(&extra_rays) {
                         let v = *o + t * *d;
-                        let grid = &grids[c.slot];
-                        let hi = Vec3::new(grid.dims[0] as f32, grid.dims[1] as f32, grid.dims[2] as f32) - Vec3::splat(0.5);
                         let mut col = Vec4::ZERO;
-                        if v.cmpge(Vec3::splat(-0.5)).all() && v.cmple(hi).all() {
+                        if inside_box(v, c.slot) {
                             inside += 1;
-                            let mut s = Sample {
-                                value: if c.interpolation == 1 { grid.nearest(v) } else { grid.trilinear(v) },
-                                ..Default::default()
-                            };
-                            let (_, cp, row) = &c.classify;
-                            let x = ((s.value - f(cp, "window_center")) / f(cp, "window_width").max(1e-20) + 0.5).clamp(0.0, 1.0);
-                            let lc = lut_lookup(&luts[*row], x);
-                            col = lc.truncate().extend(lc.w * f(cp, "opacity"));
-                            if !c.ops.is_empty() && col.w > 0.0 {
-                                if c.gradient {
-                                    let m3 = Mat3::from_mat4(c.m);
-                                    let gw = m3.transpose() * grid.gradient(v);
+                            let mut s = Sample { value: sample(c.slot, v, c.interpolation), pos, ..Default::default() };
+                            let extras: Vec<Extra> = c
+                                .extras
+                                .iter()
+                                .zip(xr)
+                                .map(|(e, r)| match (e, r) {
+                                    (ExtraModel::Field { slot, interpolation, .. }, Some((xo, xd))) => {
+                                        let xv = *xo + t * *xd;
+                                        let value = if inside_box(xv, *slot) { sample(*slot, xv, *interpolation) } else { 0.0 };
+                                        Extra::Field(Sample { value, pos, ..Default::default() })
+                                    }
+                                    (ExtraModel::Plane { normal, point }, _) => Extra::Plane { normal: *normal, point: *point },
+                                    (ExtraModel::Point(p), _) => Extra::Point(*p),
+                                    _ => Extra::Point(Vec3::ZERO),
+                                })
+                                .collect();
+                            let args = |n: &NodeModel| -> Vec<Extra> { n.extras.iter().map(|j| extras[*j]).collect() };
+                            let mut keep = true;
+                            let mut cut: Option<Vec3> = None;
+                            for clip in &c.clips {
+                                let k = clip_eval(&clip.kind, &clip.params, pos, &args(clip));
+                                if !k.keep {
+                                    keep = false;
+                                } else if k.dist < step {
+                                    cut = Some(k.normal);
+                                }
+                            }
+                            if keep {
+                                let gradient = |s: &mut Sample| {
+                                    let gw = Mat3::from_mat4(c.m).transpose() * grids[c.slot].gradient(v);
                                     let len = gw.length();
                                     s.normal = if len > 1e-12 { -gw / len } else { Vec3::ZERO };
+                                    if let Some(n) = cut {
+                                        s.normal = n;
+                                    }
+                                };
+                                if c.classify_gradient {
+                                    gradient(&mut s);
+                                } else if let Some(n) = cut {
+                                    s.normal = n;
                                 }
-                                for (_, p) in &c.ops {
-                                    col = phong(col, &s, -dir, p, frame.light);
+                                let cp = &c.classify.params;
+                                let x = window01(s.value, f(cp, "window_center"), f(cp, "window_width"));
+                                col = if c.classify.kind == "classify.masked" {
+                                    let mask = extra_field(&args(&c.classify));
+                                    let (res, op) = if mask.value > f(cp, "threshold") {
+                                        ("lut_inside", "opacity_inside")
+                                    } else {
+                                        ("lut_outside", "opacity_outside")
+                                    };
+                                    let lc = lut_lookup(&luts[c.classify.luts[res]], x);
+                                    lc.truncate().extend(lc.w * f(cp, op))
+                                } else {
+                                    let lc = lut_lookup(&luts[c.classify.luts["lut"]], x);
+                                    lc.truncate().extend(lc.w * f(cp, "opacity"))
+                                };
+                                if !c.ops.is_empty() && col.w > 0.0 {
+                                    if c.ops_gradient && !c.classify_gradient {
+                                        gradient(&mut s);
+                                    }
+                                    for op in &c.ops {
+                                        col = match op.kind.as_str() {
+                                            "shade.phong" => phong(col, &s, -dir, &op.params, frame.light),
+                                            _ => focus(col, &s, &op.params, &args(op)),
+                                        };
+                                    }
                                 }
                             }
                         }
                         cols.push(col);
                     }
-                    let c = match combine_kind.as_str() {
-                        "combine.linear" => {
-                            let weights = v4(&combine_p, "weights");
-                            let mut rgb = Vec3::ZERO;
-                            let mut alpha = 0.0;
-                            for (i, col) in cols.iter().enumerate() {
-                                let wgt = if i < 4 { weights[i] } else { 1.0 };
-                                let ai = col.w * wgt;
-                                rgb += col.truncate() * ai;
-                                alpha += ai;
-                            }
-                            if alpha <= 0.0 { Vec4::ZERO } else { (rgb / alpha).extend(alpha.min(1.0)) }
-                        }
-                        _ => cols.iter().fold(Vec4::ZERO, |best, c| if c.w > best.w { *c } else { best }),
-                    };
+                    let c = combine(&combine_kind, &combine_p, &cols);
                     let premul = (c.truncate() * c.w).extend(c.w);
                     let go = match &mut comp {
                         Composite::FrontToBack { acc, ert } => {
@@ -314,6 +549,14 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                             }
                             true
                         }
+                        Composite::FirstHit { hit, threshold } => {
+                            if c.w >= *threshold && c.w > 0.0 {
+                                *hit = c.truncate().extend(1.0);
+                                false
+                            } else {
+                                true
+                            }
+                        }
                     };
                     if !go {
                         break;
@@ -339,6 +582,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                         Vec4::ZERO
                     }
                 }
+                Composite::FirstHit { hit, .. } => hit,
             };
             out.push(result + (1.0 - result.w) * (bg.truncate() * bg.w).extend(bg.w));
         }

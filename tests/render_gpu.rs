@@ -252,3 +252,58 @@ fn structure_edit_recompiles_and_undo_hits_the_cache() {
     assert_eq!(prepared.as_ref().unwrap().structure_hash(), hash, "removing it restores the old hash");
     assert_eq!(r.pipeline_builds(), 2, "the old structure's pipeline is a cache hit");
 }
+
+/// Coordinates, analytically: two volumes on different grids (spacing and
+/// origin differ) each hold one bright voxel at a known world point; in
+/// orthographic axis views the voxels appear at the pixels their affines
+/// predict, with the patient's right (+x) on the image's right (axial, from
+/// above; coronal, from behind) and anterior (+y) on the image's left in the
+/// sagittal view (from the patient's left).
+#[test]
+fn volumes_land_where_their_affines_say() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    // Volume A: 1 mm grid from (-20,-20,-20); bright voxel at world (10, 5, -6).
+    let mut a = Phantom::new([41, 41, 41], [1.0; 3], [-20.0, -20.0, -20.0]);
+    a.fill(|w, _| if (w - glam::DVec3::new(10.0, 5.0, -6.0)).length() < 0.1 { 1.0 } else { 0.0 });
+    a.write_nifti(&dir.path().join("a.nii")).unwrap();
+    // Volume B: 2 × 2.5 × 4 mm grid from (-18, -15, -16); bright voxel at world (-8, -10, 8).
+    let mut b = Phantom::new([19, 13, 9], [2.0, 2.5, 4.0], [-18.0, -15.0, -16.0]);
+    b.fill(|w, _| if (w - glam::DVec3::new(-8.0, -10.0, 8.0)).length() < 0.1 { 1.0 } else { 0.0 });
+    b.write_nifti(&dir.path().join("b.nii")).unwrap();
+    // The camera looks at the origin; 1 pixel = 1 mm over a 41 mm field.
+    let views = [
+        ("axial", [0.0, 0.0, 100.0], [0.0, 1.0, 0.0], [0usize, 1]),
+        ("coronal", [0.0, -100.0, 0.0], [0.0, 0.0, 1.0], [0, 2]),
+        ("sagittal", [-100.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1, 2]),
+    ];
+    for (name, eye, up, axes) in views {
+        let text = format!(
+            "[scene]\nsize = [41, 41]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.25\nstep_unit = \"mm\"\n\
+             [camera]\nprojection = \"orthographic\"\neye = {eye:?}\ntarget = [0.0, 0.0, 0.0]\nup = {up:?}\northo_height = 41.0\n"
+        ) + &chain(1, "a.nii", "\"gray_opaque\"", 0.5, 1.0, false)
+            + &chain(10, "b.nii", "\"gray_opaque\"", 0.5, 1.0, false)
+            + &tail("combine.max", &[2, 11], "composite.mip");
+        let g = graph_in(dir.path(), "g.toml", &text);
+        let prep = r.prepare(&g, &reg).unwrap();
+        let img = r.render_image(&prep, &g, [41, 41]).unwrap();
+        keep(&img, &format!("coords_{name}.png"));
+        for world in [[10.0f32, 5.0, -6.0], [-8.0, -10.0, 8.0]] {
+            // Image x: +x (axial, coronal) or −y (sagittal: anterior on the left); image y: up axis downwards.
+            let u = if name == "sagittal" { -world[axes[0]] } else { world[axes[0]] };
+            let v = world[axes[1]];
+            let (col, row) = ((20.0 + u).round() as u32, (20.0 - v).round() as u32);
+            // Brightest pixel in a 3×3 window around the prediction (trilinear spreads a voxel over neighbours).
+            let peak = (col.saturating_sub(1)..=col + 1)
+                .flat_map(|c| (row.saturating_sub(1)..=row + 1).map(move |r| (c, r)))
+                .map(|(c, r)| img.get_pixel(c.min(40), r.min(40)).0[0])
+                .max()
+                .unwrap();
+            assert!(peak > 100, "{name}: voxel at world {world:?} not found near pixel ({col}, {row}); peak {peak}");
+            // And it is the local maximum: the pixel at the mirror position is dark.
+            let mirror = img.get_pixel(40 - col, row).0[0];
+            assert!(mirror < 30, "{name}: mirrored position ({}, {row}) is bright ({mirror}): left/right flipped?", 40 - col);
+        }
+    }
+}

@@ -5,6 +5,8 @@ use crate::diag::Diagnostics;
 use crate::graph::{SceneGraph, file as graph_file};
 use crate::registry::Registry;
 use clap::{Parser, Subcommand, ValueEnum};
+
+pub mod tf;
 use std::path::{Path, PathBuf};
 
 #[derive(Parser, Debug)]
@@ -44,6 +46,11 @@ pub enum Command {
     Render(RenderArgs),
     /// Measure compile, pipeline and frame times of a graph.
     Bench(BenchArgs),
+    /// Transfer-function tools.
+    Tf {
+        #[command(subcommand)]
+        command: tf::TfCommand,
+    },
 }
 
 #[derive(clap::Args, Debug)]
@@ -198,6 +205,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         }
         Command::Render(args) => render_cmd(&cli.nodes, args),
         Command::Bench(args) => crate::bench::run(&cli.nodes, args),
+        Command::Tf { command } => tf::run(command),
     }
 }
 
@@ -280,7 +288,14 @@ fn volume_info(v: &crate::volume::Volume, reg: &Registry) -> String {
     let (lo, hi) = v.value_range();
     let q = crate::quicklook::percentiles(v, &[1.0, 50.0, 99.0]);
     let mut s = format!("{}\n", v.source.display());
-    s.push_str(&format!("  grid:      {} × {} × {} voxels, {} frame(s), stored as {}\n", v.dims[0], v.dims[1], v.dims[2], v.frames, v.voxels.type_name()));
+    s.push_str(&format!(
+        "  grid:      {} × {} × {} voxels, {} frame(s), stored as {}\n",
+        v.dims[0],
+        v.dims[1],
+        v.dims[2],
+        v.frames,
+        v.voxels.type_name()
+    ));
     s.push_str(&format!("  spacing:   {:.4} × {:.4} × {:.4} mm\n", v.spacing[0], v.spacing[1], v.spacing[2]));
     s.push_str(&format!("  scaling:   value = stored × {} + {}\n", v.slope, v.intercept));
     s.push_str(&format!("  values:    {lo} … {hi} (1st/50th/99th percentiles {:.4} / {:.4} / {:.4})\n", q[0], q[1], q[2]));
@@ -307,6 +322,25 @@ fn nodes_text(reg: &Registry) -> String {
     let mut s = String::new();
     for k in reg.kinds() {
         s.push_str(&format!("{}  [{}]\n    {}\n", k.name, k.stage.name(), k.doc));
+        if !matches!(k.stage, crate::registry::Stage::Volume | crate::registry::Stage::Control) {
+            s.push_str(&format!("    contract: {}\n", crate::registry::contract::kind_signature(k)));
+        }
+        for i in k.inputs.iter() {
+            let mut line = format!("    < {}: {}{}", i.name, i.ty.name(), if i.multi { " (several)" } else { "" });
+            if !i.required {
+                line.push_str(", optional");
+            }
+            if !i.doc.is_empty() {
+                line.push_str(&format!(" — {}", i.doc));
+            }
+            s.push_str(&format!("{line}\n"));
+        }
+        if let Some(o) = k.output {
+            s.push_str(&format!("    > {}\n", o.name()));
+        }
+        if let Some((lo, hi)) = k.arity {
+            s.push_str(&format!("    takes {lo}–{hi} inputs\n"));
+        }
         for p in &k.params {
             let mut line = format!("    - {}: {}", p.name, p.ty.describe());
             if let Some(d) = &p.default {
@@ -347,7 +381,8 @@ fn nodes_json(reg: &Registry) -> String {
                 "kind": k.name,
                 "stage": k.stage.name(),
                 "doc": k.doc,
-                "contract": k.stage.signature(),
+                "contract": crate::registry::contract::kind_signature(k),
+                "arity": k.arity.map(|(a, b)| [a, b]),
                 "params": k.params.iter().map(|p| json!({
                     "name": p.name,
                     "type": p.ty.describe(),
@@ -358,7 +393,7 @@ fn nodes_json(reg: &Registry) -> String {
                     "doc": p.doc,
                 })).collect::<Vec<_>>(),
                 "resources": k.resources.iter().map(|r| json!({"name": r.name, "type": format!("{:?}", r.ty), "param": r.param, "doc": r.doc})).collect::<Vec<_>>(),
-                "inputs": k.inputs.iter().map(|p| json!({"name": p.name, "type": p.ty.name(), "multi": p.multi, "required": p.required})).collect::<Vec<_>>(),
+                "inputs": k.inputs.iter().map(|p| json!({"name": p.name, "type": p.ty.name(), "multi": p.multi, "required": p.required, "doc": p.doc})).collect::<Vec<_>>(),
                 "output": k.output.map(|o| o.name()),
                 "manifest": k.manifest_path.display().to_string(),
             })

@@ -3,7 +3,7 @@
 //! Only structure decides the text: parameter values are read from the
 //! `params` uniform, never written into the code.
 
-use super::plan::{Chain, Plan};
+use super::plan::{Chain, ExtraSource, Plan};
 use crate::graph::SceneGraph;
 use crate::registry::contract::{PRELUDE, globals, instance_name, namespace_body, params_struct};
 use crate::registry::{Registry, Stage};
@@ -107,6 +107,37 @@ pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) 
     (o.text, o.map)
 }
 
+/// The extra arguments node `id` of chain `c` receives, after `p`.
+fn extra_args(chain: &Chain, c: usize, id: u32, reg: &Registry) -> String {
+    let mut s = String::new();
+    for (j, e) in chain.extras.iter().enumerate().filter(|(_, e)| e.node == id) {
+        match &e.source {
+            ExtraSource::Field { .. } => s.push_str(&format!(", x{c}_{j}")),
+            ExtraSource::Control { node, ty } => {
+                let fields = reg
+                    .kinds()
+                    .find_map(|k| k.output.and_then(|t| t.control_struct()).filter(|(name, _)| name == ty).map(|(_, f)| f))
+                    .unwrap_or(&[]);
+                let args: Vec<String> = fields.iter().map(|(f, _)| format!("params.n{node}.{f}")).collect();
+                s.push_str(&format!(", {ty}({})", args.join(", ")));
+            }
+        }
+    }
+    s
+}
+
+/// Per-ray matrices for a field reached through `transforms` from volume slot `k`.
+fn emit_ray_setup(o: &mut Out, name: &str, k: usize, transforms: &[u32], node: u32) {
+    if transforms.is_empty() {
+        o.line(1, &format!("let m{name} = frame.volumes[{k}].voxel_from_world;"), Some(node));
+    } else {
+        let reg_expr = transforms.iter().rev().map(|t| format!("n{t}_transform(params.n{t})")).collect::<Vec<_>>().join(" * ");
+        o.line(1, &format!("let m{name} = frame.volumes[{k}].voxel_from_world * inverse4({reg_expr});"), transforms.first().copied());
+    }
+    o.line(1, &format!("let o{name} = (m{name} * vec4f(ray.origin, 1.0)).xyz;"), Some(node));
+    o.line(1, &format!("let d{name} = (m{name} * vec4f(ray.dir, 0.0)).xyz;"), Some(node));
+}
+
 fn emit_chain(o: &mut Out, c: usize, chain: &Chain, g: &SceneGraph, reg: &Registry) {
     let kind_of = |id: u32| reg.kind(&g.node(id).expect("planned node").kind).expect("planned kind");
     let v = chain.volume;
@@ -119,13 +150,28 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, g: &SceneGraph, reg: &Regist
     o.line(3, &format!("s{c}.voxel = v{c};"), Some(v));
     o.line(3, &format!("s{c}.slot = {k}u;"), Some(v));
     o.line(3, &format!("if (params.n{v}.interpolation == 1u) {{ s{c}.value = voxel_nearest(vol{k}, v{c}); }} else {{ s{c}.value = voxel_trilinear(vol{k}, v{c}); }}"), Some(v));
+    for (j, e) in chain.extras.iter().enumerate() {
+        if let ExtraSource::Field { volume_slot, volume, .. } = &e.source {
+            let n = format!("{c}_{j}");
+            o.line(3, &format!("var x{n}: Sample;"), Some(e.node));
+            o.line(3, &format!("let xv{n} = ox{n} + t * dx{n};"), Some(e.node));
+            o.line(3, &format!("x{n}.pos = pos;"), Some(e.node));
+            o.line(3, &format!("x{n}.voxel = xv{n};"), Some(e.node));
+            o.line(3, &format!("x{n}.slot = {volume_slot}u;"), Some(e.node));
+            o.line(
+                3,
+                &format!("if (all(xv{n} >= vec3f(-0.5)) && all(xv{n} <= frame.volumes[{volume_slot}].dims.xyz - vec3f(0.5))) {{ if (params.n{volume}.interpolation == 1u) {{ x{n}.value = voxel_nearest(vol{volume_slot}, xv{n}); }} else {{ x{n}.value = voxel_trilinear(vol{volume_slot}, xv{n}); }} }}"),
+                Some(e.node),
+            );
+        }
+    }
     let classify_needs = kind_of(chain.classify).needs_gradient || chain.clips.iter().any(|id| kind_of(*id).needs_gradient);
     let ops_need = chain.colour_ops.iter().any(|id| kind_of(*id).needs_gradient);
     o.line(3, "var keep = true;", Some(v));
     o.line(3, "var cut = false;", Some(v));
     o.line(3, "var cut_normal = vec3f(0.0);", Some(v));
     for clip in &chain.clips {
-        o.line(3, &format!("let k{clip}_{c} = n{clip}_clip(pos, params.n{clip});"), Some(*clip));
+        o.line(3, &format!("let k{clip}_{c} = n{clip}_clip(pos, params.n{clip}{});", extra_args(chain, c, *clip, reg)), Some(*clip));
         o.line(3, &format!("if (!k{clip}_{c}.keep) {{ keep = false; }} else if (k{clip}_{c}.dist < step) {{ cut = true; cut_normal = k{clip}_{c}.normal; }}"), Some(*clip));
     }
     o.line(3, "if (keep) {", Some(v));
@@ -146,7 +192,11 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, g: &SceneGraph, reg: &Regist
     } else {
         o.line(4, &format!("if (cut) {{ s{c}.normal = cut_normal; s{c}.on_cut = 1u; }}"), Some(v));
     }
-    o.line(4, &format!("var col = n{}_classify(s{c}, params.n{});", chain.classify, chain.classify), Some(chain.classify));
+    o.line(
+        4,
+        &format!("var col = n{}_classify(s{c}, params.n{}{});", chain.classify, chain.classify, extra_args(chain, c, chain.classify, reg)),
+        Some(chain.classify),
+    );
     if !chain.colour_ops.is_empty() {
         o.line(4, "if (col.a > 0.0) {", Some(v));
         if ops_need && !classify_needs {
@@ -154,8 +204,12 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, g: &SceneGraph, reg: &Regist
         }
         for op in &chain.colour_ops {
             match kind_of(*op).stage {
-                Stage::Shade => o.line(5, &format!("col = n{op}_shade(col, s{c}, -ray.dir, params.n{op});"), Some(*op)),
-                _ => o.line(5, &format!("col = n{op}_modulate(col, s{c}, params.n{op});"), Some(*op)),
+                Stage::Shade => o.line(
+                    5,
+                    &format!("col = n{op}_shade(col, s{c}, -ray.dir, params.n{op}{});", extra_args(chain, c, *op, reg)),
+                    Some(*op),
+                ),
+                _ => o.line(5, &format!("col = n{op}_modulate(col, s{c}, params.n{op}{});", extra_args(chain, c, *op, reg)), Some(*op)),
             }
         }
         o.line(4, "}", Some(v));
@@ -188,18 +242,12 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     for (c, chain) in plan.chains.iter().enumerate() {
         let v = chain.volume;
         let k = chain.volume_slot;
-        if chain.transforms.is_empty() {
-            o.line(1, &format!("let m{c} = frame.volumes[{k}].voxel_from_world;"), Some(v));
-        } else {
-            let reg_expr = chain.transforms.iter().rev().map(|t| format!("n{t}_transform(params.n{t})")).collect::<Vec<_>>().join(" * ");
-            o.line(
-                1,
-                &format!("let m{c} = frame.volumes[{k}].voxel_from_world * inverse4({reg_expr});"),
-                chain.transforms.first().copied(),
-            );
+        emit_ray_setup(o, &c.to_string(), k, &chain.transforms, v);
+        for (j, e) in chain.extras.iter().enumerate() {
+            if let ExtraSource::Field { volume_slot, transforms, .. } = &e.source {
+                emit_ray_setup(o, &format!("x{c}_{j}"), *volume_slot, transforms, e.node);
+            }
         }
-        o.line(1, &format!("let o{c} = (m{c} * vec4f(ray.origin, 1.0)).xyz;"), Some(v));
-        o.line(1, &format!("let d{c} = (m{c} * vec4f(ray.dir, 0.0)).xyz;"), Some(v));
         o.line(1, &format!("let b{c} = ray_box(o{c}, d{c}, vec3f(-0.5), frame.volumes[{k}].dims.xyz - vec3f(0.5));"), Some(v));
         o.line(1, &format!("if (b{c}.x <= b{c}.y) {{ tmin = min(tmin, b{c}.x); tmax = max(tmax, b{c}.y); }}"), Some(v));
     }

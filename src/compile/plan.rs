@@ -61,6 +61,25 @@ pub struct Chain {
     /// Shade and modulate nodes after classify, in application order.
     pub colour_ops: Vec<u32>,
     pub needs_gradient: bool,
+    /// Extra inputs of the chain's nodes (a mask volume, a master plane), in
+    /// node order then port-name order: what the body's extra arguments are.
+    pub extras: Vec<ExtraInput>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExtraInput {
+    /// The node that takes the input, and the port.
+    pub node: u32,
+    pub port: String,
+    pub source: ExtraSource,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum ExtraSource {
+    /// Another volume sampled at the same world point (through its transforms).
+    Field { volume_slot: usize, volume: u32, transforms: Vec<u32> },
+    /// A control node's parameters, packed into the prelude struct `ty`.
+    Control { node: u32, ty: String },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -199,7 +218,52 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
             }
         };
         let needs_gradient = clips.iter().chain(&colour_ops).chain([&classify]).any(|id| kind_of(*id).needs_gradient);
-        chains.push(Chain { volume_slot, volume, transforms, clips, classify, colour_ops, needs_gradient });
+        let mut extras = Vec::new();
+        let mut chain_nodes: Vec<u32> = clips.iter().chain([&classify]).chain(&colour_ops).copied().collect();
+        chain_nodes.sort();
+        for id in chain_nodes {
+            for port in kind_of(id).extra_inputs() {
+                let src = g.inputs(id, &port.name)[0];
+                let source = match kind_of(src).stage {
+                    Stage::Control => ExtraSource::Control { node: src, ty: port.ty.arg_type().unwrap_or_default().to_string() },
+                    _ => {
+                        let mut ts = Vec::new();
+                        let mut cur = src;
+                        while kind_of(cur).stage == Stage::Transform {
+                            ts.push(cur);
+                            cur = g.inputs(cur, "in")[0];
+                        }
+                        if kind_of(cur).stage != Stage::Volume {
+                            d.push(err(
+                                id,
+                                "P003",
+                                format!(
+                                    "input `{}` must come from a volume (through transforms only); node {cur} is `{}`",
+                                    port.name,
+                                    kind_of(cur).name
+                                ),
+                            ));
+                            continue;
+                        }
+                        ts.reverse();
+                        let slot = match volumes.iter().position(|v| v.node == cur) {
+                            Some(i) => i,
+                            None => {
+                                let file = match g.node(cur).and_then(|n| n.params.get("file")) {
+                                    Some(crate::value::Value::Str(f)) => f.clone(),
+                                    _ => String::new(),
+                                };
+                                volumes.push(VolumeSlot { node: cur, file });
+                                volumes.len() - 1
+                            }
+                        };
+                        ExtraSource::Field { volume_slot: slot, volume: cur, transforms: ts }
+                    }
+                };
+                extras.push(ExtraInput { node: id, port: port.name.clone(), source });
+            }
+        }
+        chains.push(Chain { volume_slot, volume, transforms, clips, classify, colour_ops, needs_gradient, extras });
     }
     if !d.is_empty() {
         return Err(d);
@@ -218,6 +282,10 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         .chain([combine, composite])
         .chain(ray)
         .chain(intervals.iter().copied())
+        .chain(chains.iter().flat_map(|c| c.extras.iter()).flat_map(|e| match &e.source {
+            ExtraSource::Field { volume, transforms, .. } => [*volume].into_iter().chain(transforms.iter().copied()).collect::<Vec<_>>(),
+            ExtraSource::Control { node, .. } => vec![*node],
+        }))
         .collect();
     used.sort();
     used.dedup();

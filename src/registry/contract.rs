@@ -39,10 +39,13 @@ pub enum Stage {
     Composite,
     Ray,
     Interval,
+    /// Shared parameters (a master plane, a focus point) other nodes read
+    /// through an edge; no body.
+    Control,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 10] = [
+    pub const ALL: [Stage; 11] = [
         Stage::Volume,
         Stage::Transform,
         Stage::Clip,
@@ -53,6 +56,7 @@ impl Stage {
         Stage::Composite,
         Stage::Ray,
         Stage::Interval,
+        Stage::Control,
     ];
 
     pub fn name(self) -> &'static str {
@@ -67,6 +71,7 @@ impl Stage {
             Stage::Composite => "composite",
             Stage::Ray => "ray",
             Stage::Interval => "interval",
+            Stage::Control => "control",
         }
     }
 
@@ -76,7 +81,7 @@ impl Stage {
 
     /// Input ports and output type, fixed per stage.
     pub fn ports(self) -> (Vec<PortSpec>, Option<PortType>) {
-        let port = |name: &str, ty, multi, required| PortSpec { name: name.into(), ty, multi, required };
+        let port = |name: &str, ty, multi, required| PortSpec { name: name.into(), ty, multi, required, extra: false, doc: String::new() };
         match self {
             Stage::Volume => (vec![], Some(PortType::Field)),
             Stage::Transform | Stage::Clip => (vec![port("in", PortType::Field, false, true)], Some(PortType::Field)),
@@ -93,13 +98,15 @@ impl Stage {
             ),
             Stage::Ray => (vec![], Some(PortType::Ray)),
             Stage::Interval => (vec![], Some(PortType::Intervals)),
+            // A control node's output type comes from its manifest.
+            Stage::Control => (vec![], None),
         }
     }
 
     /// The functions a body of this stage must define, in call order.
     pub fn entry_points(self) -> &'static [&'static str] {
         match self {
-            Stage::Volume => &[],
+            Stage::Volume | Stage::Control => &[],
             Stage::Transform => &["transform"],
             Stage::Clip => &["clip"],
             Stage::Classify => &["classify"],
@@ -115,7 +122,7 @@ impl Stage {
     /// The signature(s) a body must define, as shown in error messages.
     pub fn signature(self) -> &'static str {
         match self {
-            Stage::Volume => "(none: generated)",
+            Stage::Volume | Stage::Control => "(none: generated)",
             Stage::Transform => "fn transform(p: Params) -> mat4x4f",
             Stage::Clip => "fn clip(pos: vec3f, p: Params) -> Clip",
             Stage::Classify => "fn classify(s: Sample, p: Params) -> vec4f",
@@ -143,7 +150,7 @@ impl Stage {
     /// naga validating it proves the body matches the contract.
     fn contract_call(self) -> &'static str {
         match self {
-            Stage::Volume => "",
+            Stage::Volume | Stage::Control => "",
             Stage::Transform => "fn vg_contract(p: Params) -> mat4x4f { return transform(p); }",
             Stage::Clip => "fn vg_contract(pos: vec3f, p: Params) -> Clip { return clip(pos, p); }",
             Stage::Classify => "fn vg_contract(s: Sample, p: Params) -> vec4f { return classify(s, p); }",
@@ -194,8 +201,34 @@ pub fn globals(volume_slots: usize) -> String {
 }
 
 /// Checks a kind's body against its stage contract with naga.
+/// The stage signature with the kind's extra inputs appended, for messages.
+pub fn kind_signature(kind: &NodeKind) -> String {
+    let base = kind.stage.signature();
+    let extras: Vec<String> = kind.extra_inputs().map(|i| format!("{}: {}", i.name, i.ty.arg_type().unwrap_or("?"))).collect();
+    if extras.is_empty() {
+        return base.to_string();
+    }
+    match base.find("p: Params)") {
+        Some(at) => format!("{}p: Params, {}){}", &base[..at], extras.join(", "), &base[at + "p: Params)".len()..]),
+        None => base.to_string(),
+    }
+}
+
+/// The contract check call with the kind's extra inputs added after `p`.
+fn contract_call_for(kind: &NodeKind) -> String {
+    let call = kind.stage.contract_call().to_string();
+    let extras: Vec<&crate::registry::PortSpec> = kind.extra_inputs().collect();
+    if extras.is_empty() {
+        return call;
+    }
+    let params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type().unwrap_or("f32"))).collect();
+    let args: String = extras.iter().map(|i| format!(", x_{}", i.name)).collect();
+    // Declared parameters end with `p: Params)`; the call ends with `p)`.
+    call.replacen("p: Params)", &format!("p: Params{params})"), 1).replacen(", p)", &format!(", p{args})"), 1)
+}
+
 pub fn check_body(kind: &NodeKind) -> Result<(), Diagnostics> {
-    if kind.stage == Stage::Volume {
+    if matches!(kind.stage, Stage::Volume | Stage::Control) {
         return Ok(());
     }
     let file = &kind.body_path;
@@ -229,7 +262,7 @@ pub fn check_body(kind: &NodeKind) -> Result<(), Diagnostics> {
         head.push_str("const N: u32 = 2u;\n");
     }
     let body_start = head.len();
-    let source = format!("{head}{}\n{}\n", kind.body, kind.stage.contract_call());
+    let source = format!("{head}{}\n{}\n", kind.body, contract_call_for(kind));
     let to_body = |span: std::ops::Range<usize>| -> Option<std::ops::Range<usize>> {
         (span.start >= body_start && span.end <= body_start + kind.body.len()).then(|| span.start - body_start..span.end - body_start)
     };

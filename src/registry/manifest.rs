@@ -40,6 +40,8 @@ pub struct NodeKind {
     pub output: Option<PortType>,
     /// The chain must compute gradients for this node (costs six extra samples).
     pub needs_gradient: bool,
+    /// Combine kinds: the number of inputs they take, [min, max].
+    pub arity: Option<(u32, u32)>,
     /// WGSL source of the body (empty for the `volume` source, whose sampling
     /// code is generated).
     pub body: String,
@@ -48,6 +50,10 @@ pub struct NodeKind {
 }
 
 impl NodeKind {
+    /// Inputs declared by the manifest, in the order the body receives them.
+    pub fn extra_inputs(&self) -> impl Iterator<Item = &PortSpec> {
+        self.inputs.iter().filter(|p| p.extra)
+    }
     pub fn param(&self, name: &str) -> Option<&ParamSpec> {
         self.params.iter().find(|p| p.name == name)
     }
@@ -257,6 +263,10 @@ pub enum PortType {
     Rgba,
     Ray,
     Intervals,
+    /// A plane shared by several nodes (a master clip plane): prelude `struct Plane`.
+    Plane,
+    /// A point shared by several nodes (a focus of attention): prelude `struct Point`.
+    Point,
 }
 
 impl PortType {
@@ -266,6 +276,32 @@ impl PortType {
             PortType::Rgba => "rgba",
             PortType::Ray => "ray",
             PortType::Intervals => "intervals",
+            PortType::Plane => "plane",
+            PortType::Point => "point",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<PortType> {
+        [PortType::Field, PortType::Rgba, PortType::Ray, PortType::Intervals, PortType::Plane, PortType::Point]
+            .into_iter()
+            .find(|t| t.name() == s)
+    }
+
+    /// For types a control node provides: the prelude struct and its fields
+    /// (each filled from the control node's parameter of the same name).
+    pub fn control_struct(self) -> Option<(&'static str, &'static [(&'static str, &'static str)])> {
+        match self {
+            PortType::Plane => Some(("Plane", &[("normal", "vec3f"), ("point", "vec3f")])),
+            PortType::Point => Some(("Point", &[("pos", "vec3f")])),
+            _ => None,
+        }
+    }
+
+    /// The WGSL argument type an extra input of this type arrives as.
+    pub fn arg_type(self) -> Option<&'static str> {
+        match self {
+            PortType::Field => Some("Sample"),
+            _ => self.control_struct().map(|(s, _)| s),
         }
     }
 }
@@ -277,6 +313,10 @@ pub struct PortSpec {
     /// Takes several sources (combine inputs, interval lists).
     pub multi: bool,
     pub required: bool,
+    /// Declared by the manifest (beyond the stage's own ports): the body
+    /// receives it as an extra argument after `p`, in name order.
+    pub extra: bool,
+    pub doc: String,
 }
 
 #[derive(Deserialize)]
@@ -292,6 +332,20 @@ struct RawManifest {
     params: BTreeMap<String, RawParam>,
     #[serde(default)]
     resources: BTreeMap<String, RawResource>,
+    #[serde(default)]
+    inputs: BTreeMap<String, RawInput>,
+    /// For control nodes: what they provide (`plane`, `point`).
+    output: Option<String>,
+    /// For combine kinds: how many inputs they take, [min, max].
+    arity: Option<[u32; 2]>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInput {
+    #[serde(rename = "type")]
+    ty: String,
+    doc: String,
 }
 
 #[derive(Deserialize)]
@@ -396,9 +450,9 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
         }
     }
     let (body, body_path) = match (&raw.body, stage) {
-        (None, Stage::Volume) => (String::new(), path.to_path_buf()),
-        (Some(_), Stage::Volume) => {
-            diags.push(Diagnostic::new("N008", path, "a volume source has no body: its sampling code is generated"));
+        (None, Stage::Volume | Stage::Control) => (String::new(), path.to_path_buf()),
+        (Some(_), Stage::Volume | Stage::Control) => {
+            diags.push(Diagnostic::new("N008", path, "volume and control kinds have no body: their code is generated"));
             (String::new(), path.to_path_buf())
         }
         (None, _) => {
@@ -423,8 +477,66 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
     if !diags.is_empty() {
         return Err(diags);
     }
-    let (inputs, output) = stage.ports();
+    let (mut inputs, mut output) = stage.ports();
+    for (name, ri) in raw.inputs {
+        let ty = match PortType::parse(&ri.ty) {
+            Some(t) if t.arg_type().is_some() => t,
+            _ => {
+                diags.push(Diagnostic::new(
+                    "N012",
+                    path,
+                    format!("input `{name}`: type `{}` cannot be an extra input (expected field, plane or point)", ri.ty),
+                ));
+                continue;
+            }
+        };
+        if !matches!(stage, Stage::Clip | Stage::Classify | Stage::Shade | Stage::Modulate) {
+            diags.push(Diagnostic::new(
+                "N012",
+                path,
+                format!("input `{name}`: only clip, classify, shade and modulate kinds take extra inputs"),
+            ));
+            continue;
+        }
+        if !is_ident(&name) || inputs.iter().any(|p| p.name == name) {
+            diags.push(Diagnostic::new("N012", path, format!("input `{name}` must be a WGSL identifier unlike the stage's own ports")));
+            continue;
+        }
+        inputs.push(PortSpec { name, ty, multi: false, required: true, extra: true, doc: ri.doc });
+    }
+    match (stage, raw.output.as_deref()) {
+        (Stage::Control, Some(o)) => match PortType::parse(o).and_then(|t| t.control_struct().map(|s| (t, s))) {
+            Some((t, (_, fields))) => {
+                for (f, ty) in fields {
+                    if !params.iter().any(|p| p.name == *f && p.ty.wgsl() == Some(*ty)) {
+                        diags.push(Diagnostic::new("N013", path, format!("a control node providing `{o}` needs a `{ty}` parameter `{f}`")));
+                    }
+                }
+                output = Some(t);
+            }
+            None => diags.push(Diagnostic::new("N013", path, format!("a control node provides `plane` or `point`, not `{o}`"))),
+        },
+        (Stage::Control, None) => diags.push(Diagnostic::new("N013", path, "a control node needs `output = \"plane\"` or `\"point\"`")),
+        (_, Some(_)) => diags.push(Diagnostic::new("N013", path, "only control nodes declare `output`; other stages' outputs are fixed")),
+        (_, None) => {}
+    }
+    let arity = match (raw.arity, stage) {
+        (None, _) => None,
+        (Some([lo, hi]), Stage::Combine) if lo >= 1 && lo <= hi => Some((lo, hi)),
+        (Some(_), Stage::Combine) => {
+            diags.push(Diagnostic::new("N014", path, "arity must be [min, max] with 1 <= min <= max"));
+            None
+        }
+        (Some(_), _) => {
+            diags.push(Diagnostic::new("N014", path, "only combine kinds declare an arity"));
+            None
+        }
+    };
+    if !diags.is_empty() {
+        return Err(diags);
+    }
     Ok(NodeKind {
+        arity,
         name: raw.kind,
         stage,
         doc: raw.doc,

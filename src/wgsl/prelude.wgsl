@@ -37,6 +37,17 @@ struct Clip {
     normal: vec3f,
 }
 
+// A plane from a control node (e.g. the master clip plane), world mm.
+struct Plane {
+    normal: vec3f,
+    point: vec3f,
+}
+
+// A point from a control node (e.g. a shared focus of attention), world mm.
+struct Point {
+    pos: vec3f,
+}
+
 // What the composite stage sees besides the combined colour.
 struct SampleCtx {
     t: f32,          // ray parameter of the sample (mm from the ray origin)

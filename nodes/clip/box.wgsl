@@ -1,0 +1,33 @@
+fn box_rotation(deg: vec3f) -> mat3x3f {
+    let r = radians(deg);
+    let cx = cos(r.x); let sx = sin(r.x);
+    let cy = cos(r.y); let sy = sin(r.y);
+    let cz = cos(r.z); let sz = sin(r.z);
+    let rx = mat3x3f(vec3f(1.0, 0.0, 0.0), vec3f(0.0, cx, sx), vec3f(0.0, -sx, cx));
+    let ry = mat3x3f(vec3f(cy, 0.0, -sy), vec3f(0.0, 1.0, 0.0), vec3f(sy, 0.0, cy));
+    let rz = mat3x3f(vec3f(cz, sz, 0.0), vec3f(-sz, cz, 0.0), vec3f(0.0, 0.0, 1.0));
+    return rz * ry * rx;
+}
+
+fn clip(pos: vec3f, p: Params) -> Clip {
+    let r = box_rotation(p.rotate);
+    let local = transpose(r) * (pos - p.center);
+    let q = abs(local) - 0.5 * p.size;
+    // The face nearest the point: the axis where q is largest.
+    var axis = 0u;
+    if (q.y > q.x && q.y >= q.z) {
+        axis = 1u;
+    } else if (q.z > q.x && q.z > q.y) {
+        axis = 2u;
+    }
+    var outward = vec3f(0.0);
+    outward[axis] = select(-1.0, 1.0, local[axis] >= 0.0);
+    let face = r * outward;
+    let inside_depth = -max(q.x, max(q.y, q.z));
+    if (p.keep == 0u) {
+        return Clip(inside_depth >= 0.0, inside_depth, face);
+    }
+    // Keep the outside: the cut face looks into the removed box.
+    let outside_dist = length(max(q, vec3f(0.0)));
+    return Clip(inside_depth <= 0.0, outside_dist, -face);
+}

@@ -1,0 +1,413 @@
+//! The AVM / neurosurgery node library (issue 4): every kind rendered on the
+//! GPU and compared with the CPU reference, plus analytic checks — a clip
+//! plane removes exactly its half-space, the cut face is lit with the plane
+//! normal, the focus leaves its sphere unchanged and attenuates outside by the
+//! falloff, opacity_color takes alpha from A and colour from B.
+
+mod common;
+use common::*;
+use volgraph::phantom::Phantom;
+
+/// Graph text builder: nodes as (id, kind, inputs, params) TOML fragments.
+struct G {
+    text: String,
+}
+
+impl G {
+    fn new(size: u32, projection: &str, eye: [f32; 3], up: [f32; 3], extra_scene: &str) -> G {
+        G {
+            text: format!(
+                "[scene]\nsize = [{size}, {size}]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\n{extra_scene}\n\
+                 [camera]\nprojection = \"{projection}\"\neye = {eye:?}\ntarget = [0.0, 0.0, 0.0]\nup = {up:?}\nfov_y = 40.0\northo_height = 32.0\n"
+            ),
+        }
+    }
+    fn node(mut self, id: u32, kind: &str, inputs: &str, params: &str) -> G {
+        self.text.push_str(&format!("\n[[node]]\nid = {id}\nkind = \"{kind}\"\n"));
+        if !inputs.is_empty() {
+            self.text.push_str(&format!("inputs = {{ {inputs} }}\n"));
+        }
+        if !params.is_empty() {
+            self.text.push_str(&format!("params = {{ {params} }}\n"));
+        }
+        self
+    }
+}
+
+fn blob(dir: &std::path::Path) {
+    let mut p = Phantom::centred([32, 32, 32], [1.0; 3]);
+    p.fill(|w, _| {
+        let d = w.length() / 13.0;
+        ((1.0 - d).max(0.0) + 0.2 * (w.x * 0.4).sin().abs() * (1.0 - d).max(0.0)) as f32
+    });
+    p.write_nifti(&dir.join("blob.nii")).unwrap();
+    // A second volume on another grid: a tube along z (a vessel stand-in).
+    let mut v = Phantom::new([20, 20, 24], [1.5, 1.5, 1.25], [-14.25, -14.25, -14.375]);
+    v.fill(|w, _| if ((w.x - 3.0).powi(2) + (w.y + 2.0).powi(2)).sqrt() < 3.0 { 1.0 } else { 0.0 });
+    v.write_nifti(&dir.join("tube.nii")).unwrap();
+    // A mask: the half-space y > 0 of the blob grid.
+    let mut m = Phantom::centred([16, 16, 16], [2.0; 3]);
+    m.fill(|w, _| if w.y > 0.0 { 1.0 } else { 0.0 });
+    m.write_nifti(&dir.join("mask.nii")).unwrap();
+}
+
+fn compare(name: &str, g: &volgraph::graph::SceneGraph) {
+    let mut r = match renderer() {
+        Some(r) => r,
+        None => return,
+    };
+    let reg = registry();
+    let (gpu, cpu) = gpu_and_reference(&mut r, g, &reg);
+    keep(&gpu, &format!("avm_{name}_gpu.png"));
+    keep(&cpu, &format!("avm_{name}_cpu.png"));
+    let d = max_diff(&gpu, &cpu);
+    assert!(d <= 2, "{name}: GPU and CPU reference differ by {d}/255");
+    let lit = gpu.pixels().filter(|p| p.0[0] > 8 || p.0[1] > 8 || p.0[2] > 8).count();
+    assert!(lit > 40, "{name}: the image is nearly blank ({lit} lit pixels)");
+}
+
+const PERSP: [f32; 3] = [38.0, -46.0, 30.0];
+const UPZ: [f32; 3] = [0.0, 0.0, 1.0];
+
+fn blob_chain(g: G, classify_inputs: &str) -> G {
+    let _ = classify_inputs;
+    g.node(1, "volume", "", "file = \"blob.nii\"")
+}
+
+#[test]
+fn clip_plane_and_box_match_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    blob(dir.path());
+    let cases = [
+        ("plane", "clip.plane", "in = 1, plane = 20", "offset = 2.0"),
+        ("plane_flipped", "clip.plane", "in = 1, plane = 20", "offset = -3.0, flip = true"),
+        ("box_inside", "clip.box", "in = 1", "center = [2.0, 0.0, 0.0], size = [14.0, 30.0, 18.0], rotate = [0.0, 0.0, 30.0]"),
+        ("box_outside", "clip.box", "in = 1", "center = [4.0, -4.0, 4.0], size = [12.0, 12.0, 12.0], keep = \"outside\""),
+    ];
+    for (name, kind, inputs, params) in cases {
+        let g = blob_chain(G::new(48, "perspective", PERSP, UPZ, ""), "")
+            .node(20, "control.plane", "", "normal = [1.0, -0.5, 0.3], point = [0.0, 0.0, 0.0]")
+            .node(2, kind, inputs, params)
+            .node(3, "classify.lut1d", "in = 2", "tf = \"hot\", window_center = 0.4, window_width = 0.8")
+            .node(4, "shade.phong", "in = 3", "")
+            .node(5, "combine.linear", "in = [4]", "")
+            .node(6, "composite.front_to_back", "in = 5", "");
+        let g = graph_in(dir.path(), "g.toml", &g.text);
+        compare(name, &g);
+    }
+}
+
+/// Orthographic view along −z of a plane x = 3 (master plane at x = 1, offset
+/// 2): every pixel whose world x exceeds 3 is background, every pixel of the
+/// blob left of it is not; seen face-on (from +x), the cut face is lit as a
+/// surface facing the viewer: ambient + diffuse + specular of a headlight.
+#[test]
+fn clip_plane_removes_exactly_its_half_space_and_lights_the_cut_face() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = Phantom::centred([32, 32, 32], [1.0; 3]);
+    p.fill(|w, _| if w.length() < 14.0 { 0.8 } else { 0.0 });
+    p.write_nifti(&dir.path().join("ball.nii")).unwrap();
+    let make = |eye: [f32; 3], up: [f32; 3]| {
+        G::new(32, "orthographic", eye, up, "")
+            .node(1, "volume", "", "file = \"ball.nii\"")
+            .node(20, "control.plane", "", "normal = [1.0, 0.0, 0.0], point = [1.0, 0.0, 0.0]")
+            .node(2, "clip.plane", "in = 1, plane = 20", "offset = 2.0")
+            .node(3, "classify.lut1d", "in = 2", "tf = [[0.0, 0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0, 0.0], [0.51, 0.6, 0.4, 0.2, 1.0], [1.0, 0.6, 0.4, 0.2, 1.0]], window_center = 0.5, window_width = 1.0")
+            .node(4, "shade.phong", "in = 3", "ambient = 0.2, diffuse = 0.6, specular = 0.1, shininess = 10.0")
+            .node(5, "combine.linear", "in = [4]", "")
+            .node(6, "composite.front_to_back", "in = 5", "")
+    };
+    // From above: 1 pixel = 1 mm, pixel column c covers world x in [c - 16, c - 15].
+    let g = graph_in(dir.path(), "top.toml", &make([0.0, 0.0, 60.0], [0.0, 1.0, 0.0]).text);
+    let prep = r.prepare(&g, &reg).unwrap();
+    let img = r.render_image(&prep, &g, [32, 32]).unwrap();
+    keep(&img, "avm_clip_halfspace.png");
+    for row in 0..32u32 {
+        for col in 0..32u32 {
+            let x = col as f32 - 15.5; // pixel centre, world x
+            let y = 15.5 - row as f32;
+            let lit = img.get_pixel(col, row).0[..3].iter().any(|c| *c > 0);
+            if x > 3.0 {
+                assert!(!lit, "pixel ({col}, {row}) at x = {x} lies beyond the plane but is drawn");
+            } else if x < 2.0 && (x * x + y * y).sqrt() < 12.0 {
+                assert!(lit, "pixel ({col}, {row}) at x = {x} is inside the ball and before the plane but empty");
+            }
+        }
+    }
+    // Face-on from +x: the first sample is on the cut face; normal = +x = towards the eye.
+    let g = graph_in(dir.path(), "side.toml", &make([60.0, 0.0, 0.0], [0.0, 0.0, 1.0]).text);
+    let prep = r.prepare(&g, &reg).unwrap();
+    let img = r.render_image(&prep, &g, [32, 32]).unwrap();
+    keep(&img, "avm_clip_cut_face.png");
+    let want = [0.6f32, 0.4, 0.2].map(|c| ((c * (0.2 + 0.6) + 0.1).min(1.0) * 255.0).round() as i32);
+    let got = img.get_pixel(16, 16).0;
+    for ch in 0..3 {
+        assert!((got[ch] as i32 - want[ch]).abs() <= 2, "cut face colour {got:?}, expected {want:?} (lit with the plane normal)");
+    }
+}
+
+/// A master plane with per-volume offsets: both volumes are cut parallel to
+/// it, each at its own offset, and moving the master moves both (no rebuild).
+#[test]
+fn master_plane_cuts_every_volume_at_its_offset() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    let mut slab = Phantom::centred([32, 32, 4], [1.0; 3]);
+    slab.fill(|_, _| 1.0);
+    slab.write_nifti(&dir.path().join("a.nii")).unwrap();
+    let mut b = Phantom::new([16, 16, 2], [2.0, 2.0, 2.0], [-15.0, -15.0, 6.0]);
+    b.fill(|_, _| 1.0);
+    b.write_nifti(&dir.path().join("b.nii")).unwrap();
+    let text = G::new(32, "orthographic", [0.0, 0.0, 60.0], [0.0, 1.0, 0.0], "")
+        .node(1, "volume", "", "file = \"a.nii\"")
+        .node(11, "volume", "", "file = \"b.nii\"")
+        .node(20, "control.plane", "", "normal = [1.0, 0.0, 0.0], point = [0.0, 0.0, 0.0]")
+        .node(2, "clip.plane", "in = 1, plane = 20", "offset = -6.0")
+        .node(12, "clip.plane", "in = 11, plane = 20", "offset = 5.0")
+        .node(3, "classify.lut1d", "in = 2", "tf = [[0.0, 0.0, 1.0, 0.0, 1.0], [1.0, 0.0, 1.0, 0.0, 1.0]]")
+        .node(13, "classify.lut1d", "in = 12", "tf = [[0.0, 1.0, 0.0, 0.0, 1.0], [1.0, 1.0, 0.0, 0.0, 1.0]]")
+        .node(5, "combine.max", "in = [3, 13]", "")
+        .node(6, "composite.mip", "in = 5", "")
+        .text;
+    let mut g = graph_in(dir.path(), "g.toml", &text);
+    let mut prepared = None;
+    let check = |img: &image::RgbaImage, master_x: f32| {
+        for col in 0..32u32 {
+            let x = col as f32 - 15.5;
+            let px = img.get_pixel(col, 16).0;
+            // Red (volume B) reaches to master + 5, green (A) to master - 6.
+            assert_eq!(px[0] > 128, x < master_x + 5.0, "column {col} (x = {x}): red {px:?}, master at {master_x}");
+            assert_eq!(px[1] > 128, x < master_x - 6.0, "column {col} (x = {x}): green {px:?}, master at {master_x}");
+        }
+    };
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    let img = r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap();
+    keep(&img, "avm_master_plane.png");
+    check(&img, 0.0);
+    let builds = r.pipeline_builds();
+    g.node_mut(20).unwrap().params.insert(
+        "point".into(),
+        volgraph::value::Value::List(vec![
+            volgraph::value::Value::Float(4.0),
+            volgraph::value::Value::Float(0.0),
+            volgraph::value::Value::Float(0.0),
+        ]),
+    );
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    let img = r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap();
+    check(&img, 4.0);
+    assert_eq!(r.pipeline_builds(), builds, "moving the master plane rebuilt a pipeline");
+}
+
+#[test]
+fn masked_classify_focus_and_combines_match_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    blob(dir.path());
+    let masked = G::new(48, "perspective", PERSP, UPZ, "")
+        .node(1, "volume", "", "file = \"blob.nii\"")
+        .node(7, "volume", "", "file = \"mask.nii\", interpolation = \"nearest\"")
+        .node(
+            3,
+            "classify.masked",
+            "in = 1, mask = 7",
+            "tf_inside = \"hot\", tf_outside = \"winter\", window_center = 0.4, window_width = 0.8, opacity_outside = 0.5",
+        )
+        .node(4, "shade.phong", "in = 3", "")
+        .node(5, "combine.linear", "in = [4]", "")
+        .node(6, "composite.front_to_back", "in = 5", "");
+    compare("masked", &graph_in(dir.path(), "masked.toml", &masked.text));
+    for falloff in ["linear", "smoothstep", "gaussian"] {
+        let g = G::new(48, "perspective", PERSP, UPZ, "")
+            .node(1, "volume", "", "file = \"blob.nii\"")
+            .node(30, "control.point", "", "pos = [5.0, -4.0, 3.0]")
+            .node(3, "classify.lut1d", "in = 1", "tf = \"hot\", window_center = 0.4, window_width = 0.8")
+            .node(4, "shade.phong", "in = 3", "")
+            .node(
+                8,
+                "modulate.focus",
+                "in = 4, focus = 30",
+                &format!("radius = 5.0, width = 6.0, falloff = \"{falloff}\", min_opacity = 0.1, min_saturation = 0.2"),
+            )
+            .node(5, "combine.linear", "in = [8]", "")
+            .node(6, "composite.front_to_back", "in = 5", "");
+        compare(&format!("focus_{falloff}"), &graph_in(dir.path(), "focus.toml", &g.text));
+    }
+    for (name, combine, params) in [
+        ("opacity_color", "combine.opacity_color", ""),
+        ("opacity_color_follow", "combine.opacity_color", "follow_color_opacity = true, color_weight = 0.8"),
+        ("threshold_override", "combine.threshold_override", "level = 0.3"),
+    ] {
+        let g = G::new(48, "perspective", PERSP, UPZ, "")
+            .node(1, "volume", "", "file = \"blob.nii\"")
+            .node(11, "volume", "", "file = \"tube.nii\"")
+            .node(3, "classify.lut1d", "in = 1", "tf = \"gray\", window_center = 0.4, window_width = 0.8")
+            .node(4, "shade.phong", "in = 3", "")
+            .node(13, "classify.lut1d", "in = 11", "tf = \"red\", window_center = 0.5, window_width = 1.0")
+            .node(5, combine, "in = [4, 13]", params)
+            .node(6, "composite.front_to_back", "in = 5", "");
+        compare(name, &graph_in(dir.path(), "combine.toml", &g.text));
+    }
+    let g = G::new(48, "perspective", PERSP, UPZ, "")
+        .node(1, "volume", "", "file = \"blob.nii\"")
+        .node(11, "volume", "", "file = \"tube.nii\"")
+        .node(3, "classify.lut1d", "in = 1", "tf = \"gray\", window_center = 0.4, window_width = 0.8, opacity = 0.2")
+        .node(13, "classify.lut1d", "in = 11", "tf = \"red\", window_center = 0.5, window_width = 1.0")
+        .node(14, "shade.phong", "in = 13", "")
+        .node(5, "combine.max", "in = [3, 14]", "")
+        .node(6, "composite.first_hit", "in = 5", "threshold = 0.5");
+    compare("first_hit", &graph_in(dir.path(), "first_hit.toml", &g.text));
+}
+
+/// The focus sphere leaves samples inside it unchanged and attenuates
+/// outside by the falloff: a one-voxel slab seen face-on through a MIP, so
+/// each pixel is one sample at a known distance from the focus.
+#[test]
+fn focus_attenuates_by_its_falloff_outside_the_sphere() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    let mut slab = Phantom::centred([32, 32, 1], [1.0; 3]);
+    slab.fill(|_, _| 0.75);
+    slab.write_nifti(&dir.path().join("slab.nii")).unwrap();
+    for (falloff, fo) in [("linear", 0usize), ("smoothstep", 1), ("gaussian", 2)] {
+        let text = G::new(32, "orthographic", [0.0, 0.0, 60.0], [0.0, 1.0, 0.0], "")
+            .node(1, "volume", "", "file = \"slab.nii\"")
+            .node(30, "control.point", "", "pos = [0.0, 0.0, 0.0]")
+            .node(3, "classify.lut1d", "in = 1", "tf = \"gray_opaque\", window_center = 0.5, window_width = 1.0")
+            .node(
+                8,
+                "modulate.focus",
+                "in = 3, focus = 30",
+                &format!("radius = 6.0, width = 8.0, falloff = \"{falloff}\", min_opacity = 0.2"),
+            )
+            .node(5, "combine.max", "in = [8]", "")
+            .node(6, "composite.mip", "in = 5", "")
+            .text;
+        let g = graph_in(dir.path(), "g.toml", &text);
+        let prep = r.prepare(&g, &reg).unwrap();
+        let img = r.render_image(&prep, &g, [32, 32]).unwrap();
+        keep(&img, &format!("avm_focus_{falloff}_slab.png"));
+        let mut worst = 0i32;
+        for row in 0..32u32 {
+            for col in 0..32u32 {
+                let (x, y) = (col as f32 - 15.5, 15.5 - row as f32);
+                let d = ((x * x + y * y).sqrt() - 6.0).max(0.0) / 8.0;
+                let f = match fo {
+                    0 => (1.0 - d).clamp(0.0, 1.0),
+                    1 => {
+                        let t = d.clamp(0.0, 1.0);
+                        1.0 - t * t * (3.0 - 2.0 * t)
+                    }
+                    _ => (-0.5 * d * d).exp(),
+                };
+                let alpha = 0.2 + 0.8 * f;
+                let want = (0.75 * alpha * 255.0).round() as i32; // premultiplied grey 0.75
+                worst = worst.max((img.get_pixel(col, row).0[0] as i32 - want).abs());
+            }
+        }
+        assert!(worst <= 2, "{falloff}: differs from the closed-form falloff by {worst}/255");
+    }
+}
+
+/// opacity_color: alpha from A (a constant slab), colour from B (red): the
+/// pixel is red with A's accumulated opacity, 1 − (1 − α)ⁿ.
+#[test]
+fn opacity_color_takes_alpha_from_a_and_colour_from_b() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    let mut a = Phantom::centred([8, 8, 10], [1.0; 3]);
+    a.fill(|_, _| 1.0);
+    a.write_nifti(&dir.path().join("a.nii")).unwrap();
+    a.write_nifti(&dir.path().join("b.nii")).unwrap();
+    let text = G::new(8, "orthographic", [0.0, 0.0, 50.0], [0.0, 1.0, 0.0], "opacity_unit = 1.0")
+        .node(1, "volume", "", "file = \"a.nii\"")
+        .node(11, "volume", "", "file = \"b.nii\"")
+        .node(3, "classify.lut1d", "in = 1", "tf = [[0.0, 1.0, 1.0, 1.0, 0.2], [1.0, 1.0, 1.0, 1.0, 0.2]]")
+        .node(13, "classify.lut1d", "in = 11", "tf = [[0.0, 1.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0, 0.0]]")
+        .node(5, "combine.opacity_color", "in = [3, 13]", "")
+        .node(6, "composite.front_to_back", "in = 5", "ert = 1.0")
+        .text
+        .replace("step = 0.5", "step = 1.0")
+        .replace("ortho_height = 32.0", "ortho_height = 6.0");
+    let g = graph_in(dir.path(), "g.toml", &text);
+    let prep = r.prepare(&g, &reg).unwrap();
+    let img = r.render_image(&prep, &g, [8, 8]).unwrap();
+    let want = ((1.0 - 0.8f32.powi(10)) * 255.0).round() as i32;
+    for px in img.pixels() {
+        assert!(
+            (px.0[0] as i32 - want).abs() <= 1 && px.0[1] == 0 && px.0[2] == 0,
+            "pixel {:?}, expected red {want} with no green/blue",
+            px.0
+        );
+    }
+}
+
+/// A new modality is a preset file plus a graph: no rebuild. The folder also
+/// carries a new node kind; `volgraph render --nodes DIR` uses both.
+#[test]
+fn a_new_modality_is_a_preset_file_and_a_graph() {
+    if renderer().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let nodes = dir.path().join("mynodes");
+    std::fs::create_dir_all(nodes.join("modalities")).unwrap();
+    std::fs::create_dir_all(nodes.join("colormaps")).unwrap();
+    std::fs::create_dir_all(nodes.join("classify")).unwrap();
+    std::fs::write(
+        nodes.join("colormaps/lime.toml"),
+        "name = \"lime\"\ndoc = \"Lime.\"\npoints = [[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 0.2, 1.0, 0.0, 1.0]]\n",
+    )
+    .unwrap();
+    std::fs::write(
+        nodes.join("modalities/spect.toml"),
+        "name = \"spect\"\ndoc = \"SPECT perfusion (counts).\"\nunits = \"counts\"\nwindow = [0.5, 1.0]\ntf = \"lime\"\n",
+    )
+    .unwrap();
+    std::fs::write(
+        nodes.join("classify/ramp.toml"),
+        "kind = \"classify.ramp\"\nstage = \"classify\"\ndoc = \"Opacity = value × gain, in a fixed colour.\"\nbody = \"ramp.wgsl\"\n[params.gain]\ntype = \"f32\"\ndefault = 1.0\ndoc = \"Gain.\"\n",
+    )
+    .unwrap();
+    std::fs::write(
+        nodes.join("classify/ramp.wgsl"),
+        "fn classify(s: Sample, p: Params) -> vec4f { return vec4f(0.2, 0.4, 1.0, clamp(s.value * p.gain, 0.0, 1.0)); }\n",
+    )
+    .unwrap();
+    blob(dir.path());
+    let text = G::new(48, "perspective", PERSP, UPZ, "")
+        .node(1, "volume", "", "file = \"blob.nii\", modality = \"spect\"")
+        .node(3, "classify.lut1d", "in = 1", "tf = \"spect\", window_center = 0.5, window_width = 1.0")
+        .node(5, "combine.linear", "in = [3]", "")
+        .node(6, "composite.front_to_back", "in = 5", "")
+        .text;
+    std::fs::write(dir.path().join("spect.toml"), &text).unwrap();
+    let png = dir.path().join("spect.png");
+    let run = |args: &[&str]| std::process::Command::new(env!("CARGO_BIN_EXE_volgraph")).args(args).output().unwrap();
+    // Without the folder the preset is unknown …
+    let out = run(&["check", dir.path().join("spect.toml").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("spect"));
+    // … with it, the graph renders in the preset's colours.
+    let out =
+        run(&["--nodes", nodes.to_str().unwrap(), "render", dir.path().join("spect.toml").to_str().unwrap(), "-o", png.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let img = image::open(&png).unwrap().to_rgba8();
+    let lit: Vec<_> = img.pixels().filter(|p| p.0[1] > 20).collect();
+    assert!(lit.len() > 100, "nothing drawn");
+    assert!(lit.iter().all(|p| p.0[1] >= p.0[0] && p.0[2] == 0), "not the preset's lime colour map");
+    // The new kind from the same folder works too.
+    let ramp = text
+        .replace("kind = \"classify.lut1d\"", "kind = \"classify.ramp\"")
+        .replace("tf = \"spect\", window_center = 0.5, window_width = 1.0", "gain = 2.0");
+    std::fs::write(dir.path().join("ramp.toml"), &ramp).unwrap();
+    let out =
+        run(&["--nodes", nodes.to_str().unwrap(), "render", dir.path().join("ramp.toml").to_str().unwrap(), "-o", png.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let img = image::open(&png).unwrap().to_rgba8();
+    assert!(img.pixels().filter(|p| p.0[2] > 60 && p.0[2] > p.0[0]).count() > 100, "the user kind's blue is missing");
+}
