@@ -50,6 +50,22 @@ impl Phantom {
 
     /// Writes a NIfTI-1 single file (`.nii`), float32, with the affine as sform.
     pub fn write_nifti(&self, path: &Path) -> std::io::Result<()> {
+        let mut f = std::fs::File::create(path)?;
+        f.write_all(&self.nifti_bytes(false))?;
+        f.sync_all()
+    }
+
+    /// Writes a gzip-compressed NIfTI-1 (`.nii.gz`) quantized to uint8 with
+    /// `scl_slope` = max / 255: small enough to commit as sample data.
+    pub fn write_nifti_u8_gz(&self, path: &Path) -> std::io::Result<()> {
+        let mut enc = flate2::write::GzEncoder::new(std::fs::File::create(path)?, flate2::Compression::best());
+        enc.write_all(&self.nifti_bytes(true))?;
+        enc.finish()?.sync_all()
+    }
+
+    fn nifti_bytes(&self, as_u8: bool) -> Vec<u8> {
+        let max = self.values.iter().fold(0.0f32, |m, v| m.max(*v));
+        let slope = if as_u8 && max > 0.0 { max / 255.0 } else { 1.0 };
         let mut h = vec![0u8; 352];
         let put_i16 = |h: &mut Vec<u8>, at: usize, v: i16| h[at..at + 2].copy_from_slice(&v.to_le_bytes());
         let put_f32 = |h: &mut Vec<u8>, at: usize, v: f32| h[at..at + 4].copy_from_slice(&v.to_le_bytes());
@@ -61,14 +77,14 @@ impl Phantom {
         for a in 3..7 {
             put_i16(&mut h, 42 + 2 * a, 1);
         }
-        put_i16(&mut h, 70, 16); // float32
-        put_i16(&mut h, 72, 32);
+        put_i16(&mut h, 70, if as_u8 { 2 } else { 16 }); // uint8 or float32
+        put_i16(&mut h, 72, if as_u8 { 8 } else { 32 });
         put_f32(&mut h, 76, 1.0);
         for a in 0..3 {
             put_f32(&mut h, 80 + 4 * a, self.affine.col(a).truncate().length() as f32);
         }
         put_f32(&mut h, 108, 352.0);
-        put_f32(&mut h, 112, 1.0);
+        put_f32(&mut h, 112, slope);
         put_i16(&mut h, 254, 1); // sform_code: scanner
         for r in 0..3 {
             for c in 0..4 {
@@ -76,12 +92,36 @@ impl Phantom {
             }
         }
         h[344..348].copy_from_slice(b"n+1\0");
-        let mut f = std::fs::File::create(path)?;
-        f.write_all(&h)?;
-        let bytes: Vec<u8> = self.values.iter().flat_map(|v| v.to_le_bytes()).collect();
-        f.write_all(&bytes)?;
-        f.sync_all()
+        if as_u8 {
+            h.extend(self.values.iter().map(|v| (v / slope).round().clamp(0.0, 255.0) as u8));
+        } else {
+            h.extend(self.values.iter().flat_map(|v| v.to_le_bytes()));
+        }
+        h
     }
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+pub fn segment_distance(p: glam::DVec3, a: glam::DVec3, b: glam::DVec3) -> f64 {
+    let ab = b - a;
+    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+    (p - (a + t * ab)).length()
+}
+
+/// A tube phantom: polylines with radii; value 1 inside, a 1 mm soft edge.
+pub fn tubes(grid: &Phantom, lines: &[(&[[f64; 3]], f64)]) -> Phantom {
+    let mut p = grid.clone();
+    p.fill(|w, _| {
+        let mut best = 0.0f64;
+        for (pts, radius) in lines {
+            for seg in pts.windows(2) {
+                let d = segment_distance(w, glam::DVec3::from(seg[0]), glam::DVec3::from(seg[1]));
+                best = best.max((radius + 0.5 - d).clamp(0.0, 1.0));
+            }
+        }
+        best as f32
+    });
+    p
 }
 
 /// Manssour §3's first volume: a sphere of concentric layers (value rising
