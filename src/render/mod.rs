@@ -5,6 +5,7 @@
 //! Bind group layouts come from naga's reflection of the compiled module.
 //! Never parses graph files.
 
+mod against;
 pub mod data;
 
 use crate::compile::{Compiled, Plan};

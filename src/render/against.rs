@@ -1,0 +1,1 @@
+//! Rendering a prepared graph with a hand-written shader (being written).
