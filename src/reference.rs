@@ -85,6 +85,7 @@ impl Grid<'_> {
 #[derive(Clone, Copy, Default)]
 struct Sample {
     value: f32,
+    gradient: Vec3,
     normal: Vec3,
     pos: Vec3,
 }
@@ -272,6 +273,7 @@ const MODELLED: &[&str] = &[
     "clip.box",
     "classify.lut1d",
     "classify.masked",
+    "classify.lut2d",
     "shade.phong",
     "modulate.focus",
     "combine.linear",
@@ -349,7 +351,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 kind: kind(id),
                 params: params(id)?,
                 extras: c.extras.iter().enumerate().filter(|(_, e)| e.node == id).map(|(j, _)| j).collect(),
-                luts: plan.luts.iter().enumerate().filter(|(_, l)| l.node == id).map(|(row, l)| (l.resource.clone(), row)).collect(),
+                luts: plan.luts.iter().filter(|l| l.node == id).map(|l| (l.resource.clone(), l.row as usize)).collect(),
             })
         };
         let mut extras = Vec::new();
@@ -478,6 +480,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                                 let gradient = |s: &mut Sample| {
                                     let gw = Mat3::from_mat4(c.m).transpose() * grids[c.slot].gradient(v);
                                     let len = gw.length();
+                                    s.gradient = gw;
                                     s.normal = if len > 1e-12 { -gw / len } else { Vec3::ZERO };
                                     if let Some(n) = cut {
                                         s.normal = n;
@@ -490,7 +493,15 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                                 }
                                 let cp = &c.classify.params;
                                 let x = window01(s.value, f(cp, "window_center"), f(cp, "window_width"));
-                                col = if c.classify.kind == "classify.masked" {
+                                col = if c.classify.kind == "classify.lut2d" {
+                                    let y = (s.gradient.length() / f(cp, "gradient_max")).clamp(0.0, 1.0);
+                                    let v = y * (data::LUT2D_ROWS - 1) as f32;
+                                    let r0 = (v.floor() as usize).min(data::LUT2D_ROWS - 1);
+                                    let r1 = (r0 + 1).min(data::LUT2D_ROWS - 1);
+                                    let base = c.classify.luts["lut"];
+                                    let lc = lut_lookup(&luts[base + r0], x).lerp(lut_lookup(&luts[base + r1], x), v - r0 as f32);
+                                    lc.truncate().extend(lc.w * f(cp, "opacity"))
+                                } else if c.classify.kind == "classify.masked" {
                                     let mask = extra_field(&args(&c.classify));
                                     let (res, op) = if mask.value > f(cp, "threshold") {
                                         ("lut_inside", "opacity_inside")

@@ -108,7 +108,45 @@ pub enum Typed {
     /// u32, bool (0/1) and enum (choice index).
     U32(u32),
     Tf(TfSource),
+    Tf2d(Vec<TfBox>),
     Text(String),
+}
+
+/// One box of a 2D transfer function, in [0, 1]² of (windowed value,
+/// gradient magnitude / gradient_max), with straight RGBA.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TfBox {
+    pub x: [f32; 2],
+    pub g: [f32; 2],
+    pub rgba: [f32; 4],
+}
+
+/// Reads 2D transfer-function boxes `[[x0, x1, g0, g1, r, g, b, a], ...]`.
+pub fn tf2d_boxes(v: &Value) -> Result<Vec<TfBox>, String> {
+    let Value::List(items) = v else {
+        return Err(format!("expected a list of [x0, x1, g0, g1, r, g, b, a] boxes, found {}", v.type_name()));
+    };
+    if items.is_empty() {
+        return Err("a 2D transfer function needs at least one box".into());
+    }
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, item)| {
+            let n = item.as_f64_list().filter(|n| n.len() == 8).ok_or_else(|| format!("box {i} must be [x0, x1, g0, g1, r, g, b, a]"))?;
+            if n.iter().any(|x| !(0.0..=1.0).contains(x)) {
+                return Err(format!("box {i}: every number must lie in [0, 1]"));
+            }
+            if n[0] > n[1] || n[2] > n[3] {
+                return Err(format!("box {i}: x0 <= x1 and g0 <= g1 are required"));
+            }
+            Ok(TfBox {
+                x: [n[0] as f32, n[1] as f32],
+                g: [n[2] as f32, n[3] as f32],
+                rgba: [n[4] as f32, n[5] as f32, n[6] as f32, n[7] as f32],
+            })
+        })
+        .collect()
 }
 
 /// Reads transfer-function points `[[x, r, g, b, a], ...]` (x in [0, 1]).

@@ -250,6 +250,14 @@ fn masked_classify_focus_and_combines_match_reference() {
             .node(6, "composite.front_to_back", "in = 5", "");
         compare(name, &graph_in(dir.path(), "combine.toml", &g.text));
     }
+    // 2D transfer function: boundaries (high gradient) orange, interiors faint blue.
+    let g = G::new(48, "perspective", PERSP, UPZ, "")
+        .node(1, "volume", "", "file = \"blob.nii\"")
+        .node(3, "classify.lut2d", "in = 1", "tf = [[0.2, 1.0, 0.0, 0.25, 0.2, 0.4, 1.0, 0.05], [0.2, 1.0, 0.25, 1.0, 1.0, 0.6, 0.1, 0.7]], window_center = 0.5, window_width = 1.0, gradient_max = 0.15")
+        .node(4, "shade.phong", "in = 3", "")
+        .node(5, "combine.linear", "in = [4]", "")
+        .node(6, "composite.front_to_back", "in = 5", "");
+    compare("lut2d", &graph_in(dir.path(), "lut2d.toml", &g.text));
     let g = G::new(48, "perspective", PERSP, UPZ, "")
         .node(1, "volume", "", "file = \"blob.nii\"")
         .node(11, "volume", "", "file = \"tube.nii\"")

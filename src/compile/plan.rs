@@ -115,7 +115,7 @@ pub struct UniformField {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub enum FieldSource {
     Param,
-    /// The atlas row of LUT slot N.
+    /// The first atlas row of a LUT resource.
     LutRow(u32),
     /// Filler for a kind without uniform parameters.
     Unused,
@@ -125,8 +125,12 @@ pub enum FieldSource {
 pub struct LutSlot {
     pub node: u32,
     pub resource: String,
-    /// The tf parameter it is rasterized from.
+    /// The tf / tf2d parameter it is rasterized from.
     pub param: String,
+    /// First atlas row, and how many rows it takes (1 for a lut1d,
+    /// `LUT2D_ROWS` for a lut2d: one row per gradient-magnitude step).
+    pub row: u32,
+    pub rows: u32,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -322,8 +326,12 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
             any = true;
         }
         for r in &kind.resources {
-            let row = luts.len() as u32;
-            luts.push(LutSlot { node: *id, resource: r.name.clone(), param: r.param.clone().unwrap_or_default() });
+            let row = luts.last().map_or(0, |l: &LutSlot| l.row + l.rows);
+            let rows = match r.ty {
+                crate::registry::ResourceType::Lut1d => 1,
+                crate::registry::ResourceType::Lut2d => crate::render::data::LUT2D_ROWS as u32,
+            };
+            luts.push(LutSlot { node: *id, resource: r.name.clone(), param: r.param.clone().unwrap_or_default(), row, rows });
             place(&r.name, "u32", FieldSource::LutRow(row), &mut fields);
             any = true;
         }

@@ -89,6 +89,9 @@ pub enum ParamType {
     Enum(Vec<String>),
     /// A transfer function: a colour-map or preset name, or [x, r, g, b, a] points.
     Tf,
+    /// A 2D transfer function over (value, gradient magnitude): boxes
+    /// [x0, x1, g0, g1, r, g, b, a] in [0, 1]².
+    Tf2d,
     /// A file, relative to the graph file.
     Path,
     Str,
@@ -110,11 +113,12 @@ impl ParamType {
                 _ => return Err("an enum parameter needs a non-empty `choices` list".into()),
             },
             "tf" => ParamType::Tf,
+            "tf2d" => ParamType::Tf2d,
             "path" => ParamType::Path,
             "string" => ParamType::Str,
             other => {
                 return Err(format!(
-                    "unknown parameter type `{other}` (expected f32, i32, u32, bool, vec2f, vec3f, vec4f, mat4x4f, enum, tf, path or string)"
+                    "unknown parameter type `{other}` (expected f32, i32, u32, bool, vec2f, vec3f, vec4f, mat4x4f, enum, tf, tf2d, path or string)"
                 ));
             }
         })
@@ -131,7 +135,7 @@ impl ParamType {
             ParamType::Vec3 => "vec3f",
             ParamType::Vec4 => "vec4f",
             ParamType::Mat4 => "mat4x4f",
-            ParamType::Tf | ParamType::Path | ParamType::Str => return None,
+            ParamType::Tf | ParamType::Tf2d | ParamType::Path | ParamType::Str => return None,
         })
     }
 
@@ -147,6 +151,7 @@ impl ParamType {
             ParamType::Mat4 => "a 4x4 matrix (16 numbers, row by row)".into(),
             ParamType::Enum(c) => format!("one of {}", c.iter().map(|c| format!("\"{c}\"")).collect::<Vec<_>>().join(", ")),
             ParamType::Tf => "a colour-map or preset name, or a list of [x, r, g, b, a] points".into(),
+            ParamType::Tf2d => "a list of [x0, x1, g0, g1, r, g, b, a] boxes".into(),
             ParamType::Path => "a file path (string)".into(),
             ParamType::Str => "a string".into(),
         }
@@ -202,6 +207,7 @@ impl ParamType {
                 Value::Str(s) => Ok(Typed::Tf(TfSource::Named(s.clone()))),
                 _ => tf_points(v).map(|p| Typed::Tf(TfSource::Points(p))),
             },
+            ParamType::Tf2d => crate::value::tf2d_boxes(v).map(Typed::Tf2d),
             ParamType::Path | ParamType::Str => match v {
                 Value::Str(s) => Ok(Typed::Text(s.clone())),
                 _ => Err(wrong()),
@@ -252,6 +258,9 @@ pub enum ResourceType {
     /// One row of the transfer-function atlas; the body sees the row index
     /// as a `u32` field of its `Params` named after the resource.
     Lut1d,
+    /// `LUT2D_ROWS` consecutive atlas rows (value across, gradient magnitude
+    /// down), from a `tf2d` parameter; the body sees the first row.
+    Lut2d,
 }
 
 /// What flows along an edge.
@@ -418,18 +427,17 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
     for (name, rr) in raw.resources {
         let ty = match rr.ty.as_str() {
             "lut1d" => ResourceType::Lut1d,
+            "lut2d" => ResourceType::Lut2d,
             other => {
-                diags.push(Diagnostic::new("N006", path, format!("resource `{name}`: unknown type `{other}` (expected lut1d)")));
+                diags.push(Diagnostic::new("N006", path, format!("resource `{name}`: unknown type `{other}` (expected lut1d or lut2d)")));
                 continue;
             }
         };
-        let from_tf = rr.param.as_ref().and_then(|p| params.iter().find(|s| &s.name == p)).map(|s| s.ty == ParamType::Tf);
-        if from_tf != Some(true) {
-            diags.push(Diagnostic::new(
-                "N006",
-                path,
-                format!("resource `{name}`: a lut1d needs `param` naming a tf parameter of this kind"),
-            ));
+        let want = if ty == ResourceType::Lut1d { ParamType::Tf } else { ParamType::Tf2d };
+        let from = rr.param.as_ref().and_then(|p| params.iter().find(|s| &s.name == p)).map(|s| s.ty == want);
+        if from != Some(true) {
+            let what = if ty == ResourceType::Lut1d { "a lut1d needs `param` naming a tf" } else { "a lut2d needs `param` naming a tf2d" };
+            diags.push(Diagnostic::new("N006", path, format!("resource `{name}`: {what} parameter of this kind")));
             continue;
         }
         if params.iter().any(|p| p.name == name) || !is_ident(&name) {

@@ -16,6 +16,36 @@ use std::collections::BTreeMap;
 
 /// Width of each transfer-function row in the atlas (texels).
 pub const LUT_WIDTH: usize = 256;
+/// Rows of a 2D transfer function (gradient-magnitude steps).
+pub const LUT2D_ROWS: usize = 64;
+
+/// Rasterizes 2D boxes: texel (i, j) sits at x = i/(W−1), g = j/(ROWS−1);
+/// each box covers its rectangle with a one-texel linear edge, and where
+/// boxes overlap the most opaque wins.
+pub fn rasterize_2d(boxes: &[crate::value::TfBox]) -> Vec<Vec<[f32; 4]>> {
+    let edge_x = 1.0 / (LUT_WIDTH - 1) as f32;
+    let edge_g = 1.0 / (LUT2D_ROWS - 1) as f32;
+    (0..LUT2D_ROWS)
+        .map(|j| {
+            let g = j as f32 * edge_g;
+            (0..LUT_WIDTH)
+                .map(|i| {
+                    let x = i as f32 * edge_x;
+                    let mut best = [0.0f32; 4];
+                    for b in boxes {
+                        let cover = |v: f32, lo: f32, hi: f32, e: f32| ((v - lo) / e + 1.0).min((hi - v) / e + 1.0).clamp(0.0, 1.0);
+                        let w = cover(x, b.x[0], b.x[1], edge_x) * cover(g, b.g[0], b.g[1], edge_g);
+                        let a = b.rgba[3] * w;
+                        if a > best[3] {
+                            best = [b.rgba[0], b.rgba[1], b.rgba[2], a];
+                        }
+                    }
+                    best
+                })
+                .collect()
+        })
+        .collect()
+}
 /// Hard cap on samples per ray: a guard against hangs, far above any real ray.
 pub const MAX_SAMPLES_CAP: u32 = 1 << 20;
 
@@ -210,7 +240,8 @@ pub fn params_bytes(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<u
     if d.is_empty() { Ok(out) } else { Err(d) }
 }
 
-/// One rasterized row per LUT slot of the plan (straight RGBA, LUT_WIDTH texels).
+/// Every atlas row of the plan's LUT slots, in row order (straight RGBA,
+/// LUT_WIDTH texels; a lut2d contributes LUT2D_ROWS rows).
 pub fn lut_rows(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<Vec<[f32; 4]>>, Diagnostics> {
     let mut rows = Vec::new();
     let mut d = Diagnostics::default();
@@ -223,6 +254,7 @@ pub fn lut_rows(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<Vec<[
             }
         };
         match params.get(&slot.param) {
+            Some(Typed::Tf2d(boxes)) => rows.extend(rasterize_2d(boxes)),
             Some(Typed::Tf(src)) => match reg.resolve_tf(src) {
                 Some(points) => rows.push(presets::rasterize(&points, LUT_WIDTH)),
                 None => d.push(

@@ -202,7 +202,7 @@ impl Renderer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let lut_rows = compiled.plan.luts.len().max(1) as u32;
+        let lut_rows = compiled.plan.luts.last().map_or(1, |l| l.row + l.rows).max(1);
         let lut = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("lut atlas"),
             size: wgpu::Extent3d { width: data::LUT_WIDTH as u32, height: lut_rows, depth_or_array_layers: 1 },

@@ -182,6 +182,17 @@ fn lut_lookup(row: u32, x: f32) -> vec4f {
     return mix(textureLoad(lut_atlas, vec2u(i0, row), 0), textureLoad(lut_atlas, vec2u(i1, row), 0), f);
 }
 
+const LUT2D_ROWS: u32 = 64u;
+
+// A 2D table starting at atlas row `base`: x across (value), y down
+// (gradient magnitude), both in [0, 1], bilinear.
+fn lut2d_lookup(base: u32, x: f32, y: f32) -> vec4f {
+    let v = clamp(y, 0.0, 1.0) * f32(LUT2D_ROWS - 1u);
+    let r0 = min(u32(floor(v)), LUT2D_ROWS - 1u);
+    let r1 = min(r0 + 1u, LUT2D_ROWS - 1u);
+    return mix(lut_lookup(base + r0, x), lut_lookup(base + r1, x), v - f32(r0));
+}
+
 // Maps a value through a window (centre, width) to [0, 1].
 fn window01(value: f32, center: f32, width: f32) -> f32 {
     return clamp((value - center) / max(width, 1e-20) + 0.5, 0.0, 1.0);
