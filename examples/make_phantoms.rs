@@ -52,7 +52,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let u = axis.any_orthonormal_vector();
         let v = axis.cross(u);
         let r = 4.0 + (loop_i % 3) as f64 * 1.5;
-        nidus.push((0..=12).map(|k| (nidus_c + r * ((k as f64 * std::f64::consts::FRAC_PI_6).cos() * u + (k as f64 * std::f64::consts::FRAC_PI_6).sin() * v)).to_array()).collect());
+        nidus.push(
+            (0..=12)
+                .map(|k| {
+                    (nidus_c
+                        + r * ((k as f64 * std::f64::consts::FRAC_PI_6).cos() * u + (k as f64 * std::f64::consts::FRAC_PI_6).sin() * v))
+                        .to_array()
+                })
+                .collect(),
+        );
     }
     let (ica_l, aca_l, mca_l, mca_l2, pca_l, com_l) =
         (mirror(ica_r), mirror(aca_r), mirror(mca_r), mirror(mca_r2), mirror(pca_r), mirror(com_r));

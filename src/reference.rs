@@ -305,6 +305,9 @@ enum ExtraModel {
 }
 
 struct ChainModel {
+    /// Gradients from the precomputed texture (central differences at voxel
+    /// centres, interpolated) instead of central differences on the fly.
+    precomputed: bool,
     slot: usize,
     m: Mat4,
     interpolation: u32,
@@ -373,7 +376,12 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             });
         }
         let classify_gradient = needs_gradient(c.classify) || c.clips.iter().any(|id| needs_gradient(*id));
+        let precomputed = match c.gradient_mode {
+            Some(n) => params(n)?.get("gradient") == Some(&Typed::U32(1)),
+            None => false,
+        };
         chains.push(ChainModel {
+            precomputed,
             slot: c.volume_slot,
             m: frame.volumes[c.volume_slot].voxel_from_world * registration(&c.transforms)?.inverse(),
             interpolation: u(&params(c.volume)?, "interpolation"),
@@ -389,6 +397,25 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
     let combine_p = params(plan.combine)?;
     let composite_kind = kind(plan.composite);
     let composite_p = params(plan.composite)?;
+    // Precomputed gradient grids, for the slots that use them.
+    let grad_grids: Vec<Option<Vec<[f32; 4]>>> = (0..volumes.len())
+        .map(|k| chains.iter().any(|c| c.slot == k && c.precomputed).then(|| data::central_gradients(volumes[k])))
+        .collect();
+    let grad_at = |slot: usize, v: Vec3| -> Vec3 {
+        let grid = grad_grids[slot].as_ref().expect("precomputed gradients exist for this slot");
+        let dims = grids[slot].dims;
+        let b = v.floor();
+        let fr = v - b;
+        let mut acc = Vec3::ZERO;
+        for corner in 0..8 {
+            let o = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
+            let idx: Vec<usize> = (0..3).map(|a| ((b[a] as i32 + o[a]).clamp(0, dims[a] - 1)) as usize).collect();
+            let w: f32 = (0..3).map(|a| if o[a] == 1 { fr[a] } else { 1.0 - fr[a] }).product();
+            let g = grid[idx[0] + dims[0] as usize * (idx[1] + dims[1] as usize * idx[2])];
+            acc += w * Vec3::new(g[0], g[1], g[2]);
+        }
+        acc
+    };
     let dims_of = |slot: usize| Vec3::new(grids[slot].dims[0] as f32, grids[slot].dims[1] as f32, grids[slot].dims[2] as f32);
     let inside_box = |v: Vec3, slot: usize| v.cmpge(Vec3::splat(-0.5)).all() && v.cmple(dims_of(slot) - Vec3::splat(0.5)).all();
     let sample =
@@ -478,7 +505,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                             }
                             if keep {
                                 let gradient = |s: &mut Sample| {
-                                    let gw = Mat3::from_mat4(c.m).transpose() * grids[c.slot].gradient(v);
+                                    let gv = if c.precomputed { grad_at(c.slot, v) } else { grids[c.slot].gradient(v) };
+                                    let gw = Mat3::from_mat4(c.m).transpose() * gv;
                                     let len = gw.length();
                                     s.gradient = gw;
                                     s.normal = if len > 1e-12 { -gw / len } else { Vec3::ZERO };

@@ -419,3 +419,98 @@ fn a_new_modality_is_a_preset_file_and_a_graph() {
     let img = image::open(&png).unwrap().to_rgba8();
     assert!(img.pixels().filter(|p| p.0[2] > 60 && p.0[2] > p.0[0]).count() > 100, "the user kind's blue is missing");
 }
+
+/// shade.phong's gradient source is a parameter: precomputed gradients match
+/// the reference too, and switching builds no pipeline.
+#[test]
+fn precomputed_gradients_match_reference_and_switch_without_rebuild() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    blob(dir.path());
+    let text = G::new(48, "perspective", PERSP, UPZ, "")
+        .node(1, "volume", "", "file = \"blob.nii\"")
+        .node(3, "classify.lut1d", "in = 1", "tf = \"hot\", window_center = 0.4, window_width = 0.8")
+        .node(4, "shade.phong", "in = 3", "gradient = \"precomputed\", specular = 0.6")
+        .node(5, "combine.linear", "in = [4]", "")
+        .node(6, "composite.front_to_back", "in = 5", "")
+        .text;
+    let mut g = graph_in(dir.path(), "g.toml", &text);
+    let (gpu, cpu) = gpu_and_reference(&mut r, &g, &reg);
+    keep(&gpu, "avm_gradient_precomputed_gpu.png");
+    let d = max_diff(&gpu, &cpu);
+    assert!(d <= 2, "precomputed gradients: GPU and CPU reference differ by {d}/255");
+    let mut prepared = None;
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    let builds = r.pipeline_builds();
+    let pre = r.render_image(prepared.as_ref().unwrap(), &g, [48, 48]).unwrap();
+    assert_eq!(prepared.as_ref().unwrap().precomputed_gradients(), &[true], "precomputed gradients are not bound");
+    g.node_mut(4).unwrap().params.insert("gradient".into(), volgraph::value::Value::Str("central".into()));
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    let central = r.render_image(prepared.as_ref().unwrap(), &g, [48, 48]).unwrap();
+    assert_eq!(r.pipeline_builds(), builds, "switching the gradient source rebuilt a pipeline");
+    // Interpolated central differences at the voxel centres equal central
+    // differences of the trilinear field (away from the clamped border), so
+    // the two sources agree; the texture is bound only while asked for.
+    let d = max_diff(&pre, &central);
+    assert!(d <= 2, "precomputed and central gradients differ by {d}/255");
+    assert_eq!(prepared.as_ref().unwrap().precomputed_gradients(), &[false], "the gradient texture is still bound");
+}
+
+/// The parameter sweep of the AVM case: moving the master plane, the focus
+/// centre and a TF point each changes the image, with zero pipeline builds;
+/// adding a clip node changes the structure hash and removing it restores
+/// the old one (a cache hit).
+#[test]
+fn avm_case_parameter_sweep_and_structure_edits() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    use volgraph::value::Value;
+    let f3 = |x: f64, y: f64, z: f64| Value::List(vec![Value::Float(x), Value::Float(y), Value::Float(z)]);
+    let mut g = volgraph::graph::file::load(std::path::Path::new("graphs/avm_case.toml")).unwrap();
+    g.scene.size = [40, 40];
+    g.scene.step = 1.5;
+    let mut prepared = None;
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    let builds = r.pipeline_builds();
+    let mut last = r.render_image(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap();
+    let edits: Vec<(u32, &str, Value)> = vec![
+        (5, "point", f3(20.0, -25.0, 28.0)),
+        (6, "pos", f3(-30.0, 10.0, 20.0)),
+        (
+            21,
+            "tf",
+            Value::List(vec![
+                Value::List([0.0, 0.0, 0.3, 0.0, 0.0].map(Value::Float).to_vec()),
+                Value::List([1.0, 0.2, 1.0, 0.2, 1.0].map(Value::Float).to_vec()),
+            ]),
+        ),
+    ];
+    for (id, name, v) in edits {
+        g.node_mut(id).unwrap().params.insert(name.into(), v);
+        r.sync(&mut prepared, &g, &reg).unwrap();
+        let img = r.render_image(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap();
+        assert!(img != last, "editing {id}.{name} changed nothing");
+        last = img;
+    }
+    assert_eq!(r.pipeline_builds(), builds, "parameter edits built pipelines");
+    let hash = prepared.as_ref().unwrap().structure_hash().to_string();
+    // Add a clip box to the veins' chain (between clip.plane 30 and classify 31).
+    let mut edited = g.clone();
+    let _ = edited.add_node(volgraph::graph::Node {
+        id: 60,
+        kind: "clip.box".into(),
+        label: None,
+        params: Default::default(),
+        spans: Default::default(),
+    });
+    edited.disconnect(31, "in");
+    edited.connect(30, 60, "in");
+    edited.connect(60, 31, "in");
+    r.sync(&mut prepared, &edited, &reg).unwrap();
+    assert_ne!(prepared.as_ref().unwrap().structure_hash(), hash);
+    assert_eq!(r.pipeline_builds(), builds + 1);
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    assert_eq!(prepared.as_ref().unwrap().structure_hash(), hash, "removing the clip restores the hash");
+    assert_eq!(r.pipeline_builds(), builds + 1, "and hits the pipeline cache");
+}

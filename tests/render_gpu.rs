@@ -209,12 +209,12 @@ fn parameter_edits_build_no_pipeline_and_change_the_image() {
         g.node_mut(id).unwrap().params.insert(name.into(), v);
         r.sync(&mut prepared, &g, &reg).unwrap();
         let img = r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap();
-        assert_ne!(img, last, "editing {id}.{name} changed nothing");
+        assert!(img != last, "editing {id}.{name} changed nothing");
         last = img;
     }
     g.camera.eye = [-40.0, -55.0, 30.0];
     r.sync(&mut prepared, &g, &reg).unwrap();
-    assert_ne!(r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap(), last, "moving the camera changed nothing");
+    assert!(r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap() != last, "moving the camera changed nothing");
     assert_eq!(r.pipeline_builds(), builds, "parameter edits built pipelines");
 }
 

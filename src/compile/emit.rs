@@ -5,7 +5,7 @@
 
 use super::plan::{Chain, ExtraSource, Plan};
 use crate::graph::SceneGraph;
-use crate::registry::contract::{PRELUDE, globals, instance_name, namespace_body, params_struct};
+use crate::registry::contract::{PRELUDE, globals, gradient_globals, instance_name, namespace_body, params_struct};
 use crate::registry::{Registry, Stage};
 use std::fmt::Write;
 use std::ops::Range;
@@ -65,6 +65,7 @@ pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) 
         Origin::Generated { node: None },
     );
     o.push(&globals(plan.volumes.len()), Origin::Generated { node: None });
+    o.push(&gradient_globals(&super::plan::gradient_slots(&plan.chains)), Origin::Generated { node: None });
     o.push("@group(0) @binding(1) var<uniform> params: Params;\n\n", Origin::Generated { node: None });
     o.push(PRELUDE, Origin::Prelude);
 
@@ -178,11 +179,12 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, g: &SceneGraph, reg: &Regist
     // Gradients cost six extra samples: compute them only where they are used,
     // and for shading only where the sample is visible at all.
     let gradient = |o: &mut Out, indent: usize| {
-        o.line(
-            indent,
-            &format!("s{c}.gradient = transpose(mat3x3f(m{c}[0].xyz, m{c}[1].xyz, m{c}[2].xyz)) * voxel_gradient(vol{k}, v{c});"),
-            Some(v),
-        );
+        let voxel_grad = match chain.gradient_mode {
+            // The source is a parameter: both paths exist, a uniform picks one.
+            Some(n) => format!("select(voxel_gradient(vol{k}, v{c}), voxel_gradient_tex(grad{k}, v{c}), params.n{n}.gradient == 1u)"),
+            None => format!("voxel_gradient(vol{k}, v{c})"),
+        };
+        o.line(indent, &format!("s{c}.gradient = transpose(mat3x3f(m{c}[0].xyz, m{c}[1].xyz, m{c}[2].xyz)) * {voxel_grad};"), Some(v));
         o.line(indent, &format!("let glen{c} = length(s{c}.gradient);"), Some(v));
         o.line(indent, &format!("s{c}.normal = select(vec3f(0.0), -s{c}.gradient / glen{c}, glen{c} > 1e-12);"), Some(v));
         o.line(indent, &format!("if (cut) {{ s{c}.normal = cut_normal; s{c}.on_cut = 1u; }}"), Some(v));

@@ -61,6 +61,9 @@ pub struct Chain {
     /// Shade and modulate nodes after classify, in application order.
     pub colour_ops: Vec<u32>,
     pub needs_gradient: bool,
+    /// The node whose `gradient` parameter (central / precomputed) picks the
+    /// chain's gradient source: the first gradient-using node that has one.
+    pub gradient_mode: Option<u32>,
     /// Extra inputs of the chain's nodes (a mask volume, a master plane), in
     /// node order then port-name order: what the body's extra arguments are.
     pub extras: Vec<ExtraInput>,
@@ -267,7 +270,14 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
                 extras.push(ExtraInput { node: id, port: port.name.clone(), source });
             }
         }
-        chains.push(Chain { volume_slot, volume, transforms, clips, classify, colour_ops, needs_gradient, extras });
+        let gradient_mode = if needs_gradient {
+            clips.iter().chain([&classify]).chain(&colour_ops).copied().find(|id| {
+                kind_of(*id).param("gradient").is_some_and(|p| p.ty == ParamType::Enum(vec!["central".into(), "precomputed".into()]))
+            })
+        } else {
+            None
+        };
+        chains.push(Chain { volume_slot, volume, transforms, clips, classify, colour_ops, needs_gradient, gradient_mode, extras });
     }
     if !d.is_empty() {
         return Err(d);
@@ -359,6 +369,14 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
             what: format!("texture_3d<f32> of node {}", v.node),
         });
     }
+    for k in gradient_slots(&chains) {
+        bindings.push(Binding {
+            group: 2,
+            binding: k as u32,
+            name: format!("grad{k}"),
+            what: format!("texture_3d<f32> precomputed gradients of node {} (1×1×1 while unused)", volumes[k].node),
+        });
+    }
 
     let mut structure = String::new();
     for inst in &instances {
@@ -388,6 +406,14 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         bindings,
         structure_hash,
     })
+}
+
+/// Volume slots that may use a precomputed gradient texture, sorted.
+pub fn gradient_slots(chains: &[Chain]) -> Vec<usize> {
+    let mut v: Vec<usize> = chains.iter().filter(|c| c.gradient_mode.is_some()).map(|c| c.volume_slot).collect();
+    v.sort();
+    v.dedup();
+    v
 }
 
 /// Whether a parameter type lives in the uniform buffer.

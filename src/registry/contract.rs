@@ -188,6 +188,11 @@ pub fn params_struct(kind: &NodeKind, struct_name: &str) -> String {
     s
 }
 
+/// Precomputed-gradient texture bindings for these volume slots (group 2).
+pub fn gradient_globals(slots: &[usize]) -> String {
+    slots.iter().map(|k| format!("@group(2) @binding({k}) var grad{k}: texture_3d<f32>;\n")).collect()
+}
+
 /// The module-scope bindings every shader (and every contract check) has.
 pub fn globals(volume_slots: usize) -> String {
     let mut s = String::from(

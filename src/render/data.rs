@@ -73,6 +73,29 @@ pub struct FrameData {
     pub volumes: Vec<VolumeGeom>,
 }
 
+/// Central differences at every voxel centre of frame 0 (voxel-index units,
+/// edges clamped as the shader's fetches are), as RGBA with a = 0.
+pub fn central_gradients(v: &Volume) -> Vec<[f32; 4]> {
+    let vals = v.frame_f32(0);
+    let [nx, ny, nz] = v.dims;
+    let at = |i: usize, j: usize, k: usize| vals[i + nx * (j + ny * k)];
+    let mut out = Vec::with_capacity(vals.len());
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                let d = |a: f32, b: f32| 0.5 * (a - b);
+                out.push([
+                    d(at((i + 1).min(nx - 1), j, k), at(i.saturating_sub(1), j, k)),
+                    d(at(i, (j + 1).min(ny - 1), k), at(i, j.saturating_sub(1), k)),
+                    d(at(i, j, (k + 1).min(nz - 1)), at(i, j, k.saturating_sub(1))),
+                    0.0,
+                ]);
+            }
+        }
+    }
+    out
+}
+
 /// Camera matrices, sampling distance and volume geometry for one frame.
 pub fn frame_data(g: &SceneGraph, plan: &Plan, volumes: &[&Volume], size: [u32; 2]) -> FrameData {
     let cam = &g.camera;

@@ -114,6 +114,12 @@ pub struct Prepared {
     params_buf: wgpu::Buffer,
     lut: wgpu::Texture,
     lut_rows: u32,
+    lut_view: wgpu::TextureView,
+    vol_views: Vec<wgpu::TextureView>,
+    /// Per volume slot: the gradient texture bound (precomputed, or a 1×1×1
+    /// stand-in while no node asks for precomputed gradients).
+    grad_views: Vec<wgpu::TextureView>,
+    grad_on: Vec<bool>,
     bind_groups: Vec<wgpu::BindGroup>,
     /// The size the frame uniform was last written for.
     size: [u32; 2],
@@ -125,6 +131,10 @@ impl Prepared {
     }
     pub fn structure_hash(&self) -> &str {
         &self.compiled.plan.structure_hash
+    }
+    /// Per volume slot: whether a precomputed gradient texture is bound.
+    pub fn precomputed_gradients(&self) -> &[bool] {
+        &self.grad_on
     }
 }
 
@@ -213,35 +223,132 @@ impl Renderer {
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
-        let cached = &self.pipelines[&hash];
         let lut_view = lut.create_view(&wgpu::TextureViewDescriptor::default());
         let vol_views: Vec<wgpu::TextureView> =
             vol_textures.iter().map(|t| t.create_view(&wgpu::TextureViewDescriptor::default())).collect();
+        let stand_in = self.stand_in_gradient().create_view(&wgpu::TextureViewDescriptor::default());
+        let n = volumes.len();
+        let mut p = Prepared {
+            compiled,
+            volumes,
+            frame_buf,
+            params_buf,
+            lut,
+            lut_rows,
+            lut_view,
+            vol_views,
+            grad_views: vec![stand_in; n],
+            grad_on: vec![false; n],
+            bind_groups: Vec::new(),
+            size: [0, 0],
+        };
+        p.bind_groups = self.bind_groups(&p)?;
+        self.update(&mut p, g, reg)?;
+        Ok(p)
+    }
+
+    /// Bind groups for the cached pipeline's layouts, from naga's reflection.
+    fn bind_groups(&self, p: &Prepared) -> Result<Vec<wgpu::BindGroup>, RenderError> {
+        let compiled = &p.compiled;
+        let cached = &self.pipelines[p.structure_hash()];
         let mut bind_groups = Vec::new();
         for (group, layout) in cached.layouts.iter().enumerate() {
             let mut entries = Vec::new();
             for (handle, var) in compiled.module.global_variables.iter() {
                 let Some(b) = &var.binding else { continue };
-                if b.group as usize != group || !is_used(&compiled, handle) {
+                if b.group as usize != group || !is_used(compiled, handle) {
                     continue;
                 }
+                let slot = |prefix: &str, name: &str| -> Result<usize, RenderError> {
+                    name[prefix.len()..].parse().map_err(|_| RenderError::Gpu(format!("unexpected binding {name}")))
+                };
                 let resource = match var.name.as_deref() {
-                    Some("frame") => frame_buf.as_entire_binding(),
-                    Some("params") => params_buf.as_entire_binding(),
-                    Some("lut_atlas") => wgpu::BindingResource::TextureView(&lut_view),
-                    Some(name) if name.starts_with("vol") => {
-                        let k: usize = name[3..].parse().map_err(|_| RenderError::Gpu(format!("unexpected binding {name}")))?;
-                        wgpu::BindingResource::TextureView(&vol_views[k])
-                    }
+                    Some("frame") => p.frame_buf.as_entire_binding(),
+                    Some("params") => p.params_buf.as_entire_binding(),
+                    Some("lut_atlas") => wgpu::BindingResource::TextureView(&p.lut_view),
+                    Some(name) if name.starts_with("vol") => wgpu::BindingResource::TextureView(&p.vol_views[slot("vol", name)?]),
+                    Some(name) if name.starts_with("grad") => wgpu::BindingResource::TextureView(&p.grad_views[slot("grad", name)?]),
                     other => return Err(RenderError::Gpu(format!("unexpected binding {other:?}"))),
                 };
                 entries.push(wgpu::BindGroupEntry { binding: b.binding, resource });
             }
-            bind_groups.push(device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("volgraph"), layout, entries: &entries }));
+            bind_groups.push(self.gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("volgraph"),
+                layout,
+                entries: &entries,
+            }));
         }
-        let mut p = Prepared { compiled, volumes, frame_buf, params_buf, lut, lut_rows, bind_groups, size: [0, 0] };
-        self.update(&mut p, g, reg)?;
-        Ok(p)
+        Ok(bind_groups)
+    }
+
+    fn stand_in_gradient(&self) -> wgpu::Texture {
+        self.gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("gradient stand-in"),
+            size: wgpu::Extent3d { width: 1, height: 1, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        })
+    }
+
+    /// The precomputed gradient texture of a volume's first frame (cached).
+    fn gradient_texture(&mut self, v: &Volume) -> Arc<wgpu::Texture> {
+        let key = (v.source.clone(), usize::MAX);
+        if let Some(t) = self.textures.get(&key) {
+            return t.clone();
+        }
+        let grads = data::central_gradients(v);
+        let size = wgpu::Extent3d { width: v.dims[0] as u32, height: v.dims[1] as u32, depth_or_array_layers: v.dims[2] as u32 };
+        let tex = self.gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("gradients"),
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        self.gpu.queue.write_texture(
+            wgpu::TexelCopyTextureInfo { texture: &tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            bytemuck::cast_slice(&grads),
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(16 * size.width), rows_per_image: Some(size.height) },
+            size,
+        );
+        let tex = Arc::new(tex);
+        self.textures.insert(key, tex.clone());
+        tex
+    }
+
+    /// Binds precomputed gradients where a chain's `gradient` parameter asks
+    /// for them (a texture upload and new bind groups, never a pipeline).
+    fn sync_gradients(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry) -> Result<(), RenderError> {
+        let mut want = vec![false; p.volumes.len()];
+        for c in &p.compiled.plan.chains {
+            if let Some(n) = c.gradient_mode {
+                let params = data::node_params(g, reg, n).map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
+                if params.get("gradient") == Some(&crate::value::Typed::U32(1)) {
+                    want[c.volume_slot] = true;
+                }
+            }
+        }
+        if want == p.grad_on {
+            return Ok(());
+        }
+        for (k, on) in want.iter().enumerate() {
+            p.grad_views[k] = if *on {
+                let v = p.volumes[k].clone();
+                self.gradient_texture(&v).create_view(&wgpu::TextureViewDescriptor::default())
+            } else {
+                self.stand_in_gradient().create_view(&wgpu::TextureViewDescriptor::default())
+            };
+        }
+        p.grad_on = want;
+        p.bind_groups = self.bind_groups(p)?;
+        Ok(())
     }
 
     fn volume_texture(&mut self, v: &Volume, frame: usize) -> Result<Arc<wgpu::Texture>, RenderError> {
@@ -282,8 +389,10 @@ impl Renderer {
         Ok(tex)
     }
 
-    /// Writes parameters and LUT rows (no pipeline, no compile).
-    pub fn update(&self, p: &mut Prepared, g: &SceneGraph, reg: &Registry) -> Result<(), RenderError> {
+    /// Writes parameters and LUT rows, and binds precomputed gradients when a
+    /// parameter asks for them (no pipeline, no compile).
+    pub fn update(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry) -> Result<(), RenderError> {
+        self.sync_gradients(p, g, reg)?;
         let params = data::params_bytes(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
         self.gpu.queue.write_buffer(&p.params_buf, 0, &params);
         let rows = data::lut_rows(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;

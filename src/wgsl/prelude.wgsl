@@ -160,6 +160,23 @@ fn voxel_gradient(tex: texture_3d<f32>, v: vec3f) -> vec3f {
     return 0.5 * vec3f(dx, dy, dz);
 }
 
+// Trilinear interpolation of a precomputed gradient texture (xyz: central
+// differences at the voxel centres, voxel-index units).
+fn voxel_gradient_tex(tex: texture_3d<f32>, v: vec3f) -> vec3f {
+    let b = floor(v);
+    let f = v - b;
+    let i = vec3i(b);
+    let hi = vec3i(textureDimensions(tex)) - vec3i(1);
+    let at = i32(0);
+    var acc = vec3f(0.0);
+    for (var corner = 0u; corner < 8u; corner++) {
+        let o = vec3i(i32(corner & 1u), i32((corner >> 1u) & 1u), i32((corner >> 2u) & 1u));
+        let w = mix(1.0 - f, f, vec3f(o));
+        acc += w.x * w.y * w.z * textureLoad(tex, clamp(i + o, vec3i(at), hi), 0).xyz;
+    }
+    return acc;
+}
+
 // Row `row` of the transfer-function atlas at x in [0, 1], linearly
 // interpolated between its LUT_WIDTH texels (texel i sits at i / (LUT_WIDTH - 1)).
 fn lut_lookup(row: u32, x: f32) -> vec4f {
