@@ -106,3 +106,99 @@ proptest! {
         let _ = Path::new("");
     }
 }
+
+prop_compose! {
+    /// Well-formed graphs: 1–4 chains of random kinds of every stage, with the
+    /// control nodes and masks the kinds need, and random in-range values.
+    fn valid_graph()(
+        chains in prop::collection::vec((0usize..3, prop::collection::vec(0usize..3, 0..3), 0usize..3, prop::collection::vec(0usize..2, 0..3), 0.0f64..1.0), 1..5),
+        combine in 0usize..4,
+        composite in 0usize..5,
+    ) -> String {
+        let mut s = String::from("[[node]]\nid = 1\nkind = \"control.plane\"\n\n[[node]]\nid = 2\nkind = \"control.point\"\n");
+        let mut next = 10u32;
+        let mut ends = Vec::new();
+        let node = |s: &mut String, id: u32, kind: &str, inputs: String, params: &str| {
+            s.push_str(&format!("\n[[node]]\nid = {id}\nkind = \"{kind}\"\ninputs = {{ {inputs} }}\n"));
+            if !params.is_empty() {
+                s.push_str(&format!("params = {{ {params} }}\n"));
+            }
+        };
+        for (vol_kind, clips, classify, ops, x) in &chains {
+            let vol = next;
+            next += 1;
+            let file = ["../data/nibabel/standard.nii.gz", "../data/nibabel/anatomical.nii", "../data/mni_icbm152_gm.nii.gz"][*vol_kind];
+            s.push_str(&format!("\n[[node]]\nid = {vol}\nkind = \"volume\"\nparams = {{ file = \"{file}\" }}\n"));
+            let mut cur = vol;
+            if x * 10.0 > 5.0 {
+                let t = next;
+                next += 1;
+                node(&mut s, t, "transform", format!("in = {cur}"), &format!("rotate = [0.0, {:.2}, 0.0], translate = [1.0, 0.0, 0.0]", x * 30.0));
+                cur = t;
+            }
+            for c in clips {
+                let id = next;
+                next += 1;
+                match c {
+                    0 => node(&mut s, id, "clip.plane", format!("in = {cur}, plane = 1"), &format!("offset = {:.2}", x * 10.0)),
+                    1 => node(&mut s, id, "clip.box", format!("in = {cur}"), "keep = \"outside\", size = [10.0, 20.0, 30.0]"),
+                    _ => node(&mut s, id, "transform", format!("in = {cur}"), ""),
+                }
+                cur = id;
+            }
+            let cl = next;
+            next += 1;
+            match classify {
+                0 => node(&mut s, cl, "classify.lut1d", format!("in = {cur}"), &format!("tf = \"hot\", opacity = {x:.3}")),
+                1 => node(&mut s, cl, "classify.lut2d", format!("in = {cur}"), ""),
+                _ => node(&mut s, cl, "classify.masked", format!("in = {cur}, mask = {vol}"), ""),
+            }
+            cur = cl;
+            for o in ops {
+                let id = next;
+                next += 1;
+                match o {
+                    0 => node(&mut s, id, "shade.phong", format!("in = {cur}"), if *x > 0.5 { "gradient = \"precomputed\"" } else { "" }),
+                    _ => node(&mut s, id, "modulate.focus", format!("in = {cur}, focus = 2"), "falloff = \"gaussian\""),
+                }
+                cur = id;
+            }
+            ends.push(cur);
+        }
+        // opacity_color takes exactly two inputs: pad, or blend instead.
+        let mut combine_kind = ["combine.linear", "combine.max", "combine.opacity_color", "combine.threshold_override"][combine];
+        if combine_kind == "combine.opacity_color" {
+            if ends.len() > 2 {
+                combine_kind = "combine.linear";
+            }
+            while ends.len() < 2 {
+                ends.push(ends[0]);
+            }
+        }
+        if combine_kind == "combine.threshold_override" && ends.len() < 2 {
+            ends.push(ends[0]);
+        }
+        let list = ends.iter().map(|e| e.to_string()).collect::<Vec<_>>().join(", ");
+        node(&mut s, 900, combine_kind, format!("in = [{list}]"), "");
+        let composite_kind = ["composite.front_to_back", "composite.mip", "composite.minip", "composite.average", "composite.first_hit"][composite];
+        node(&mut s, 901, composite_kind, "in = 900".into(), "");
+        s
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Any well-formed composition of the built-in kinds compiles to
+    /// naga-valid WGSL, deterministically.
+    #[test]
+    fn every_well_formed_composition_compiles(text in valid_graph()) {
+        let reg = registry();
+        let path = root().join("graphs/fuzz.toml");
+        let g = graph_file::parse(&path, &text).expect("valid TOML");
+        let c = volgraph::compile::compile(&g, &reg);
+        prop_assert!(c.is_ok(), "{}\n{}", text, c.err().map(|d| d.render(&[(path.clone(), text.clone())])).unwrap_or_default());
+        let again = volgraph::compile::compile(&g, &reg).unwrap();
+        prop_assert_eq!(c.unwrap().wgsl, again.wgsl);
+    }
+}
