@@ -3,6 +3,16 @@
 //! pipelines built while every parameter is edited (must be 0), and the time
 //! from a structural edit to its first frame. Times are measured here and
 //! reported; nothing asserts on them.
+//!
+//! With `VOLGRAPH_BENCH_AGAINST=path/to/shader.wgsl` in the environment the
+//! composed shader is also timed against that hand-written WGSL (e.g.
+//! `benches/avm_case_reference.wgsl` for `graphs/avm_case.toml`): it must
+//! declare the same bindings and uniform layouts as the generated shader, so
+//! it runs on the same prepared buffers and bind groups. Its pipeline is built
+//! once, then generated and hand-written frames alternate (so machine noise
+//! hits both) for the same number of frames; the report's `against` gives its
+//! median frame time, the ratio generated / hand-written and how far the two
+//! images differ.
 
 use crate::cli::{BenchArgs, apply_sets, load_graph, registry, render_diags};
 use crate::graph::{Node, NodeSpans, SceneGraph};
@@ -11,7 +21,7 @@ use crate::render::Renderer;
 use crate::value::Value;
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(Debug, Serialize)]
@@ -36,6 +46,65 @@ pub struct BenchReport {
     pub structural_edit_first_frame_ms: Option<f64>,
     /// Undoing that edit: the old structure's pipeline is a cache hit.
     pub structural_undo_first_frame_ms: Option<f64>,
+    /// The composed shader against a hand-written one ([`AGAINST_ENV`]).
+    pub against: Option<AgainstReport>,
+}
+
+/// The environment variable naming a hand-written WGSL file to time the
+/// composed shader against.
+pub const AGAINST_ENV: &str = "VOLGRAPH_BENCH_AGAINST";
+
+/// A hand-written shader to compare with: its file (as given) and its text.
+#[derive(Debug, Clone)]
+pub struct Against {
+    pub shader: String,
+    pub wgsl: String,
+}
+
+impl Against {
+    pub fn load(path: &Path) -> Result<Against, String> {
+        let wgsl = std::fs::read_to_string(path).map_err(|e| format!("{AGAINST_ENV}={}: {e}", path.display()))?;
+        Ok(Against { shader: path.display().to_string(), wgsl })
+    }
+
+    /// The shader [`AGAINST_ENV`] names, if it is set (and not empty).
+    pub fn from_env() -> Result<Option<Against>, String> {
+        match std::env::var_os(AGAINST_ENV) {
+            Some(p) if !p.is_empty() => Against::load(Path::new(&p)).map(Some),
+            _ => Ok(None),
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+pub struct AgainstReport {
+    /// The hand-written WGSL file.
+    pub shader: String,
+    /// Median hand-written frame time, from the same interleaved run as `median_frame_ms`.
+    pub median_frame_ms: f64,
+    /// Generated / hand-written median frame time (below 1: the composed shader is faster).
+    pub ratio: f64,
+    /// Largest per-channel difference (of 255) between the two images.
+    pub max_channel_diff: u8,
+    /// Pixels with some channel more than 2/255 apart.
+    pub pixels_over_2: usize,
+}
+
+/// The largest per-channel difference between two images and the number of
+/// pixels with some channel off by more than 2; (255, all pixels) if their
+/// sizes differ.
+pub fn image_agreement(a: &image::RgbaImage, b: &image::RgbaImage) -> (u8, usize) {
+    if a.dimensions() != b.dimensions() {
+        return (u8::MAX, a.pixels().len().max(b.pixels().len()));
+    }
+    let mut max = 0u8;
+    let mut over = 0usize;
+    for (pa, pb) in a.as_raw().chunks_exact(4).zip(b.as_raw().chunks_exact(4)) {
+        let d = pa.iter().zip(pb).map(|(x, y)| x.abs_diff(*y)).max().unwrap_or(0);
+        max = max.max(d);
+        over += usize::from(d > 2);
+    }
+    (max, over)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -73,7 +142,8 @@ pub fn run(dirs: &[PathBuf], args: BenchArgs) -> Result<(), String> {
     if let Some(s) = args.size {
         g.scene.size = s;
     }
-    let report = measure(&g, &reg, args.frames, args.compile_only).map_err(|e| match e {
+    let against = Against::from_env()?;
+    let report = measure_with(&g, &reg, args.frames, args.compile_only, against.as_ref()).map_err(|e| match e {
         crate::render::RenderError::Graph(d) => render_diags(&d, Some(&g)),
         other => other.to_string(),
     })?;
@@ -85,7 +155,19 @@ pub fn run(dirs: &[PathBuf], args: BenchArgs) -> Result<(), String> {
     Ok(())
 }
 
+/// [`measure_with`] against the shader [`AGAINST_ENV`] names, if set.
 pub fn measure(g: &SceneGraph, reg: &Registry, frames: usize, compile_only: bool) -> Result<BenchReport, crate::render::RenderError> {
+    let against = Against::from_env().map_err(crate::render::RenderError::Gpu)?;
+    measure_with(g, reg, frames, compile_only, against.as_ref())
+}
+
+pub fn measure_with(
+    g: &SceneGraph,
+    reg: &Registry,
+    frames: usize,
+    compile_only: bool,
+    against: Option<&Against>,
+) -> Result<BenchReport, crate::render::RenderError> {
     use crate::render::RenderError;
     let compiled = crate::compile::compile(g, reg).map_err(RenderError::Graph)?;
     let mut compile_times = Vec::new();
@@ -127,6 +209,7 @@ pub fn measure(g: &SceneGraph, reg: &Registry, frames: usize, compile_only: bool
         pipelines_built_by_param_edits: None,
         structural_edit_first_frame_ms: None,
         structural_undo_first_frame_ms: None,
+        against: None,
     };
     if compile_only {
         report.device = "none (compile only)".into();
@@ -143,14 +226,35 @@ pub fn measure(g: &SceneGraph, reg: &Registry, frames: usize, compile_only: bool
     report.pipeline_ms = Some(ms(t));
     let size = g.scene.size;
     let p = prepared.as_ref().expect("just prepared");
-    r.render_image(p, g, size)?; // warm-up
+    let hand_written = against.map(|a| r.hand_written(p, &a.wgsl)).transpose()?;
+    let generated_image = r.render_image(p, g, size)?; // warm-up
+    let hand_written_image = hand_written.as_ref().map(|hw| r.render_image_hand_written(p, g, size, hw)).transpose()?;
     let mut times = Vec::new();
+    let mut hw_times = Vec::new();
     for _ in 0..frames.max(1) {
         let t = Instant::now();
         r.render_image(p, g, size)?;
         times.push(ms(t));
+        // Interleaved, so machine noise hits both alike.
+        if let Some(hw) = &hand_written {
+            let t = Instant::now();
+            r.render_image_hand_written(p, g, size, hw)?;
+            hw_times.push(ms(t));
+        }
     }
-    report.median_frame_ms = Some(median(times));
+    let median_frame = median(times);
+    report.median_frame_ms = Some(median_frame);
+    if let (Some(a), Some(img)) = (against, &hand_written_image) {
+        let hw_median = median(hw_times);
+        let (max_channel_diff, pixels_over_2) = image_agreement(&generated_image, img);
+        report.against = Some(AgainstReport {
+            shader: a.shader.clone(),
+            median_frame_ms: hw_median,
+            ratio: median_frame / hw_median,
+            max_channel_diff,
+            pixels_over_2,
+        });
+    }
 
     // Edit every parameter of every planned node, one at a time, rendering each.
     let before = r.pipeline_builds();
@@ -220,4 +324,17 @@ fn print_report(r: &BenchReport) {
     }
     println!("structural edit → first frame: {}", opt(r.structural_edit_first_frame_ms));
     println!("undo (cache hit) → first frame: {}", opt(r.structural_undo_first_frame_ms));
+    match &r.against {
+        Some(a) => {
+            println!("against:      {} (hand-written, frames interleaved with the composed shader's)", a.shader);
+            println!("  frame:      {:.2} ms (median of {}); generated / hand-written = {:.3}", a.median_frame_ms, r.frames, a.ratio);
+            println!(
+                "  images:     max channel difference {}/255, {} of {} pixels differ by more than 2/255",
+                a.max_channel_diff,
+                a.pixels_over_2,
+                r.size[0] as u64 * r.size[1] as u64
+            );
+        }
+        None => println!("against:      - (set {AGAINST_ENV}=shader.wgsl to time a hand-written shader on the same buffers)"),
+    }
 }
