@@ -465,8 +465,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 _ => Composite::FirstHit { hit: Vec4::ZERO, threshold: f(&composite_p, "threshold") },
             };
             if tmax > a {
-                let mut t = a + 0.5 * step;
                 let mut index = 0u32;
+                let mut t = a + 0.5 * step;
                 while t <= tmax && index < frame.max_samples {
                     let pos = origin + t * dir;
                     let mut inside = 0u32;
@@ -475,7 +475,6 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                         let v = *o + t * *d;
                         let mut col = Vec4::ZERO;
                         if inside_box(v, c.slot) {
-                            inside += 1;
                             let mut s = Sample { value: sample(c.slot, v, c.interpolation), pos, ..Default::default() };
                             let extras: Vec<Extra> = c
                                 .extras
@@ -504,6 +503,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                                 }
                             }
                             if keep {
+                                inside += 1;
                                 let gradient = |s: &mut Sample| {
                                     let gv = if c.precomputed { grad_at(c.slot, v) } else { grids[c.slot].gradient(v) };
                                     let gw = Mat3::from_mat4(c.m).transpose() * gv;
@@ -600,8 +600,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                     if !go {
                         break;
                     }
-                    t += step;
                     index += 1;
+                    t = a + (index as f32 + 0.5) * step;
                 }
             }
             let result = match comp {

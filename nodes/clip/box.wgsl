@@ -31,3 +31,16 @@ fn clip(pos: vec3f, p: Params) -> Clip {
     let outside_dist = length(max(q, vec3f(0.0)));
     return Clip(inside_depth <= 0.0, outside_dist, -face);
 }
+
+// Where along the ray the kept part can lie: the box itself when keeping the
+// inside; anywhere when keeping the outside (the complement is two pieces).
+fn clip_range(ray: Ray, p: Params) -> vec2f {
+    if (p.keep == 1u) {
+        return vec2f(-3.4e38, 3.4e38);
+    }
+    let r = box_rotation(p.rotate);
+    let o = transpose(r) * (ray.origin - p.center);
+    let d = transpose(r) * ray.dir;
+    let h = 0.5 * p.size;
+    return ray_box(o, d, -h, h);
+}

@@ -144,13 +144,34 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, g: &SceneGraph, reg: &Regist
     let v = chain.volume;
     let k = chain.volume_slot;
     o.line(2, &format!("// chain {c}: volume {v} (slot {k})"), Some(v));
+    let classify_needs = kind_of(chain.classify).needs_gradient || chain.clips.iter().any(|id| kind_of(*id).needs_gradient);
+    let ops_need = chain.colour_ops.iter().any(|id| kind_of(*id).needs_gradient);
     o.line(2, &format!("let v{c} = o{c} + t * d{c};"), Some(v));
-    o.line(2, &format!("if (all(v{c} >= vec3f(-0.5)) && all(v{c} <= frame.volumes[{k}].dims.xyz - vec3f(0.5))) {{"), Some(v));
+    o.line(
+        2,
+        &format!("if (t >= r{c}.x && t <= r{c}.y && all(v{c} >= vec3f(-0.5)) && all(v{c} <= frame.volumes[{k}].dims.xyz - vec3f(0.5))) {{"),
+        Some(v),
+    );
+    // Clips first: a removed sample costs no texture fetch.
+    o.line(3, "var keep = true;", Some(v));
+    o.line(3, "var cut = false;", Some(v));
+    o.line(3, "var cut_normal = vec3f(0.0);", Some(v));
+    for clip in &chain.clips {
+        o.line(3, &format!("let k{clip}_{c} = n{clip}_clip(pos, params.n{clip}{});", extra_args(chain, c, *clip, reg)), Some(*clip));
+        o.line(3, &format!("if (!k{clip}_{c}.keep) {{ keep = false; }} else if (k{clip}_{c}.dist < step) {{ cut = true; cut_normal = k{clip}_{c}.normal; }}"), Some(*clip));
+    }
+    o.line(3, "if (keep) {", Some(v));
     o.line(3, "inside += 1u;", Some(v));
     o.line(3, &format!("s{c}.pos = pos;"), Some(v));
     o.line(3, &format!("s{c}.voxel = v{c};"), Some(v));
     o.line(3, &format!("s{c}.slot = {k}u;"), Some(v));
-    o.line(3, &format!("if (params.n{v}.interpolation == 1u) {{ s{c}.value = voxel_nearest(vol{k}, v{c}); }} else {{ s{c}.value = voxel_trilinear(vol{k}, v{c}); }}"), Some(v));
+    if chain.needs_gradient {
+        // The value's cell is kept: the gradient reuses its eight voxels.
+        o.line(3, &format!("let cell{c} = voxel_cell(vol{k}, v{c});"), Some(v));
+        o.line(3, &format!("if (params.n{v}.interpolation == 1u) {{ s{c}.value = voxel_nearest(vol{k}, v{c}); }} else {{ s{c}.value = cell_value(cell{c}); }}"), Some(v));
+    } else {
+        o.line(3, &format!("if (params.n{v}.interpolation == 1u) {{ s{c}.value = voxel_nearest(vol{k}, v{c}); }} else {{ s{c}.value = voxel_trilinear(vol{k}, v{c}); }}"), Some(v));
+    }
     for (j, e) in chain.extras.iter().enumerate() {
         if let ExtraSource::Field { volume_slot, volume, .. } = &e.source {
             let n = format!("{c}_{j}");
@@ -166,23 +187,17 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, g: &SceneGraph, reg: &Regist
             );
         }
     }
-    let classify_needs = kind_of(chain.classify).needs_gradient || chain.clips.iter().any(|id| kind_of(*id).needs_gradient);
-    let ops_need = chain.colour_ops.iter().any(|id| kind_of(*id).needs_gradient);
-    o.line(3, "var keep = true;", Some(v));
-    o.line(3, "var cut = false;", Some(v));
-    o.line(3, "var cut_normal = vec3f(0.0);", Some(v));
-    for clip in &chain.clips {
-        o.line(3, &format!("let k{clip}_{c} = n{clip}_clip(pos, params.n{clip}{});", extra_args(chain, c, *clip, reg)), Some(*clip));
-        o.line(3, &format!("if (!k{clip}_{c}.keep) {{ keep = false; }} else if (k{clip}_{c}.dist < step) {{ cut = true; cut_normal = k{clip}_{c}.normal; }}"), Some(*clip));
-    }
-    o.line(3, "if (keep) {", Some(v));
     // Gradients cost six extra samples: compute them only where they are used,
     // and for shading only where the sample is visible at all.
     let gradient = |o: &mut Out, indent: usize| {
         let voxel_grad = match chain.gradient_mode {
             // The source is a parameter: both paths exist, a uniform picks one.
-            Some(n) => format!("select(voxel_gradient(vol{k}, v{c}), voxel_gradient_tex(grad{k}, v{c}), params.n{n}.gradient == 1u)"),
-            None => format!("voxel_gradient(vol{k}, v{c})"),
+            Some(n) => {
+                o.line(indent, &format!("var g{c} = vec3f(0.0);"), Some(v));
+                o.line(indent, &format!("if (params.n{n}.gradient == 1u) {{ g{c} = voxel_gradient_tex(grad{k}, v{c}); }} else {{ g{c} = cell_gradient(vol{k}, cell{c}); }}"), Some(v));
+                format!("g{c}")
+            }
+            None => format!("cell_gradient(vol{k}, cell{c})"),
         };
         o.line(indent, &format!("s{c}.gradient = transpose(mat3x3f(m{c}[0].xyz, m{c}[1].xyz, m{c}[2].xyz)) * {voxel_grad};"), Some(v));
         o.line(indent, &format!("let glen{c} = length(s{c}.gradient);"), Some(v));
@@ -241,6 +256,8 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     }
     o.line(1, "var tmin = 3.4e38;", None);
     o.line(1, "var tmax = -3.4e38;", None);
+    o.line(1, "var amin = 3.4e38;", None);
+    o.line(1, "var amax = -3.4e38;", None);
     for (c, chain) in plan.chains.iter().enumerate() {
         let v = chain.volume;
         let k = chain.volume_slot;
@@ -252,6 +269,21 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
         }
         o.line(1, &format!("let b{c} = ray_box(o{c}, d{c}, vec3f(-0.5), frame.volumes[{k}].dims.xyz - vec3f(0.5));"), Some(v));
         o.line(1, &format!("if (b{c}.x <= b{c}.y) {{ tmin = min(tmin, b{c}.x); tmax = max(tmax, b{c}.y); }}"), Some(v));
+        // The chain's active range: its box, narrowed by every clip that
+        // bounds its kept part along the ray, widened by a step for safety.
+        o.line(1, &format!("var r{c} = b{c};"), Some(v));
+        for clip in &chain.clips {
+            if reg.kind(&g.node(*clip).expect("planned node").kind).is_some_and(|k| k.has_clip_range) {
+                o.line(
+                    1,
+                    &format!("let cr{clip}_{c} = n{clip}_clip_range(ray, params.n{clip}{});", extra_args(chain, c, *clip, reg)),
+                    Some(*clip),
+                );
+                o.line(1, &format!("r{c} = vec2f(max(r{c}.x, cr{clip}_{c}.x), min(r{c}.y, cr{clip}_{c}.y));"), Some(*clip));
+            }
+        }
+        o.line(1, &format!("r{c} += vec2f(-frame.step.x, frame.step.x);"), Some(v));
+        o.line(1, &format!("if (r{c}.x <= r{c}.y) {{ amin = min(amin, r{c}.x); amax = max(amax, r{c}.y); }}"), Some(v));
     }
     o.line(1, "var ivs = intervals_one(max(tmin, 0.0), tmax);", None);
     for i in &plan.intervals {
@@ -263,9 +295,13 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(1, "var index = 0u;", None);
     o.line(1, "var done = false;", None);
     o.line(1, "for (var iv = 0u; iv < ivs.count && !done; iv++) {", None);
-    o.line(2, "var t = ivs.a[iv] + 0.5 * step;", None);
+    o.line(2, "// Samples sit at a + (k + 1/2) step; skip those before any chain is active.", None);
+    o.line(2, "let a = ivs.a[iv];", None);
+    o.line(2, "let t_end = min(ivs.b[iv], amax);", None);
+    o.line(2, "var k = u32(max(ceil((amin - a) / step - 0.5), 0.0));", None);
     o.line(2, "loop {", None);
-    o.line(3, "if (t > ivs.b[iv] || index >= max_samples) { break; }", None);
+    o.line(3, "let t = a + (f32(k) + 0.5) * step;", None);
+    o.line(3, "if (t > t_end || index >= max_samples) { break; }", None);
     o.line(3, "let pos = ray.origin + t * ray.dir;", None);
     o.line(3, "var inside = 0u;", None);
     for c in 0..n {
@@ -283,7 +319,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(3, &format!("let c = n{comb}_combine(array<vec4f, {n}>({cs}), array<Sample, {n}>({ss}), params.n{comb});"), Some(comb));
     o.line(3, "let ctx = SampleCtx(t, step, pos, -ray.dir, index, inside);", None);
     o.line(3, &format!("if (!n{comp}_composite(&st, c, ctx, params.n{comp})) {{ done = true; break; }}"), Some(comp));
-    o.line(3, "t += step;", None);
+    o.line(3, "k += 1u;", None);
     o.line(3, "index += 1u;", None);
     o.line(2, "}", None);
     o.line(1, "}", None);

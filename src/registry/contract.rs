@@ -267,7 +267,19 @@ pub fn check_body(kind: &NodeKind) -> Result<(), Diagnostics> {
         head.push_str("const N: u32 = 2u;\n");
     }
     let body_start = head.len();
-    let source = format!("{head}{}\n{}\n", kind.body, contract_call_for(kind));
+    let mut calls = contract_call_for(kind);
+    if kind.has_clip_range {
+        if kind.extra_inputs().any(|i| i.ty == crate::registry::PortType::Field) {
+            return Err(fail(
+                format!("body of `{}` defines clip_range, which a clip with field inputs cannot (they exist per sample)", kind.name),
+                None,
+            ));
+        }
+        let params: String = kind.extra_inputs().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type().unwrap_or("f32"))).collect();
+        let args: String = kind.extra_inputs().map(|i| format!(", x_{}", i.name)).collect();
+        calls.push_str(&format!("\nfn vg_contract_range(r: Ray, p: Params{params}) -> vec2f {{ return clip_range(r, p{args}); }}"));
+    }
+    let source = format!("{head}{}\n{}\n", kind.body, calls);
     let to_body = |span: std::ops::Range<usize>| -> Option<std::ops::Range<usize>> {
         (span.start >= body_start && span.end <= body_start + kind.body.len()).then(|| span.start - body_start..span.end - body_start)
     };

@@ -42,6 +42,10 @@ pub struct NodeKind {
     pub needs_gradient: bool,
     /// Combine kinds: the number of inputs they take, [min, max].
     pub arity: Option<(u32, u32)>,
+    /// Clip kinds whose body also defines `clip_range(ray, p, ...) -> vec2f`:
+    /// a t range along the ray outside which nothing is kept, so the ray
+    /// caster can skip those samples.
+    pub has_clip_range: bool,
     /// WGSL source of the body (empty for the `volume` source, whose sampling
     /// code is generated).
     pub body: String,
@@ -543,7 +547,9 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
     if !diags.is_empty() {
         return Err(diags);
     }
+    let has_clip_range = stage == Stage::Clip && super::contract::declared_names(&body).contains("clip_range");
     Ok(NodeKind {
+        has_clip_range,
         arity,
         name: raw.kind,
         stage,

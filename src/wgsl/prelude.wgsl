@@ -54,8 +54,8 @@ struct SampleCtx {
     step: f32,       // distance to the next sample (mm)
     pos: vec3f,      // world mm
     view_dir: vec3f, // unit vector from the sample towards the eye
-    index: u32,      // sample number along the ray, from 0
-    inside: u32,     // number of volume slots whose box contains the sample
+    index: u32,      // sample number along the ray (samples where no chain is active are skipped)
+    inside: u32,     // number of chains whose box contains the sample and whose clips keep it
 }
 
 struct VolumeInfo {
@@ -150,6 +150,59 @@ fn voxel_trilinear(tex: texture_3d<f32>, v: vec3f) -> f32 {
 
 fn voxel_nearest(tex: texture_3d<f32>, v: vec3f) -> f32 {
     return voxel_fetch(tex, vec3i(floor(v + vec3f(0.5))));
+}
+
+// The 2×2×2 voxels around v, fetched once, for value and gradient.
+struct Cell {
+    base: vec3i,
+    f: vec3f,
+    c: array<f32, 8>, // corner x + 2y + 4z
+}
+
+fn voxel_cell(tex: texture_3d<f32>, v: vec3f) -> Cell {
+    let b = floor(v);
+    let i = vec3i(b);
+    var cell: Cell;
+    cell.base = i;
+    cell.f = v - b;
+    for (var n = 0u; n < 8u; n++) {
+        cell.c[n] = voxel_fetch(tex, i + vec3i(i32(n & 1u), i32((n >> 1u) & 1u), i32((n >> 2u) & 1u)));
+    }
+    return cell;
+}
+
+// Trilinear value of a cell: the same operations, in the same order, as voxel_trilinear.
+fn cell_value(cell: Cell) -> f32 {
+    let f = cell.f;
+    let x00 = mix(cell.c[0], cell.c[1], f.x);
+    let x10 = mix(cell.c[2], cell.c[3], f.x);
+    let x01 = mix(cell.c[4], cell.c[5], f.x);
+    let x11 = mix(cell.c[6], cell.c[7], f.x);
+    return mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z);
+}
+
+// The central-difference gradient of the trilinear field at the cell's point
+// (equal to voxel_gradient, edges clamped alike): central differences at the
+// eight corners, interpolated, from the cell plus its 24 outer neighbours.
+fn cell_gradient(tex: texture_3d<f32>, cell: Cell) -> vec3f {
+    var acc = vec3f(0.0);
+    for (var n = 0u; n < 8u; n++) {
+        let o = vec3i(i32(n & 1u), i32((n >> 1u) & 1u), i32((n >> 2u) & 1u));
+        let p = cell.base + o;
+        // Along each axis one neighbour is the cell's other corner, the other
+        // lies outside the cell on the side s = 2o - 1.
+        let s = 2 * o - vec3i(1);
+        let outside = vec3f(
+            voxel_fetch(tex, p + vec3i(s.x, 0, 0)),
+            voxel_fetch(tex, p + vec3i(0, s.y, 0)),
+            voxel_fetch(tex, p + vec3i(0, 0, s.z)),
+        );
+        let inside = vec3f(cell.c[n ^ 1u], cell.c[n ^ 2u], cell.c[n ^ 4u]);
+        let g = 0.5 * vec3f(s) * (outside - inside);
+        let w = mix(1.0 - cell.f, cell.f, vec3f(o));
+        acc += w.x * w.y * w.z * g;
+    }
+    return acc;
 }
 
 // Central-difference gradient in voxel-index space.

@@ -70,8 +70,8 @@ struct SampleCtx {
     step: f32,       // distance to the next sample (mm)
     pos: vec3f,      // world mm
     view_dir: vec3f, // unit vector from the sample towards the eye
-    index: u32,      // sample number along the ray, from 0
-    inside: u32,     // number of volume slots whose box contains the sample
+    index: u32,      // sample number along the ray (samples where no chain is active are skipped)
+    inside: u32,     // number of chains whose box contains the sample and whose clips keep it
 }
 
 struct VolumeInfo {
@@ -166,6 +166,59 @@ fn voxel_trilinear(tex: texture_3d<f32>, v: vec3f) -> f32 {
 
 fn voxel_nearest(tex: texture_3d<f32>, v: vec3f) -> f32 {
     return voxel_fetch(tex, vec3i(floor(v + vec3f(0.5))));
+}
+
+// The 2×2×2 voxels around v, fetched once, for value and gradient.
+struct Cell {
+    base: vec3i,
+    f: vec3f,
+    c: array<f32, 8>, // corner x + 2y + 4z
+}
+
+fn voxel_cell(tex: texture_3d<f32>, v: vec3f) -> Cell {
+    let b = floor(v);
+    let i = vec3i(b);
+    var cell: Cell;
+    cell.base = i;
+    cell.f = v - b;
+    for (var n = 0u; n < 8u; n++) {
+        cell.c[n] = voxel_fetch(tex, i + vec3i(i32(n & 1u), i32((n >> 1u) & 1u), i32((n >> 2u) & 1u)));
+    }
+    return cell;
+}
+
+// Trilinear value of a cell: the same operations, in the same order, as voxel_trilinear.
+fn cell_value(cell: Cell) -> f32 {
+    let f = cell.f;
+    let x00 = mix(cell.c[0], cell.c[1], f.x);
+    let x10 = mix(cell.c[2], cell.c[3], f.x);
+    let x01 = mix(cell.c[4], cell.c[5], f.x);
+    let x11 = mix(cell.c[6], cell.c[7], f.x);
+    return mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z);
+}
+
+// The central-difference gradient of the trilinear field at the cell's point
+// (equal to voxel_gradient, edges clamped alike): central differences at the
+// eight corners, interpolated, from the cell plus its 24 outer neighbours.
+fn cell_gradient(tex: texture_3d<f32>, cell: Cell) -> vec3f {
+    var acc = vec3f(0.0);
+    for (var n = 0u; n < 8u; n++) {
+        let o = vec3i(i32(n & 1u), i32((n >> 1u) & 1u), i32((n >> 2u) & 1u));
+        let p = cell.base + o;
+        // Along each axis one neighbour is the cell's other corner, the other
+        // lies outside the cell on the side s = 2o - 1.
+        let s = 2 * o - vec3i(1);
+        let outside = vec3f(
+            voxel_fetch(tex, p + vec3i(s.x, 0, 0)),
+            voxel_fetch(tex, p + vec3i(0, s.y, 0)),
+            voxel_fetch(tex, p + vec3i(0, 0, s.z)),
+        );
+        let inside = vec3f(cell.c[n ^ 1u], cell.c[n ^ 2u], cell.c[n ^ 4u]);
+        let g = 0.5 * vec3f(s) * (outside - inside);
+        let w = mix(1.0 - cell.f, cell.f, vec3f(o));
+        acc += w.x * w.y * w.z * g;
+    }
+    return acc;
 }
 
 // Central-difference gradient in voxel-index space.
@@ -869,36 +922,56 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let ray = camera_ray(frag.xy);
     var tmin = 3.4e38;
     var tmax = -3.4e38;
+    var amin = 3.4e38;
+    var amax = -3.4e38;
     let m0 = frame.volumes[0].voxel_from_world * inverse4(n11_transform(params.n11) * n10_transform(params.n10));
     let o0 = (m0 * vec4f(ray.origin, 1.0)).xyz;
     let d0 = (m0 * vec4f(ray.dir, 0.0)).xyz;
     let b0 = ray_box(o0, d0, vec3f(-0.5), frame.volumes[0].dims.xyz - vec3f(0.5));
     if (b0.x <= b0.y) { tmin = min(tmin, b0.x); tmax = max(tmax, b0.y); }
+    var r0 = b0;
+    r0 += vec2f(-frame.step.x, frame.step.x);
+    if (r0.x <= r0.y) { amin = min(amin, r0.x); amax = max(amax, r0.y); }
     let m1 = frame.volumes[0].voxel_from_world * inverse4(n15_transform(params.n15) * n14_transform(params.n14));
     let o1 = (m1 * vec4f(ray.origin, 1.0)).xyz;
     let d1 = (m1 * vec4f(ray.dir, 0.0)).xyz;
     let b1 = ray_box(o1, d1, vec3f(-0.5), frame.volumes[0].dims.xyz - vec3f(0.5));
     if (b1.x <= b1.y) { tmin = min(tmin, b1.x); tmax = max(tmax, b1.y); }
+    var r1 = b1;
+    r1 += vec2f(-frame.step.x, frame.step.x);
+    if (r1.x <= r1.y) { amin = min(amin, r1.x); amax = max(amax, r1.y); }
     let m2 = frame.volumes[0].voxel_from_world * inverse4(n19_transform(params.n19) * n18_transform(params.n18));
     let o2 = (m2 * vec4f(ray.origin, 1.0)).xyz;
     let d2 = (m2 * vec4f(ray.dir, 0.0)).xyz;
     let b2 = ray_box(o2, d2, vec3f(-0.5), frame.volumes[0].dims.xyz - vec3f(0.5));
     if (b2.x <= b2.y) { tmin = min(tmin, b2.x); tmax = max(tmax, b2.y); }
+    var r2 = b2;
+    r2 += vec2f(-frame.step.x, frame.step.x);
+    if (r2.x <= r2.y) { amin = min(amin, r2.x); amax = max(amax, r2.y); }
     let m3 = frame.volumes[1].voxel_from_world * inverse4(n23_transform(params.n23) * n22_transform(params.n22));
     let o3 = (m3 * vec4f(ray.origin, 1.0)).xyz;
     let d3 = (m3 * vec4f(ray.dir, 0.0)).xyz;
     let b3 = ray_box(o3, d3, vec3f(-0.5), frame.volumes[1].dims.xyz - vec3f(0.5));
     if (b3.x <= b3.y) { tmin = min(tmin, b3.x); tmax = max(tmax, b3.y); }
+    var r3 = b3;
+    r3 += vec2f(-frame.step.x, frame.step.x);
+    if (r3.x <= r3.y) { amin = min(amin, r3.x); amax = max(amax, r3.y); }
     let m4 = frame.volumes[2].voxel_from_world * inverse4(n27_transform(params.n27) * n26_transform(params.n26));
     let o4 = (m4 * vec4f(ray.origin, 1.0)).xyz;
     let d4 = (m4 * vec4f(ray.dir, 0.0)).xyz;
     let b4 = ray_box(o4, d4, vec3f(-0.5), frame.volumes[2].dims.xyz - vec3f(0.5));
     if (b4.x <= b4.y) { tmin = min(tmin, b4.x); tmax = max(tmax, b4.y); }
+    var r4 = b4;
+    r4 += vec2f(-frame.step.x, frame.step.x);
+    if (r4.x <= r4.y) { amin = min(amin, r4.x); amax = max(amax, r4.y); }
     let m5 = frame.volumes[3].voxel_from_world * inverse4(n31_transform(params.n31) * n30_transform(params.n30));
     let o5 = (m5 * vec4f(ray.origin, 1.0)).xyz;
     let d5 = (m5 * vec4f(ray.dir, 0.0)).xyz;
     let b5 = ray_box(o5, d5, vec3f(-0.5), frame.volumes[3].dims.xyz - vec3f(0.5));
     if (b5.x <= b5.y) { tmin = min(tmin, b5.x); tmax = max(tmax, b5.y); }
+    var r5 = b5;
+    r5 += vec2f(-frame.step.x, frame.step.x);
+    if (r5.x <= r5.y) { amin = min(amin, r5.x); amax = max(amax, r5.y); }
     var ivs = intervals_one(max(tmin, 0.0), tmax);
     let step = frame.step.x;
     let max_samples = u32(frame.step.z);
@@ -906,9 +979,13 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     var index = 0u;
     var done = false;
     for (var iv = 0u; iv < ivs.count && !done; iv++) {
-        var t = ivs.a[iv] + 0.5 * step;
+        // Samples sit at a + (k + 1/2) step; skip those before any chain is active.
+        let a = ivs.a[iv];
+        let t_end = min(ivs.b[iv], amax);
+        var k = u32(max(ceil((amin - a) / step - 0.5), 0.0));
         loop {
-            if (t > ivs.b[iv] || index >= max_samples) { break; }
+            let t = a + (f32(k) + 0.5) * step;
+            if (t > t_end || index >= max_samples) { break; }
             let pos = ray.origin + t * ray.dir;
             var inside = 0u;
             var c0 = vec4f(0.0);
@@ -926,20 +1003,23 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             {
         // chain 0: volume 1 (slot 0)
         let v0 = o0 + t * d0;
-        if (all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            inside += 1u;
-            s0.pos = pos;
-            s0.voxel = v0;
-            s0.slot = 0u;
-            if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = voxel_trilinear(vol0, v0); }
+        if (t >= r0.x && t <= r0.y && all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
             if (keep) {
+            inside += 1u;
+            s0.pos = pos;
+            s0.voxel = v0;
+            s0.slot = 0u;
+            let cell0 = voxel_cell(vol0, v0);
+            if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = cell_value(cell0); }
                 if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                 var col = n12_classify(s0, params.n12);
                 if (col.a > 0.0) {
-                    s0.gradient = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz)) * select(voxel_gradient(vol0, v0), voxel_gradient_tex(grad0, v0), params.n13.gradient == 1u);
+                    var g0 = vec3f(0.0);
+                    if (params.n13.gradient == 1u) { g0 = voxel_gradient_tex(grad0, v0); } else { g0 = cell_gradient(vol0, cell0); }
+                    s0.gradient = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz)) * g0;
                     let glen0 = length(s0.gradient);
                     s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > 1e-12);
                     if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
@@ -950,20 +1030,23 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         }
         // chain 1: volume 1 (slot 0)
         let v1 = o1 + t * d1;
-        if (all(v1 >= vec3f(-0.5)) && all(v1 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            inside += 1u;
-            s1.pos = pos;
-            s1.voxel = v1;
-            s1.slot = 0u;
-            if (params.n1.interpolation == 1u) { s1.value = voxel_nearest(vol0, v1); } else { s1.value = voxel_trilinear(vol0, v1); }
+        if (t >= r1.x && t <= r1.y && all(v1 >= vec3f(-0.5)) && all(v1 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
             if (keep) {
+            inside += 1u;
+            s1.pos = pos;
+            s1.voxel = v1;
+            s1.slot = 0u;
+            let cell1 = voxel_cell(vol0, v1);
+            if (params.n1.interpolation == 1u) { s1.value = voxel_nearest(vol0, v1); } else { s1.value = cell_value(cell1); }
                 if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
                 var col = n16_classify(s1, params.n16);
                 if (col.a > 0.0) {
-                    s1.gradient = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz)) * select(voxel_gradient(vol0, v1), voxel_gradient_tex(grad0, v1), params.n17.gradient == 1u);
+                    var g1 = vec3f(0.0);
+                    if (params.n17.gradient == 1u) { g1 = voxel_gradient_tex(grad0, v1); } else { g1 = cell_gradient(vol0, cell1); }
+                    s1.gradient = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz)) * g1;
                     let glen1 = length(s1.gradient);
                     s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > 1e-12);
                     if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
@@ -974,20 +1057,23 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         }
         // chain 2: volume 1 (slot 0)
         let v2 = o2 + t * d2;
-        if (all(v2 >= vec3f(-0.5)) && all(v2 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            inside += 1u;
-            s2.pos = pos;
-            s2.voxel = v2;
-            s2.slot = 0u;
-            if (params.n1.interpolation == 1u) { s2.value = voxel_nearest(vol0, v2); } else { s2.value = voxel_trilinear(vol0, v2); }
+        if (t >= r2.x && t <= r2.y && all(v2 >= vec3f(-0.5)) && all(v2 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
             if (keep) {
+            inside += 1u;
+            s2.pos = pos;
+            s2.voxel = v2;
+            s2.slot = 0u;
+            let cell2 = voxel_cell(vol0, v2);
+            if (params.n1.interpolation == 1u) { s2.value = voxel_nearest(vol0, v2); } else { s2.value = cell_value(cell2); }
                 if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
                 var col = n20_classify(s2, params.n20);
                 if (col.a > 0.0) {
-                    s2.gradient = transpose(mat3x3f(m2[0].xyz, m2[1].xyz, m2[2].xyz)) * select(voxel_gradient(vol0, v2), voxel_gradient_tex(grad0, v2), params.n21.gradient == 1u);
+                    var g2 = vec3f(0.0);
+                    if (params.n21.gradient == 1u) { g2 = voxel_gradient_tex(grad0, v2); } else { g2 = cell_gradient(vol0, cell2); }
+                    s2.gradient = transpose(mat3x3f(m2[0].xyz, m2[1].xyz, m2[2].xyz)) * g2;
                     let glen2 = length(s2.gradient);
                     s2.normal = select(vec3f(0.0), -s2.gradient / glen2, glen2 > 1e-12);
                     if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
@@ -998,20 +1084,23 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         }
         // chain 3: volume 2 (slot 1)
         let v3 = o3 + t * d3;
-        if (all(v3 >= vec3f(-0.5)) && all(v3 <= frame.volumes[1].dims.xyz - vec3f(0.5))) {
-            inside += 1u;
-            s3.pos = pos;
-            s3.voxel = v3;
-            s3.slot = 1u;
-            if (params.n2.interpolation == 1u) { s3.value = voxel_nearest(vol1, v3); } else { s3.value = voxel_trilinear(vol1, v3); }
+        if (t >= r3.x && t <= r3.y && all(v3 >= vec3f(-0.5)) && all(v3 <= frame.volumes[1].dims.xyz - vec3f(0.5))) {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
             if (keep) {
+            inside += 1u;
+            s3.pos = pos;
+            s3.voxel = v3;
+            s3.slot = 1u;
+            let cell3 = voxel_cell(vol1, v3);
+            if (params.n2.interpolation == 1u) { s3.value = voxel_nearest(vol1, v3); } else { s3.value = cell_value(cell3); }
                 if (cut) { s3.normal = cut_normal; s3.on_cut = 1u; }
                 var col = n24_classify(s3, params.n24);
                 if (col.a > 0.0) {
-                    s3.gradient = transpose(mat3x3f(m3[0].xyz, m3[1].xyz, m3[2].xyz)) * select(voxel_gradient(vol1, v3), voxel_gradient_tex(grad1, v3), params.n25.gradient == 1u);
+                    var g3 = vec3f(0.0);
+                    if (params.n25.gradient == 1u) { g3 = voxel_gradient_tex(grad1, v3); } else { g3 = cell_gradient(vol1, cell3); }
+                    s3.gradient = transpose(mat3x3f(m3[0].xyz, m3[1].xyz, m3[2].xyz)) * g3;
                     let glen3 = length(s3.gradient);
                     s3.normal = select(vec3f(0.0), -s3.gradient / glen3, glen3 > 1e-12);
                     if (cut) { s3.normal = cut_normal; s3.on_cut = 1u; }
@@ -1022,20 +1111,23 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         }
         // chain 4: volume 3 (slot 2)
         let v4 = o4 + t * d4;
-        if (all(v4 >= vec3f(-0.5)) && all(v4 <= frame.volumes[2].dims.xyz - vec3f(0.5))) {
-            inside += 1u;
-            s4.pos = pos;
-            s4.voxel = v4;
-            s4.slot = 2u;
-            if (params.n3.interpolation == 1u) { s4.value = voxel_nearest(vol2, v4); } else { s4.value = voxel_trilinear(vol2, v4); }
+        if (t >= r4.x && t <= r4.y && all(v4 >= vec3f(-0.5)) && all(v4 <= frame.volumes[2].dims.xyz - vec3f(0.5))) {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
             if (keep) {
+            inside += 1u;
+            s4.pos = pos;
+            s4.voxel = v4;
+            s4.slot = 2u;
+            let cell4 = voxel_cell(vol2, v4);
+            if (params.n3.interpolation == 1u) { s4.value = voxel_nearest(vol2, v4); } else { s4.value = cell_value(cell4); }
                 if (cut) { s4.normal = cut_normal; s4.on_cut = 1u; }
                 var col = n28_classify(s4, params.n28);
                 if (col.a > 0.0) {
-                    s4.gradient = transpose(mat3x3f(m4[0].xyz, m4[1].xyz, m4[2].xyz)) * select(voxel_gradient(vol2, v4), voxel_gradient_tex(grad2, v4), params.n29.gradient == 1u);
+                    var g4 = vec3f(0.0);
+                    if (params.n29.gradient == 1u) { g4 = voxel_gradient_tex(grad2, v4); } else { g4 = cell_gradient(vol2, cell4); }
+                    s4.gradient = transpose(mat3x3f(m4[0].xyz, m4[1].xyz, m4[2].xyz)) * g4;
                     let glen4 = length(s4.gradient);
                     s4.normal = select(vec3f(0.0), -s4.gradient / glen4, glen4 > 1e-12);
                     if (cut) { s4.normal = cut_normal; s4.on_cut = 1u; }
@@ -1046,20 +1138,23 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         }
         // chain 5: volume 4 (slot 3)
         let v5 = o5 + t * d5;
-        if (all(v5 >= vec3f(-0.5)) && all(v5 <= frame.volumes[3].dims.xyz - vec3f(0.5))) {
-            inside += 1u;
-            s5.pos = pos;
-            s5.voxel = v5;
-            s5.slot = 3u;
-            if (params.n4.interpolation == 1u) { s5.value = voxel_nearest(vol3, v5); } else { s5.value = voxel_trilinear(vol3, v5); }
+        if (t >= r5.x && t <= r5.y && all(v5 >= vec3f(-0.5)) && all(v5 <= frame.volumes[3].dims.xyz - vec3f(0.5))) {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
             if (keep) {
+            inside += 1u;
+            s5.pos = pos;
+            s5.voxel = v5;
+            s5.slot = 3u;
+            let cell5 = voxel_cell(vol3, v5);
+            if (params.n4.interpolation == 1u) { s5.value = voxel_nearest(vol3, v5); } else { s5.value = cell_value(cell5); }
                 if (cut) { s5.normal = cut_normal; s5.on_cut = 1u; }
                 var col = n32_classify(s5, params.n32);
                 if (col.a > 0.0) {
-                    s5.gradient = transpose(mat3x3f(m5[0].xyz, m5[1].xyz, m5[2].xyz)) * select(voxel_gradient(vol3, v5), voxel_gradient_tex(grad3, v5), params.n33.gradient == 1u);
+                    var g5 = vec3f(0.0);
+                    if (params.n33.gradient == 1u) { g5 = voxel_gradient_tex(grad3, v5); } else { g5 = cell_gradient(vol3, cell5); }
+                    s5.gradient = transpose(mat3x3f(m5[0].xyz, m5[1].xyz, m5[2].xyz)) * g5;
                     let glen5 = length(s5.gradient);
                     s5.normal = select(vec3f(0.0), -s5.gradient / glen5, glen5 > 1e-12);
                     if (cut) { s5.normal = cut_normal; s5.on_cut = 1u; }
@@ -1072,7 +1167,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             let c = n40_combine(array<vec4f, 6>(c0, c1, c2, c3, c4, c5), array<Sample, 6>(s0, s1, s2, s3, s4, s5), params.n40);
             let ctx = SampleCtx(t, step, pos, -ray.dir, index, inside);
             if (!n41_composite(&st, c, ctx, params.n41)) { done = true; break; }
-            t += step;
+            k += 1u;
             index += 1u;
         }
     }

@@ -66,8 +66,8 @@ struct SampleCtx {
     step: f32,       // distance to the next sample (mm)
     pos: vec3f,      // world mm
     view_dir: vec3f, // unit vector from the sample towards the eye
-    index: u32,      // sample number along the ray, from 0
-    inside: u32,     // number of volume slots whose box contains the sample
+    index: u32,      // sample number along the ray (samples where no chain is active are skipped)
+    inside: u32,     // number of chains whose box contains the sample and whose clips keep it
 }
 
 struct VolumeInfo {
@@ -162,6 +162,59 @@ fn voxel_trilinear(tex: texture_3d<f32>, v: vec3f) -> f32 {
 
 fn voxel_nearest(tex: texture_3d<f32>, v: vec3f) -> f32 {
     return voxel_fetch(tex, vec3i(floor(v + vec3f(0.5))));
+}
+
+// The 2×2×2 voxels around v, fetched once, for value and gradient.
+struct Cell {
+    base: vec3i,
+    f: vec3f,
+    c: array<f32, 8>, // corner x + 2y + 4z
+}
+
+fn voxel_cell(tex: texture_3d<f32>, v: vec3f) -> Cell {
+    let b = floor(v);
+    let i = vec3i(b);
+    var cell: Cell;
+    cell.base = i;
+    cell.f = v - b;
+    for (var n = 0u; n < 8u; n++) {
+        cell.c[n] = voxel_fetch(tex, i + vec3i(i32(n & 1u), i32((n >> 1u) & 1u), i32((n >> 2u) & 1u)));
+    }
+    return cell;
+}
+
+// Trilinear value of a cell: the same operations, in the same order, as voxel_trilinear.
+fn cell_value(cell: Cell) -> f32 {
+    let f = cell.f;
+    let x00 = mix(cell.c[0], cell.c[1], f.x);
+    let x10 = mix(cell.c[2], cell.c[3], f.x);
+    let x01 = mix(cell.c[4], cell.c[5], f.x);
+    let x11 = mix(cell.c[6], cell.c[7], f.x);
+    return mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z);
+}
+
+// The central-difference gradient of the trilinear field at the cell's point
+// (equal to voxel_gradient, edges clamped alike): central differences at the
+// eight corners, interpolated, from the cell plus its 24 outer neighbours.
+fn cell_gradient(tex: texture_3d<f32>, cell: Cell) -> vec3f {
+    var acc = vec3f(0.0);
+    for (var n = 0u; n < 8u; n++) {
+        let o = vec3i(i32(n & 1u), i32((n >> 1u) & 1u), i32((n >> 2u) & 1u));
+        let p = cell.base + o;
+        // Along each axis one neighbour is the cell's other corner, the other
+        // lies outside the cell on the side s = 2o - 1.
+        let s = 2 * o - vec3i(1);
+        let outside = vec3f(
+            voxel_fetch(tex, p + vec3i(s.x, 0, 0)),
+            voxel_fetch(tex, p + vec3i(0, s.y, 0)),
+            voxel_fetch(tex, p + vec3i(0, 0, s.z)),
+        );
+        let inside = vec3f(cell.c[n ^ 1u], cell.c[n ^ 2u], cell.c[n ^ 4u]);
+        let g = 0.5 * vec3f(s) * (outside - inside);
+        let w = mix(1.0 - cell.f, cell.f, vec3f(o));
+        acc += w.x * w.y * w.z * g;
+    }
+    return acc;
 }
 
 // Central-difference gradient in voxel-index space.
@@ -443,16 +496,24 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let ray = camera_ray(frag.xy);
     var tmin = 3.4e38;
     var tmax = -3.4e38;
+    var amin = 3.4e38;
+    var amax = -3.4e38;
     let m0 = frame.volumes[0].voxel_from_world;
     let o0 = (m0 * vec4f(ray.origin, 1.0)).xyz;
     let d0 = (m0 * vec4f(ray.dir, 0.0)).xyz;
     let b0 = ray_box(o0, d0, vec3f(-0.5), frame.volumes[0].dims.xyz - vec3f(0.5));
     if (b0.x <= b0.y) { tmin = min(tmin, b0.x); tmax = max(tmax, b0.y); }
+    var r0 = b0;
+    r0 += vec2f(-frame.step.x, frame.step.x);
+    if (r0.x <= r0.y) { amin = min(amin, r0.x); amax = max(amax, r0.y); }
     let m1 = frame.volumes[1].voxel_from_world * inverse4(n3_transform(params.n3));
     let o1 = (m1 * vec4f(ray.origin, 1.0)).xyz;
     let d1 = (m1 * vec4f(ray.dir, 0.0)).xyz;
     let b1 = ray_box(o1, d1, vec3f(-0.5), frame.volumes[1].dims.xyz - vec3f(0.5));
     if (b1.x <= b1.y) { tmin = min(tmin, b1.x); tmax = max(tmax, b1.y); }
+    var r1 = b1;
+    r1 += vec2f(-frame.step.x, frame.step.x);
+    if (r1.x <= r1.y) { amin = min(amin, r1.x); amax = max(amax, r1.y); }
     var ivs = intervals_one(max(tmin, 0.0), tmax);
     let step = frame.step.x;
     let max_samples = u32(frame.step.z);
@@ -460,9 +521,13 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     var index = 0u;
     var done = false;
     for (var iv = 0u; iv < ivs.count && !done; iv++) {
-        var t = ivs.a[iv] + 0.5 * step;
+        // Samples sit at a + (k + 1/2) step; skip those before any chain is active.
+        let a = ivs.a[iv];
+        let t_end = min(ivs.b[iv], amax);
+        var k = u32(max(ceil((amin - a) / step - 0.5), 0.0));
         loop {
-            if (t > ivs.b[iv] || index >= max_samples) { break; }
+            let t = a + (f32(k) + 0.5) * step;
+            if (t > t_end || index >= max_samples) { break; }
             let pos = ray.origin + t * ray.dir;
             var inside = 0u;
             var c0 = vec4f(0.0);
@@ -472,20 +537,23 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             {
         // chain 0: volume 1 (slot 0)
         let v0 = o0 + t * d0;
-        if (all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            inside += 1u;
-            s0.pos = pos;
-            s0.voxel = v0;
-            s0.slot = 0u;
-            if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = voxel_trilinear(vol0, v0); }
+        if (t >= r0.x && t <= r0.y && all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
             if (keep) {
+            inside += 1u;
+            s0.pos = pos;
+            s0.voxel = v0;
+            s0.slot = 0u;
+            let cell0 = voxel_cell(vol0, v0);
+            if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = cell_value(cell0); }
                 if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                 var col = n10_classify(s0, params.n10);
                 if (col.a > 0.0) {
-                    s0.gradient = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz)) * select(voxel_gradient(vol0, v0), voxel_gradient_tex(grad0, v0), params.n11.gradient == 1u);
+                    var g0 = vec3f(0.0);
+                    if (params.n11.gradient == 1u) { g0 = voxel_gradient_tex(grad0, v0); } else { g0 = cell_gradient(vol0, cell0); }
+                    s0.gradient = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz)) * g0;
                     let glen0 = length(s0.gradient);
                     s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > 1e-12);
                     if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
@@ -496,20 +564,23 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         }
         // chain 1: volume 2 (slot 1)
         let v1 = o1 + t * d1;
-        if (all(v1 >= vec3f(-0.5)) && all(v1 <= frame.volumes[1].dims.xyz - vec3f(0.5))) {
-            inside += 1u;
-            s1.pos = pos;
-            s1.voxel = v1;
-            s1.slot = 1u;
-            if (params.n2.interpolation == 1u) { s1.value = voxel_nearest(vol1, v1); } else { s1.value = voxel_trilinear(vol1, v1); }
+        if (t >= r1.x && t <= r1.y && all(v1 >= vec3f(-0.5)) && all(v1 <= frame.volumes[1].dims.xyz - vec3f(0.5))) {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
             if (keep) {
+            inside += 1u;
+            s1.pos = pos;
+            s1.voxel = v1;
+            s1.slot = 1u;
+            let cell1 = voxel_cell(vol1, v1);
+            if (params.n2.interpolation == 1u) { s1.value = voxel_nearest(vol1, v1); } else { s1.value = cell_value(cell1); }
                 if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
                 var col = n20_classify(s1, params.n20);
                 if (col.a > 0.0) {
-                    s1.gradient = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz)) * select(voxel_gradient(vol1, v1), voxel_gradient_tex(grad1, v1), params.n21.gradient == 1u);
+                    var g1 = vec3f(0.0);
+                    if (params.n21.gradient == 1u) { g1 = voxel_gradient_tex(grad1, v1); } else { g1 = cell_gradient(vol1, cell1); }
+                    s1.gradient = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz)) * g1;
                     let glen1 = length(s1.gradient);
                     s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > 1e-12);
                     if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
@@ -522,7 +593,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             let c = n30_combine(array<vec4f, 2>(c0, c1), array<Sample, 2>(s0, s1), params.n30);
             let ctx = SampleCtx(t, step, pos, -ray.dir, index, inside);
             if (!n31_composite(&st, c, ctx, params.n31)) { done = true; break; }
-            t += step;
+            k += 1u;
             index += 1u;
         }
     }
