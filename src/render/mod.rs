@@ -6,6 +6,7 @@
 //! Never parses graph files.
 
 mod against;
+pub use against::HandWritten;
 pub mod data;
 
 use crate::compile::{Compiled, Plan};
@@ -421,8 +422,20 @@ impl Renderer {
 
     /// Records the ray-casting pass into `view` (a TARGET_FORMAT texture of `size`).
     pub fn draw(&self, p: &Prepared, g: &SceneGraph, encoder: &mut wgpu::CommandEncoder, view: &wgpu::TextureView, size: [u32; 2]) {
+        self.draw_with(&self.pipelines[p.structure_hash()].pipeline, p, g, encoder, view, size);
+    }
+
+    /// The ray-casting pass with any pipeline compatible with `p`'s bind groups.
+    fn draw_with(
+        &self,
+        pipeline: &wgpu::RenderPipeline,
+        p: &Prepared,
+        g: &SceneGraph,
+        encoder: &mut wgpu::CommandEncoder,
+        view: &wgpu::TextureView,
+        size: [u32; 2],
+    ) {
         self.write_frame(p, g, size);
-        let cached = &self.pipelines[p.structure_hash()];
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("raycast"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -436,7 +449,7 @@ impl Renderer {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(&cached.pipeline);
+        pass.set_pipeline(pipeline);
         for (i, bg) in p.bind_groups.iter().enumerate() {
             pass.set_bind_group(i as u32, bg, &[]);
         }
@@ -445,6 +458,17 @@ impl Renderer {
 
     /// Renders one frame of `size` pixels and reads it back.
     pub fn render_image(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) -> Result<image::RgbaImage, RenderError> {
+        self.render_image_with(&self.pipelines[p.structure_hash()].pipeline, p, g, size)
+    }
+
+    /// Renders and reads back one frame drawn by `pipeline`.
+    fn render_image_with(
+        &self,
+        pipeline: &wgpu::RenderPipeline,
+        p: &Prepared,
+        g: &SceneGraph,
+        size: [u32; 2],
+    ) -> Result<image::RgbaImage, RenderError> {
         let device = &self.gpu.device;
         let extent = wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 };
         let target = device.create_texture(&wgpu::TextureDescriptor {
@@ -466,7 +490,7 @@ impl Renderer {
             mapped_at_creation: false,
         });
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
-        self.draw(p, g, &mut encoder, &view, size);
+        self.draw_with(pipeline, p, g, &mut encoder, &view, size);
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo { texture: &target, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
             wgpu::TexelCopyBufferInfo {
@@ -491,6 +515,45 @@ impl Renderer {
         drop(mapped);
         readback.unmap();
         image::RgbaImage::from_raw(size[0], size[1], pixels).ok_or_else(|| RenderError::Gpu("readback size mismatch".into()))
+    }
+}
+
+/// A ray-casting render pipeline (entry points `vs_main`, `fs_main`) over
+/// `layouts`; shader and pipeline validation errors come back as errors.
+fn raycast_pipeline(
+    device: &wgpu::Device,
+    layouts: &[wgpu::BindGroupLayout],
+    wgsl: &str,
+    label: &str,
+) -> Result<wgpu::RenderPipeline, RenderError> {
+    let layout_refs: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(Some).collect();
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &layout_refs,
+        immediate_size: 0,
+    });
+    let module =
+        device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(wgsl.into()) });
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(label),
+        layout: Some(&pipeline_layout),
+        vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_main"), compilation_options: Default::default(), buffers: &[] },
+        primitive: wgpu::PrimitiveState::default(),
+        depth_stencil: None,
+        multisample: wgpu::MultisampleState::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState { format: TARGET_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    match pollster::block_on(scope.pop()) {
+        Some(err) => Err(RenderError::Gpu(format!("{label}: {err}"))),
+        None => Ok(pipeline),
     }
 }
 
@@ -541,35 +604,6 @@ fn build_pipeline(device: &wgpu::Device, c: &Compiled) -> Result<CachedPipeline,
             })
         })
         .collect();
-    let layout_refs: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(Some).collect();
-    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("volgraph"),
-        bind_group_layouts: &layout_refs,
-        immediate_size: 0,
-    });
-    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("volgraph"),
-        source: wgpu::ShaderSource::Wgsl(c.wgsl.as_str().into()),
-    });
-    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("volgraph raycast"),
-        layout: Some(&pipeline_layout),
-        vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_main"), compilation_options: Default::default(), buffers: &[] },
-        primitive: wgpu::PrimitiveState::default(),
-        depth_stencil: None,
-        multisample: wgpu::MultisampleState::default(),
-        fragment: Some(wgpu::FragmentState {
-            module: &module,
-            entry_point: Some("fs_main"),
-            compilation_options: Default::default(),
-            targets: &[Some(wgpu::ColorTargetState { format: TARGET_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL })],
-        }),
-        multiview_mask: None,
-        cache: None,
-    });
-    if let Some(err) = pollster::block_on(scope.pop()) {
-        return Err(RenderError::Gpu(err.to_string()));
-    }
+    let pipeline = raycast_pipeline(device, &layouts, &c.wgsl, "volgraph raycast")?;
     Ok(CachedPipeline { pipeline, layouts })
 }
