@@ -63,6 +63,20 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
                     );
                 }
             }
+            if kind.stage == Stage::Volume
+                && name == "modality"
+                && let crate::value::Value::Str(m) = v
+                && m != "auto"
+                && reg.preset(m).is_none()
+            {
+                let names: Vec<&str> = reg.presets().map(|p| p.name.as_str()).collect();
+                d.push(
+                    Diagnostic::new("E004", path, format!("parameter `modality`: no modality preset is called \"{m}\""))
+                        .at(n.spans.params.get(name).cloned(), "unknown modality")
+                        .node(n.id)
+                        .note(format!("known: auto, {}", names.join(", "))),
+                );
+            }
             if spec.ty == ParamType::Tf
                 && let Ok(crate::value::Typed::Tf(src)) = spec.check(v)
                 && reg.resolve_tf(&src).is_none()
