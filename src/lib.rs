@@ -11,8 +11,8 @@
 //!   [-0.5, dims - 0.5] on each axis. i varies fastest in memory.
 //! - **Texture coordinates**: (ijk + 0.5) / dims (the shader fetches texels by
 //!   index and interpolates by hand, so it works in voxel index space).
-//! - **World**: millimetres, RAS+ (+x towards the patient's right... see
-//!   [`volume`] for the exact statement), reached by each file's affine
+//! - **World**: millimetres, RAS+ (+x towards the patient's right, +y
+//!   anterior, +z superior; see [`volume`]), reached by each file's affine
 //!   (NIfTI sform/qform, NRRD space directions, DICOM patient position) and a
 //!   `transform` node's registration matrix: world = registration × affine × ijk.
 //! - **Camera**: eye, target and up in world mm; pixel (0, 0) is the top-left
