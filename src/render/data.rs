@@ -76,6 +76,11 @@ pub struct FrameData {
 /// Central differences at every voxel centre of frame 0 (voxel-index units,
 /// edges clamped as the shader's fetches are), as RGBA with a = 0.
 pub fn central_gradients(v: &Volume) -> Vec<[f32; 4]> {
+    central_gradients_with(v, |_| {})
+}
+
+/// [`central_gradients`], calling `slice_done(k)` after each z slice (for progress).
+pub fn central_gradients_with(v: &Volume, mut slice_done: impl FnMut(usize)) -> Vec<[f32; 4]> {
     let vals = v.frame_f32(0);
     let [nx, ny, nz] = v.dims;
     let at = |i: usize, j: usize, k: usize| vals[i + nx * (j + ny * k)];
@@ -92,6 +97,7 @@ pub fn central_gradients(v: &Volume) -> Vec<[f32; 4]> {
                 ]);
             }
         }
+        slice_done(k);
     }
     out
 }

@@ -301,7 +301,24 @@ impl Renderer {
         if let Some(t) = self.textures.get(&key) {
             return t.clone();
         }
-        let grads = data::central_gradients(v);
+        // Large volumes take a while: show progress on a terminal, stay quiet otherwise.
+        let bar = (v.voxel_count() > 4_000_000 && std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
+            let pb = indicatif::ProgressBar::new(v.dims[2] as u64);
+            pb.set_style(
+                indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} slices")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            pb.set_message(format!("gradients of {}", v.source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()));
+            pb
+        });
+        let grads = data::central_gradients_with(v, |_| {
+            if let Some(pb) = &bar {
+                pb.inc(1);
+            }
+        });
+        if let Some(pb) = bar {
+            pb.finish_and_clear();
+        }
         let size = wgpu::Extent3d { width: v.dims[0] as u32, height: v.dims[1] as u32, depth_or_array_layers: v.dims[2] as u32 };
         let tex = self.gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("gradients"),
