@@ -307,3 +307,24 @@ fn volumes_land_where_their_affines_say() {
         }
     }
 }
+
+/// An image larger than the GPU allows is a typed error, not a wgpu panic.
+#[test]
+fn oversized_images_are_refused_with_an_error() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    blob().write_nifti(&dir.path().join("blob.nii")).unwrap();
+    let text = header(16, "perspective", [40.0, -55.0, 30.0], "")
+        + &chain(1, "blob.nii", "\"hot\"", 0.5, 1.0, false)
+        + &tail("combine.linear", &[2], "composite.mip");
+    let g = graph_in(dir.path(), "g.toml", &text);
+    let p = r.prepare(&g, &reg).unwrap();
+    let max = r.gpu.device.limits().max_texture_dimension_2d;
+    match r.render_image(&p, &g, [max + 1, 4]) {
+        Err(volgraph::render::RenderError::Limits(m)) => assert!(m.contains("limit"), "{m}"),
+        other => panic!("expected a limits error, got {:?}", other.map(|i| i.dimensions())),
+    }
+    // The renderer still works afterwards.
+    assert!(r.render_image(&p, &g, [16, 16]).is_ok());
+}

@@ -46,6 +46,9 @@ pub struct Gpu {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub adapter_info: wgpu::AdapterInfo,
+    /// GPU errors no error scope caught; wgpu's default handler would panic,
+    /// ours records them and the next frame returns them as an error.
+    uncaptured: Arc<std::sync::Mutex<Vec<String>>>,
 }
 
 impl Gpu {
@@ -73,7 +76,20 @@ impl Gpu {
             trace: wgpu::Trace::Off,
         }))
         .map_err(|e| RenderError::Device(e.to_string()))?;
-        Ok(Gpu { device, queue, adapter_info })
+        let uncaptured = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let sink = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut v) = sink.lock() {
+                v.push(e.to_string());
+            }
+        }));
+        Ok(Gpu { device, queue, adapter_info, uncaptured })
+    }
+
+    /// Errors recorded since the last call (see `uncaptured`).
+    pub fn take_errors(&self) -> Result<(), RenderError> {
+        let errors = self.uncaptured.lock().map(|mut v| std::mem::take(&mut *v)).unwrap_or_default();
+        if errors.is_empty() { Ok(()) } else { Err(RenderError::Gpu(errors.join("; "))) }
     }
 
     /// "llvmpipe (LLVM 15.0.6, 256 bits) / Vulkan", for reports and benchmarks.
@@ -487,6 +503,13 @@ impl Renderer {
         size: [u32; 2],
     ) -> Result<image::RgbaImage, RenderError> {
         let device = &self.gpu.device;
+        let max = device.limits().max_texture_dimension_2d;
+        if size[0] > max || size[1] > max || size[0] == 0 || size[1] == 0 {
+            return Err(RenderError::Limits(format!(
+                "an image of {}×{} pixels exceeds this GPU's limit of {max} per side",
+                size[0], size[1]
+            )));
+        }
         let extent = wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 };
         let target = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("target"),
@@ -524,6 +547,7 @@ impl Renderer {
         });
         device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None }).map_err(|e| RenderError::Gpu(e.to_string()))?;
         rx.recv().map_err(|e| RenderError::Gpu(e.to_string()))?.map_err(|e| RenderError::Gpu(e.to_string()))?;
+        self.gpu.take_errors()?;
         let mapped = slice.get_mapped_range().map_err(|e| RenderError::Gpu(e.to_string()))?;
         let mut pixels = Vec::with_capacity((4 * size[0] * size[1]) as usize);
         for row in mapped.chunks(padded as usize) {
