@@ -8,7 +8,6 @@ use crate::diag::{Diagnostic, Diagnostics};
 use crate::graph::SceneGraph;
 use crate::registry::{NodeKind, ParamType, Registry, Stage};
 use serde::Serialize;
-use std::collections::BTreeMap;
 
 /// Everything the emitter and the renderer need to know about a graph's structure.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -378,7 +377,9 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         });
     }
 
-    let mut structure = String::new();
+    // The prelude is part of the structure: a shader built against another
+    // prelude must never be taken from the cache.
+    let mut structure = format!("prelude:{}\n", blake3::hash(crate::registry::contract::PRELUDE.as_bytes()).to_hex());
     for inst in &instances {
         let kind = kind_of(inst.node);
         structure.push_str(&format!("{}:{}:{}\n", inst.node, kind.name, blake3::hash(kind.body.as_bytes()).to_hex()));
@@ -414,14 +415,4 @@ pub fn gradient_slots(chains: &[Chain]) -> Vec<usize> {
     v.sort();
     v.dedup();
     v
-}
-
-/// Whether a parameter type lives in the uniform buffer.
-pub fn is_uniform(ty: &ParamType) -> bool {
-    ty.wgsl().is_some()
-}
-
-/// The uniform fields of node `id`, by name.
-pub fn fields_of(layout: &UniformLayout, id: u32) -> BTreeMap<&str, &UniformField> {
-    layout.fields.iter().filter(|f| f.node == id).map(|f| (f.name.as_str(), f)).collect()
 }
