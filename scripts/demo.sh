@@ -5,7 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-demo.png}"
-if ! ls /usr/share/vulkan/icd.d/*.json /etc/vulkan/icd.d/*.json >/dev/null 2>&1; then
+has_icd() { compgen -G "/usr/share/vulkan/icd.d/*.json" >/dev/null || compgen -G "/etc/vulkan/icd.d/*.json" >/dev/null; }
+if ! has_icd; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
         echo "No Vulkan driver found: installing Mesa's lavapipe (software Vulkan)." >&2
         apt-get update -qq
