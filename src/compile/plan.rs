@@ -212,17 +212,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         transforms.reverse();
         clips.reverse();
         let volume = cur;
-        let file = match g.node(volume).and_then(|n| n.params.get("file")) {
-            Some(crate::value::Value::Str(f)) => f.clone(),
-            _ => String::new(),
-        };
-        let volume_slot = match volumes.iter().position(|v| v.node == volume) {
-            Some(i) => i,
-            None => {
-                volumes.push(VolumeSlot { node: volume, file });
-                volumes.len() - 1
-            }
-        };
+        let volume_slot = slot_of(&mut volumes, g, volume);
         let needs_gradient = clips.iter().chain(&colour_ops).chain([&classify]).any(|id| kind_of(*id).needs_gradient);
         let mut extras = Vec::new();
         let mut chain_nodes: Vec<u32> = clips.iter().chain([&classify]).chain(&colour_ops).copied().collect();
@@ -252,18 +242,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
                             continue;
                         }
                         ts.reverse();
-                        let slot = match volumes.iter().position(|v| v.node == cur) {
-                            Some(i) => i,
-                            None => {
-                                let file = match g.node(cur).and_then(|n| n.params.get("file")) {
-                                    Some(crate::value::Value::Str(f)) => f.clone(),
-                                    _ => String::new(),
-                                };
-                                volumes.push(VolumeSlot { node: cur, file });
-                                volumes.len() - 1
-                            }
-                        };
-                        ExtraSource::Field { volume_slot: slot, volume: cur, transforms: ts }
+                        ExtraSource::Field { volume_slot: slot_of(&mut volumes, g, cur), volume: cur, transforms: ts }
                     }
                 };
                 extras.push(ExtraInput { node: id, port: port.name.clone(), source });
@@ -407,6 +386,26 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         bindings,
         structure_hash,
     })
+}
+
+/// The slot of volume node `node`, added after the others on first use.
+fn slot_of(volumes: &mut Vec<VolumeSlot>, g: &SceneGraph, node: u32) -> usize {
+    if let Some(i) = volumes.iter().position(|v| v.node == node) {
+        return i;
+    }
+    let file = match g.node(node).and_then(|n| n.params.get("file")) {
+        Some(crate::value::Value::Str(f)) => f.clone(),
+        _ => String::new(),
+    };
+    volumes.push(VolumeSlot { node, file });
+    volumes.len() - 1
+}
+
+impl Plan {
+    /// Rows the transfer-function atlas needs (at least one).
+    pub fn lut_atlas_rows(&self) -> u32 {
+        self.luts.last().map_or(1, |l| l.row + l.rows).max(1)
+    }
 }
 
 /// Volume slots that may use a precomputed gradient texture, sorted.

@@ -229,7 +229,7 @@ impl Renderer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let lut_rows = compiled.plan.luts.last().map_or(1, |l| l.row + l.rows).max(1);
+        let lut_rows = compiled.plan.lut_atlas_rows();
         let lut = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("lut atlas"),
             size: wgpu::Extent3d { width: data::LUT_WIDTH as u32, height: lut_rows, depth_or_array_layers: 1 },
@@ -299,16 +299,30 @@ impl Renderer {
     }
 
     fn stand_in_gradient(&self) -> wgpu::Texture {
-        self.gpu.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("gradient stand-in"),
-            size: wgpu::Extent3d { width: 1, height: 1, depth_or_array_layers: 1 },
+        self.texture_3d("gradient stand-in", [1, 1, 1], wgpu::TextureFormat::Rgba32Float, &[0u8; 16])
+    }
+
+    /// A 3D texture of `dims` texels holding `bytes` (tightly packed, x fastest).
+    fn texture_3d(&self, label: &str, dims: [usize; 3], format: wgpu::TextureFormat, bytes: &[u8]) -> wgpu::Texture {
+        let size = wgpu::Extent3d { width: dims[0] as u32, height: dims[1] as u32, depth_or_array_layers: dims[2] as u32 };
+        let tex = self.gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some(label),
+            size,
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D3,
-            format: wgpu::TextureFormat::Rgba32Float,
+            format,
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
-        })
+        });
+        let texel = format.block_copy_size(None).unwrap_or(4);
+        self.gpu.queue.write_texture(
+            wgpu::TexelCopyTextureInfo { texture: &tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            bytes,
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(texel * size.width), rows_per_image: Some(size.height) },
+            size,
+        );
+        tex
     }
 
     /// The precomputed gradient texture of a volume's first frame (cached).
@@ -335,24 +349,7 @@ impl Renderer {
         if let Some(pb) = bar {
             pb.finish_and_clear();
         }
-        let size = wgpu::Extent3d { width: v.dims[0] as u32, height: v.dims[1] as u32, depth_or_array_layers: v.dims[2] as u32 };
-        let tex = self.gpu.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("gradients"),
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D3,
-            format: wgpu::TextureFormat::Rgba32Float,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
-        self.gpu.queue.write_texture(
-            wgpu::TexelCopyTextureInfo { texture: &tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            bytemuck::cast_slice(&grads),
-            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(16 * size.width), rows_per_image: Some(size.height) },
-            size,
-        );
-        let tex = Arc::new(tex);
+        let tex = Arc::new(self.texture_3d("gradients", v.dims, wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&grads)));
         self.textures.insert(key, tex.clone());
         tex
     }
@@ -401,24 +398,7 @@ impl Renderer {
             )));
         }
         let voxels = v.frame_f32(frame);
-        let size = wgpu::Extent3d { width: v.dims[0] as u32, height: v.dims[1] as u32, depth_or_array_layers: v.dims[2] as u32 };
-        let tex = self.gpu.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("volume"),
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D3,
-            format: wgpu::TextureFormat::R32Float,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
-        self.gpu.queue.write_texture(
-            wgpu::TexelCopyTextureInfo { texture: &tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            bytemuck::cast_slice(&voxels),
-            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * size.width), rows_per_image: Some(size.height) },
-            size,
-        );
-        let tex = Arc::new(tex);
+        let tex = Arc::new(self.texture_3d("volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&voxels)));
         self.textures.insert(key, tex.clone());
         Ok(tex)
     }
