@@ -6,7 +6,10 @@
 //! it models, in plain Rust with glam. A graph using a kind it does not model
 //! is an error, never a silent difference.
 
+mod cutting;
+
 use crate::compile::plan::{ExtraSource, Plan};
+use cutting::{FieldRef, FrameCtx, IntervalArg, Ivs, Ray};
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::render::data::{self, FrameData};
@@ -287,6 +290,9 @@ const MODELLED: &[&str] = &[
     "composite.first_hit",
     "control.plane",
     "control.point",
+    "modulate.probe",
+    "section.plane",
+    "ray.lens",
 ];
 
 struct NodeModel {
@@ -325,11 +331,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
     let luts = data::lut_rows(plan, g, reg).map_err(|d| d.to_string())?;
     let params = |id: u32| data::node_params(g, reg, id).map_err(|d| d.to_string());
     let kind = |id: u32| g.node(id).map(|n| n.kind.clone()).unwrap_or_default();
-    if plan.ray.is_some() || !plan.intervals.is_empty() {
-        return Err("the reference does not model ray or interval nodes yet".into());
-    }
     for inst in &plan.instances {
-        if !MODELLED.contains(&inst.kind.as_str()) {
+        if !MODELLED.contains(&inst.kind.as_str()) && !cutting::INTERVAL_KINDS.contains(&inst.kind.as_str()) {
             return Err(format!("the reference does not model `{}`", inst.kind));
         }
     }
@@ -347,6 +350,28 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
         .zip(&frames)
         .map(|(v, vals)| Grid { dims: [v.dims[0] as i32, v.dims[1] as i32, v.dims[2] as i32], values: vals })
         .collect();
+    // Per-ray nodes: their parameters, field handles and LUT rows.
+    let lut_row = |id: u32| plan.luts.iter().find(|l| l.node == id).map(|l| l.row as usize);
+    let mut per_ray: BTreeMap<u32, (String, Params, Vec<PerRayArg>)> = BTreeMap::new();
+    for r in &plan.per_ray {
+        let mut args = Vec::new();
+        for e in &r.extras {
+            args.push(match &e.source {
+                ExtraSource::Field { volume_slot, volume, transforms } => PerRayArg::Field(FieldRef {
+                    slot: *volume_slot,
+                    m: frame.volumes[*volume_slot].voxel_from_world * registration(transforms)?.inverse(),
+                    dims: {
+                        let d = frame.volumes[*volume_slot].dims;
+                        Vec3::new(d[0] as f32, d[1] as f32, d[2] as f32)
+                    },
+                    nearest: u(&params(*volume)?, "interpolation") == 1,
+                }),
+                ExtraSource::Intervals { node } => PerRayArg::Intervals(*node),
+                ExtraSource::Control { .. } => return Err(format!("the reference does not model control inputs of `{}`", kind(r.node))),
+            });
+        }
+        per_ray.insert(r.node, (kind(r.node), params(r.node)?, args));
+    }
     let mut chains = Vec::new();
     for c in &plan.chains {
         let model = |id: u32| -> Result<NodeModel, String> {
@@ -373,6 +398,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                         ExtraModel::Point(v3(&p, "pos"))
                     }
                 }
+                ExtraSource::Intervals { .. } => return Err("a chain node cannot take intervals".into()),
             });
         }
         let classify_gradient = needs_gradient(c.classify) || c.clips.iter().any(|id| needs_gradient(*id));
@@ -421,6 +447,49 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
     let sample =
         |slot: usize, v: Vec3, interpolation: u32| if interpolation == 1 { grids[slot].nearest(v) } else { grids[slot].trilinear(v) };
 
+    let composite_step = |comp: &mut Composite, c: Vec4, inside: u32| -> bool {
+        let premul = (c.truncate() * c.w).extend(c.w);
+        match comp {
+                        Composite::FrontToBack { acc, ert } => {
+                            let mut al = c.w.clamp(0.0, 1.0);
+                            if al < 1.0 {
+                                al = 1.0 - (1.0 - al).powf(frame.step_mm / frame.opacity_unit);
+                            }
+                            *acc += (1.0 - acc.w) * (c.truncate() * al).extend(al);
+                            acc.w < *ert
+                        }
+                        Composite::Mip(best) => {
+                            if inside > 0 {
+                                *best = best.max(premul);
+                            }
+                            true
+                        }
+                        Composite::Minip(low, seen) => {
+                            if inside > 0 {
+                                *low = low.min(premul);
+                                *seen = true;
+                            }
+                            true
+                        }
+                        Composite::Average(sum, n) => {
+                            if inside > 0 {
+                                *sum += premul;
+                                *n += 1.0;
+                            }
+                            true
+                        }
+                        Composite::FirstHit { hit, threshold } => {
+                            if c.w >= *threshold && c.w > 0.0 {
+                                *hit = c.truncate().extend(1.0);
+                                false
+                            } else {
+                                true
+                            }
+                        }
+                    }
+    };
+    let sample_dyn = |slot: usize, v: Vec3, nearest: bool| sample(slot, v, if nearest { 1 } else { 0 });
+    let fctx = FrameCtx { step: frame.step_mm, max_samples: frame.max_samples, forward: frame.forward };
     let (w, h) = (size[0] as usize, size[1] as usize);
     let mut out = Vec::with_capacity(w * h);
     let bg = Vec4::from(frame.background);
@@ -430,8 +499,13 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             let ndc = Vec2::new(pixel.x / w as f32 * 2.0 - 1.0, 1.0 - pixel.y / h as f32 * 2.0);
             let near = frame.world_from_clip * ndc.extend(0.0).extend(1.0);
             let far = frame.world_from_clip * ndc.extend(1.0).extend(1.0);
-            let origin = near.truncate() / near.w;
-            let dir = (far.truncate() / far.w - origin).normalize();
+            let camera_origin = near.truncate() / near.w;
+            let camera = Ray { origin: camera_origin, dir: (far.truncate() / far.w - camera_origin).normalize(), focal: false };
+            let ray = match plan.ray.and_then(|r| per_ray.get(&r)) {
+                Some((k, p, _)) if k == "ray.lens" => cutting::lens_ray(p, camera, &fctx),
+                _ => camera,
+            };
+            let (origin, dir) = (ray.origin, ray.dir);
             let mut tmin = f32::MAX;
             let mut tmax = f32::MIN;
             let ray_in = |m: &Mat4| ((*m * origin.extend(1.0)).truncate(), (*m * dir.extend(0.0)).truncate());
@@ -455,8 +529,44 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 .iter()
                 .map(|c| c.extras.iter().map(|e| if let ExtraModel::Field { m, .. } = e { Some(ray_in(m)) } else { None }).collect())
                 .collect();
-            let a = tmin.max(0.0);
+            // Each chain's intervals: its box in front of the eye, cut by the
+            // interval nodes that apply to it; the loop walks their union.
+            let mut ivs_c: Vec<Ivs> = chains
+                .iter()
+                .zip(&rays)
+                .map(|(c, (o, d))| {
+                    let (t0, t1) = cutting::ray_box(*o, *d, Vec3::splat(-0.5), dims_of(c.slot) - Vec3::splat(0.5));
+                    Ivs::one(t0.max(0.0), t1)
+                })
+                .collect();
+            let mut cut = vec![false; chains.len()];
+            for use_ in &plan.intervals {
+                for &c in &use_.chains {
+                    cut[c] = true;
+                    ivs_c[c] = eval_interval(use_.node, &per_ray, &ray, &ivs_c[c], &fctx, &sample_dyn, 0)?;
+                }
+            }
+            let union = ivs_c.iter().skip(1).fold(ivs_c[0].clone(), |acc, x| acc.union(x));
+            let _ = tmax;
             let step = frame.step_mm;
+            if ray.focal {
+                if let Some((_, p, args)) = plan.ray.and_then(|r| per_ray.get(&r)) {
+                    let Some(PerRayArg::Field(fr)) = args.first() else { return Err("ray.lens needs its volume".into()) };
+                    let row = &luts[lut_row(plan.ray.unwrap_or_default()).unwrap_or(0)];
+                    let c = cutting::lens_focal(p, &ray, &union, fr, row, &fctx, &sample_dyn);
+                    out.push(c + (1.0 - c.w) * (bg.truncate() * bg.w).extend(bg.w));
+                    continue;
+                }
+            }
+            // Sections: (t, straight colour), composited once each, in depth order among the samples.
+            let mut sections: Vec<(f32, Vec4, bool)> = Vec::new();
+            for sec in &plan.sections {
+                let (_, p, args) = &per_ray[sec];
+                let Some(PerRayArg::Field(fr)) = args.first() else { return Err("section.plane needs its volume".into()) };
+                let st = cutting::section_t(p, &ray);
+                let sc = if st >= 0.0 { cutting::section(p, &ray, st, fr, &luts[lut_row(*sec).unwrap_or(0)], &sample_dyn) } else { Vec4::ZERO };
+                sections.push((st, sc, st < 0.0 || sc.w <= 0.0));
+            }
             let mut comp = match composite_kind.as_str() {
                 "composite.front_to_back" => Composite::FrontToBack { acc: Vec4::ZERO, ert: f(&composite_p, "ert") },
                 "composite.mip" => Composite::Mip(Vec4::ZERO),
@@ -464,17 +574,31 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 "composite.average" => Composite::Average(Vec4::ZERO, 0.0),
                 _ => Composite::FirstHit { hit: Vec4::ZERO, threshold: f(&composite_p, "threshold") },
             };
-            if tmax > a {
-                let mut index = 0u32;
+            let mut index = 0u32;
+            let mut done = false;
+            for &(a, b) in &union.0 {
+                if done {
+                    break;
+                }
+                let mut k = 0u32;
                 let mut t = a + 0.5 * step;
-                while t <= tmax && index < frame.max_samples {
+                while t <= b && index < frame.max_samples {
+                    for sec in sections.iter_mut() {
+                        if !sec.2 && !done && t >= sec.0 {
+                            sec.2 = true;
+                            done = !composite_step(&mut comp, sec.1, 1);
+                        }
+                    }
+                    if done {
+                        break;
+                    }
                     let pos = origin + t * dir;
                     let mut inside = 0u32;
                     let mut cols = Vec::with_capacity(chains.len());
-                    for ((c, (o, d)), xr) in chains.iter().zip(&rays).zip(&extra_rays) {
+                    for (ci, ((c, (o, d)), xr)) in chains.iter().zip(&rays).zip(&extra_rays).enumerate() {
                         let v = *o + t * *d;
                         let mut col = Vec4::ZERO;
-                        if inside_box(v, c.slot) {
+                        if inside_box(v, c.slot) && (!cut[ci] || ivs_c[ci].contains(t)) {
                             let mut s = Sample { value: sample(c.slot, v, c.interpolation), pos, ..Default::default() };
                             let extras: Vec<Extra> = c
                                 .extras
@@ -549,6 +673,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                                     for op in &c.ops {
                                         col = match op.kind.as_str() {
                                             "shade.phong" => phong(col, &s, -dir, &op.params, frame.light),
+                                            "modulate.probe" => probe(col, &s, &op.params, &luts[op.luts["lut"]]),
                                             _ => focus(col, &s, &op.params, &args(op)),
                                         };
                                     }
@@ -558,50 +683,21 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                         cols.push(col);
                     }
                     let c = combine(&combine_kind, &combine_p, &cols);
-                    let premul = (c.truncate() * c.w).extend(c.w);
-                    let go = match &mut comp {
-                        Composite::FrontToBack { acc, ert } => {
-                            let mut al = c.w.clamp(0.0, 1.0);
-                            if al < 1.0 {
-                                al = 1.0 - (1.0 - al).powf(step / frame.opacity_unit);
-                            }
-                            *acc += (1.0 - acc.w) * (c.truncate() * al).extend(al);
-                            acc.w < *ert
-                        }
-                        Composite::Mip(best) => {
-                            if inside > 0 {
-                                *best = best.max(premul);
-                            }
-                            true
-                        }
-                        Composite::Minip(low, seen) => {
-                            if inside > 0 {
-                                *low = low.min(premul);
-                                *seen = true;
-                            }
-                            true
-                        }
-                        Composite::Average(sum, n) => {
-                            if inside > 0 {
-                                *sum += premul;
-                                *n += 1.0;
-                            }
-                            true
-                        }
-                        Composite::FirstHit { hit, threshold } => {
-                            if c.w >= *threshold && c.w > 0.0 {
-                                *hit = c.truncate().extend(1.0);
-                                false
-                            } else {
-                                true
-                            }
-                        }
-                    };
+                    let go = composite_step(&mut comp, c, inside);
                     if !go {
+                        done = true;
                         break;
                     }
                     index += 1;
-                    t = a + (index as f32 + 0.5) * step;
+                    k += 1;
+                    t = a + (k as f32 + 0.5) * step;
+                }
+            }
+            // Sections behind every sample.
+            for sec in sections.iter_mut() {
+                if !sec.2 && !done {
+                    sec.2 = true;
+                    done = !composite_step(&mut comp, sec.1, 1);
                 }
             }
             let result = match comp {
@@ -627,6 +723,39 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
         }
     }
     Ok(out)
+}
+
+/// A per-ray node's extra input, resolved.
+enum PerRayArg {
+    Field(FieldRef),
+    Intervals(u32),
+}
+
+type PerRayModels = BTreeMap<u32, (String, Params, Vec<PerRayArg>)>;
+
+/// Evaluates interval node `node` (its interval inputs first) on `ivs`.
+fn eval_interval(node: u32, models: &PerRayModels, ray: &Ray, ivs: &Ivs, fr: &FrameCtx, sample: cutting::Sampler, depth: usize) -> Result<Ivs, String> {
+    let Some((kind, p, args)) = models.get(&node) else { return Err(format!("interval node {node} is not planned")) };
+    if depth > 64 {
+        return Err("interval nodes nest too deeply".into());
+    }
+    let mut resolved = Vec::new();
+    for a in args {
+        resolved.push(match a {
+            PerRayArg::Field(f) => IntervalArg::Field(*f),
+            PerRayArg::Intervals(dep) => IntervalArg::Intervals(eval_interval(*dep, models, ray, ivs, fr, sample, depth + 1)?),
+        });
+    }
+    Ok(cutting::interval(kind, p, ray, ivs, &resolved, fr, sample))
+}
+
+/// `modulate.probe`: the focal table inside the sphere, the context colour outside.
+fn probe(c: Vec4, s: &Sample, p: &Params, lut: &[[f32; 4]]) -> Vec4 {
+    if s.pos.distance(v3(p, "center")) <= f(p, "radius") {
+        let fc = lut_lookup(lut, window01(s.value, f(p, "window_center"), f(p, "window_width")));
+        return fc.truncate().extend(fc.w * f(p, "opacity"));
+    }
+    c.truncate().extend(c.w * f(p, "context_opacity"))
 }
 
 /// The 8-bit image the GPU's unorm target would hold for these colours.

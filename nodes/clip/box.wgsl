@@ -1,16 +1,5 @@
-fn box_rotation(deg: vec3f) -> mat3x3f {
-    let r = radians(deg);
-    let cx = cos(r.x); let sx = sin(r.x);
-    let cy = cos(r.y); let sy = sin(r.y);
-    let cz = cos(r.z); let sz = sin(r.z);
-    let rx = mat3x3f(vec3f(1.0, 0.0, 0.0), vec3f(0.0, cx, sx), vec3f(0.0, -sx, cx));
-    let ry = mat3x3f(vec3f(cy, 0.0, -sy), vec3f(0.0, 1.0, 0.0), vec3f(sy, 0.0, cy));
-    let rz = mat3x3f(vec3f(cz, sz, 0.0), vec3f(-sz, cz, 0.0), vec3f(0.0, 0.0, 1.0));
-    return rz * ry * rx;
-}
-
 fn clip(pos: vec3f, p: Params) -> Clip {
-    let r = box_rotation(p.rotate);
+    let r = rotation_xyz(p.rotate);
     let local = transpose(r) * (pos - p.center);
     let q = abs(local) - 0.5 * p.size;
     // The face nearest the point: the axis where q is largest.
@@ -38,7 +27,7 @@ fn clip_range(ray: Ray, p: Params) -> vec2f {
     if (p.keep == 1u) {
         return vec2f(-3.4e38, 3.4e38);
     }
-    let r = box_rotation(p.rotate);
+    let r = rotation_xyz(p.rotate);
     let o = transpose(r) * (ray.origin - p.center);
     let d = transpose(r) * ray.dir;
     let h = 0.5 * p.size;

@@ -3,7 +3,7 @@
 //! Only structure decides the text: parameter values are read from the
 //! `params` uniform, never written into the code.
 
-use super::plan::{Chain, ExtraSource, Plan};
+use super::plan::{Chain, ExtraSource, PerRay, Plan};
 use crate::graph::SceneGraph;
 use crate::registry::contract::{PRELUDE, globals, gradient_globals, instance_name, namespace_body, params_struct};
 use crate::registry::{Registry, Stage};
@@ -114,17 +114,78 @@ fn extra_args(chain: &Chain, c: usize, id: u32, reg: &Registry) -> String {
     for (j, e) in chain.extras.iter().enumerate().filter(|(_, e)| e.node == id) {
         match &e.source {
             ExtraSource::Field { .. } => s.push_str(&format!(", x{c}_{j}")),
-            ExtraSource::Control { node, ty } => {
-                let fields = reg
-                    .kinds()
-                    .find_map(|k| k.output.and_then(|t| t.control_struct()).filter(|(name, _)| name == ty).map(|(_, f)| f))
-                    .unwrap_or(&[]);
-                let args: Vec<String> = fields.iter().map(|(f, _)| format!("params.n{node}.{f}")).collect();
-                s.push_str(&format!(", {ty}({})", args.join(", ")));
-            }
+            ExtraSource::Control { node, ty } => s.push_str(&format!(", {}", control_value(*node, ty, reg))),
+            ExtraSource::Intervals { .. } => {}
         }
     }
     s
+}
+
+/// The interval nodes `node` reads (depth first), then `node` itself.
+fn interval_deps(plan: &Plan, node: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    fn visit(plan: &Plan, node: u32, out: &mut Vec<u32>) {
+        if out.contains(&node) {
+            return;
+        }
+        if let Some(r) = plan.per_ray.iter().find(|r| r.node == node) {
+            for e in &r.extras {
+                if let ExtraSource::Intervals { node: dep } = e.source {
+                    visit(plan, dep, out);
+                }
+            }
+        }
+        out.push(node);
+    }
+    visit(plan, node, &mut out);
+    out
+}
+
+/// The argument list of a per-ray node's call: `base`, then its extra inputs
+/// (field handles, control structs, interval results named with `suffix`).
+fn per_ray_call(plan: &Plan, node: u32, suffix: &str, base: &str, reg: &Registry) -> String {
+    let Some(r): Option<&PerRay> = plan.per_ray.iter().find(|r| r.node == node) else {
+        return base.to_string();
+    };
+    let mut s = base.to_string();
+    for (j, e) in r.extras.iter().enumerate() {
+        match &e.source {
+            ExtraSource::Field { .. } => s.push_str(&format!(", f{node}_{j}")),
+            ExtraSource::Intervals { node: dep } => s.push_str(&format!(", iv{dep}_{suffix}")),
+            ExtraSource::Control { node: ctl, ty } => s.push_str(&format!(", {}", control_value(*ctl, ty, reg))),
+        }
+    }
+    s
+}
+
+/// A control node's prelude struct, built from its parameters.
+fn control_value(node: u32, ty: &str, reg: &Registry) -> String {
+    let fields = reg
+        .kinds()
+        .find_map(|k| k.output.and_then(|t| t.control_struct()).filter(|(name, _)| *name == ty).map(|(_, f)| f))
+        .unwrap_or(&[]);
+    let args: Vec<String> = fields.iter().map(|(f, _)| format!("params.n{node}.{f}")).collect();
+    format!("{ty}({})", args.join(", "))
+}
+
+/// A `FieldRef` for a per-ray node's field input.
+fn emit_field_ref(o: &mut Out, name: &str, k: usize, volume: u32, transforms: &[u32], node: u32) {
+    let m = if transforms.is_empty() {
+        format!("frame.volumes[{k}].voxel_from_world")
+    } else {
+        let reg_expr = transforms.iter().rev().map(|t| format!("n{t}_transform(params.n{t})")).collect::<Vec<_>>().join(" * ");
+        format!("frame.volumes[{k}].voxel_from_world * inverse4({reg_expr})")
+    };
+    o.line(1, &format!("let {name} = FieldRef({m}, frame.volumes[{k}].dims.xyz, {k}u, params.n{volume}.interpolation);"), Some(node));
+}
+
+/// Composites section `sec` once, when `when` first holds.
+fn emit_section_composite(o: &mut Out, sec: u32, comp: u32, when: &str, indent: usize) {
+    o.line(indent, &format!("if (!sdone{sec} && !done && {when}) {{"), Some(sec));
+    o.line(indent + 1, &format!("sdone{sec} = true;"), Some(sec));
+    o.line(indent + 1, &format!("let sctx{sec} = SampleCtx(st{sec}, step, ray.origin + st{sec} * ray.dir, -ray.dir, index, 1u);"), Some(sec));
+    o.line(indent + 1, &format!("if (!n{comp}_composite(&st, sc{sec}, sctx{sec}, params.n{comp})) {{ done = true; }}"), Some(sec));
+    o.line(indent, "}", Some(sec));
 }
 
 /// Per-ray matrices for a field reached through `transforms` from volume slot `k`.
@@ -139,7 +200,7 @@ fn emit_ray_setup(o: &mut Out, name: &str, k: usize, transforms: &[u32], node: u
     o.line(1, &format!("let d{name} = (m{name} * vec4f(ray.dir, 0.0)).xyz;"), Some(node));
 }
 
-fn emit_chain(o: &mut Out, c: usize, chain: &Chain, g: &SceneGraph, reg: &Registry) {
+fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, reg: &Registry) {
     let kind_of = |id: u32| reg.kind(&g.node(id).expect("planned node").kind).expect("planned kind");
     let v = chain.volume;
     let k = chain.volume_slot;
@@ -147,9 +208,12 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, g: &SceneGraph, reg: &Regist
     let classify_needs = kind_of(chain.classify).needs_gradient || chain.clips.iter().any(|id| kind_of(*id).needs_gradient);
     let ops_need = chain.colour_ops.iter().any(|id| kind_of(*id).needs_gradient);
     o.line(2, &format!("let v{c} = o{c} + t * d{c};"), Some(v));
+    let cut_by_intervals = if cut { format!(" && intervals_contains(ivs{c}, t)") } else { String::new() };
     o.line(
         2,
-        &format!("if (t >= r{c}.x && t <= r{c}.y && all(v{c} >= vec3f(-0.5)) && all(v{c} <= frame.volumes[{k}].dims.xyz - vec3f(0.5))) {{"),
+        &format!(
+            "if (t >= r{c}.x && t <= r{c}.y{cut_by_intervals} && all(v{c} >= vec3f(-0.5)) && all(v{c} <= frame.volumes[{k}].dims.xyz - vec3f(0.5))) {{"
+        ),
         Some(v),
     );
     // Clips first: a removed sample costs no texture fetch.
@@ -237,6 +301,7 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, g: &SceneGraph, reg: &Regist
 }
 
 fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
+    let kind_of = |id: u32| reg.kind(&g.node(id).expect("planned node").kind).expect("planned kind");
     let n = plan.chains.len();
     let comb = plan.combine;
     let comp = plan.composite;
@@ -285,11 +350,56 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
         o.line(1, &format!("r{c} += vec2f(-frame.step.x, frame.step.x);"), Some(v));
         o.line(1, &format!("if (r{c}.x <= r{c}.y) {{ amin = min(amin, r{c}.x); amax = max(amax, r{c}.y); }}"), Some(v));
     }
-    o.line(1, "var ivs = intervals_one(max(tmin, 0.0), tmax);", None);
-    for i in &plan.intervals {
-        o.line(1, &format!("ivs = intervals_intersect(ivs, n{i}_interval(ray, params.n{i}));"), Some(*i));
-    }
     o.line(1, "let step = frame.step.x;", None);
+    // Field handles for per-ray nodes: they sample those volumes themselves.
+    for r in &plan.per_ray {
+        for (j, e) in r.extras.iter().enumerate() {
+            if let ExtraSource::Field { volume_slot, volume, transforms } = &e.source {
+                emit_field_ref(o, &format!("f{}_{j}", r.node), *volume_slot, *volume, transforms, r.node);
+            }
+        }
+    }
+    // Each chain's sampling intervals: its box in front of the eye, cut by
+    // the interval nodes that apply to it, in order.
+    for (c, _) in plan.chains.iter().enumerate() {
+        o.line(1, &format!("var ivs{c} = intervals_one(max(b{c}.x, 0.0), b{c}.y);"), None);
+    }
+    for (u, use_) in plan.intervals.iter().enumerate() {
+        for c in &use_.chains {
+            let name = format!("{c}_{u}");
+            for dep in interval_deps(plan, use_.node) {
+                let call = per_ray_call(plan, dep, &name, &format!("ray, ivs{c}, params.n{dep}"), reg);
+                if dep == use_.node {
+                    o.line(1, &format!("ivs{c} = n{dep}_interval({call});"), Some(dep));
+                } else {
+                    o.line(1, &format!("let iv{dep}_{name} = n{dep}_interval({call});"), Some(dep));
+                }
+            }
+        }
+    }
+    // The loop walks the union of the chains' intervals; samples sit at
+    // a + (k + 1/2) step from the start a of each piece.
+    o.line(1, "var ivs = ivs0;", None);
+    for c in 1..n {
+        o.line(1, &format!("ivs = intervals_union(ivs, ivs{c});"), None);
+    }
+    if let Some(r) = plan.ray.filter(|r| kind_of(*r).has_focal) {
+        let call = per_ray_call(plan, r, "", &format!("ray, ivs, params.n{r}"), reg);
+        o.line(1, "if (ray.focal != 0u) {", Some(r));
+        o.line(2, &format!("let focal = n{r}_ray_focal({call});"), Some(r));
+        o.line(2, "let fbg = frame.background;", Some(r));
+        o.line(2, "return focal + (1.0 - focal.a) * vec4f(fbg.rgb * fbg.a, fbg.a);", Some(r));
+        o.line(1, "}", Some(r));
+    }
+    // Sections: an opaque surface at one t per ray, composited in depth order
+    // among the samples.
+    for sec in &plan.sections {
+        let call = per_ray_call(plan, *sec, "", &format!("ray, st{sec}, params.n{sec}"), reg);
+        o.line(1, &format!("let st{sec} = n{sec}_section_t(ray, params.n{sec});"), Some(*sec));
+        o.line(1, &format!("var sc{sec} = vec4f(0.0);"), Some(*sec));
+        o.line(1, &format!("if (st{sec} >= 0.0) {{ sc{sec} = n{sec}_section({call}); }}"), Some(*sec));
+        o.line(1, &format!("var sdone{sec} = st{sec} < 0.0 || sc{sec}.a <= 0.0;"), Some(*sec));
+    }
     o.line(1, "let max_samples = u32(frame.step.z);", None);
     o.line(1, &format!("var st = n{comp}_composite_init(params.n{comp});"), Some(comp));
     o.line(1, "var index = 0u;", None);
@@ -303,6 +413,9 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(3, "let t = a + (f32(k) + 0.5) * step;", None);
     o.line(3, "if (t > t_end || index >= max_samples) { break; }", None);
     o.line(3, "let pos = ray.origin + t * ray.dir;", None);
+    for sec in &plan.sections {
+        emit_section_composite(o, *sec, comp, &format!("t >= st{sec}"), 3);
+    }
     o.line(3, "var inside = 0u;", None);
     for c in 0..n {
         o.line(3, &format!("var c{c} = vec4f(0.0);"), None);
@@ -311,7 +424,8 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     // Chains are emitted one indent deeper by nesting in a block for readability.
     o.line(3, "{", None);
     for (c, chain) in plan.chains.iter().enumerate() {
-        emit_chain(o, c, chain, g, reg);
+        let cut = plan.intervals.iter().any(|u| u.chains.contains(&c));
+        emit_chain(o, c, chain, cut, g, reg);
     }
     o.line(3, "}", None);
     let cs = (0..n).map(|c| format!("c{c}")).collect::<Vec<_>>().join(", ");
@@ -323,6 +437,10 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(3, "index += 1u;", None);
     o.line(2, "}", None);
     o.line(1, "}", None);
+    // Sections behind every sample still show (unless the ray is already opaque).
+    for sec in &plan.sections {
+        emit_section_composite(o, *sec, comp, "true", 1);
+    }
     o.line(1, &format!("let result = n{comp}_composite_finish(st, params.n{comp});"), Some(comp));
     o.line(1, "let bg = frame.background;", None);
     o.line(1, "return result + (1.0 - result.a) * vec4f(bg.rgb * bg.a, bg.a);", None);

@@ -23,8 +23,14 @@ pub struct Plan {
     pub combine: u32,
     pub composite: u32,
     pub ray: Option<u32>,
-    /// Interval nodes, intersected in this order.
-    pub intervals: Vec<u32>,
+    /// The interval nodes on the composite's `intervals` port, applied in
+    /// this order, each to the chains it names (all chains when it names none).
+    pub intervals: Vec<IntervalUse>,
+    /// Section nodes on the composite's `sections` port, in port order.
+    pub sections: Vec<u32>,
+    /// Every per-ray node (interval — nested ones first —, ray, section) and
+    /// where its extra inputs come from, in evaluation order.
+    pub per_ray: Vec<PerRay>,
     /// Every node instance that has code, in id order, with its kind.
     pub instances: Vec<Instance>,
     pub uniform: UniformLayout,
@@ -69,6 +75,20 @@ pub struct Chain {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IntervalUse {
+    pub node: u32,
+    /// Indices into `chains`.
+    pub chains: Vec<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PerRay {
+    pub node: u32,
+    /// In port-name order: the body's extra arguments.
+    pub extras: Vec<ExtraInput>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ExtraInput {
     /// The node that takes the input, and the port.
     pub node: u32,
@@ -82,6 +102,8 @@ pub enum ExtraSource {
     Field { volume_slot: usize, volume: u32, transforms: Vec<u32> },
     /// A control node's parameters, packed into the prelude struct `ty`.
     Control { node: u32, ty: String },
+    /// Another interval node's result on the same incoming intervals.
+    Intervals { node: u32 },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -179,7 +201,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         )]));
     }
     let ray = g.inputs(composite, "ray").first().copied();
-    let intervals = g.inputs(composite, "intervals");
+    let sections = g.inputs(composite, "sections");
 
     let mut volumes: Vec<VolumeSlot> = Vec::new();
     let mut chains = Vec::new();
@@ -218,35 +240,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         let mut chain_nodes: Vec<u32> = clips.iter().chain([&classify]).chain(&colour_ops).copied().collect();
         chain_nodes.sort();
         for id in chain_nodes {
-            for port in kind_of(id).extra_inputs() {
-                let src = g.inputs(id, &port.name)[0];
-                let source = match kind_of(src).stage {
-                    Stage::Control => ExtraSource::Control { node: src, ty: port.ty.arg_type().unwrap_or_default().to_string() },
-                    _ => {
-                        let mut ts = Vec::new();
-                        let mut cur = src;
-                        while kind_of(cur).stage == Stage::Transform {
-                            ts.push(cur);
-                            cur = g.inputs(cur, "in")[0];
-                        }
-                        if kind_of(cur).stage != Stage::Volume {
-                            d.push(err(
-                                id,
-                                "P003",
-                                format!(
-                                    "input `{}` must come from a volume (through transforms only); node {cur} is `{}`",
-                                    port.name,
-                                    kind_of(cur).name
-                                ),
-                            ));
-                            continue;
-                        }
-                        ts.reverse();
-                        ExtraSource::Field { volume_slot: slot_of(&mut volumes, g, cur), volume: cur, transforms: ts }
-                    }
-                };
-                extras.push(ExtraInput { node: id, port: port.name.clone(), source });
-            }
+            extras.extend(extra_inputs(g, reg, id, &mut volumes, &mut d));
         }
         let gradient_mode = if needs_gradient {
             clips.iter().chain([&classify]).chain(&colour_ops).copied().find(|id| {
@@ -256,6 +250,35 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
             None
         };
         chains.push(Chain { volume_slot, volume, transforms, clips, classify, colour_ops, needs_gradient, gradient_mode, extras });
+    }
+    // Interval nodes: which chains each cuts, and (depth first) the interval
+    // nodes they read, so each is evaluated after its inputs.
+    let mut intervals = Vec::new();
+    let mut per_ray: Vec<PerRay> = Vec::new();
+    for node in g.inputs(composite, "intervals") {
+        let mut targets = Vec::new();
+        for src in g.inputs(node, "apply_to") {
+            let volume = field_volume(g, reg, src);
+            if kind_of(volume).stage != Stage::Volume {
+                d.push(err(node, "P003", format!("`apply_to` must name volumes (through transforms only); node {volume} is `{}`", kind_of(volume).name)));
+                continue;
+            }
+            let hits: Vec<usize> = chains.iter().enumerate().filter(|(_, c)| c.volume == volume).map(|(i, _)| i).collect();
+            if hits.is_empty() {
+                d.push(err(node, "P004", format!("`apply_to` names volume {volume}, which no chain of the combine node renders")));
+            }
+            targets.extend(hits);
+        }
+        if g.inputs(node, "apply_to").is_empty() {
+            targets = (0..chains.len()).collect();
+        }
+        targets.sort();
+        targets.dedup();
+        add_per_ray(g, reg, node, &mut per_ray, &mut volumes, &mut d, 0);
+        intervals.push(IntervalUse { node, chains: targets });
+    }
+    for node in ray.iter().chain(&sections) {
+        add_per_ray(g, reg, *node, &mut per_ray, &mut volumes, &mut d, 0);
     }
     if !d.is_empty() {
         return Err(d);
@@ -272,11 +295,10 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
                 .chain(c.colour_ops.iter().copied())
         })
         .chain([combine, composite])
-        .chain(ray)
-        .chain(intervals.iter().copied())
-        .chain(chains.iter().flat_map(|c| c.extras.iter()).flat_map(|e| match &e.source {
+        .chain(per_ray.iter().map(|r| r.node))
+        .chain(chains.iter().flat_map(|c| c.extras.iter()).chain(per_ray.iter().flat_map(|r| r.extras.iter())).flat_map(|e| match &e.source {
             ExtraSource::Field { volume, transforms, .. } => [*volume].into_iter().chain(transforms.iter().copied()).collect::<Vec<_>>(),
-            ExtraSource::Control { node, .. } => vec![*node],
+            ExtraSource::Control { node, .. } | ExtraSource::Intervals { node } => vec![*node],
         }))
         .collect();
     used.sort();
@@ -369,7 +391,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
             structure.push_str(&format!("  res {}\n", r.name));
         }
     }
-    structure.push_str(&format!("{chains:?}|{combine}|{composite}|{ray:?}|{intervals:?}|{}\n", volumes.len()));
+    structure.push_str(&format!("{chains:?}|{combine}|{composite}|{ray:?}|{intervals:?}|{sections:?}|{per_ray:?}|{}\n", volumes.len()));
     let structure_hash = blake3::hash(structure.as_bytes()).to_hex()[..16].to_string();
 
     Ok(Plan {
@@ -380,12 +402,82 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         composite,
         ray,
         intervals,
+        sections,
+        per_ray,
         instances,
         uniform,
         luts,
         bindings,
         structure_hash,
     })
+}
+
+/// The volume a field edge reads, through any transforms (or the first node
+/// that is neither, for the caller to report).
+fn field_volume(g: &SceneGraph, reg: &Registry, mut cur: u32) -> u32 {
+    let stage = |id: u32| reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind").stage;
+    while stage(cur) == Stage::Transform {
+        cur = g.inputs(cur, "in")[0];
+    }
+    cur
+}
+
+/// Where each extra input of node `id` comes from, in port-name order.
+fn extra_inputs(g: &SceneGraph, reg: &Registry, id: u32, volumes: &mut Vec<VolumeSlot>, d: &mut Diagnostics) -> Vec<ExtraInput> {
+    let kind_of = |id: u32| -> &NodeKind { reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind") };
+    let kind = kind_of(id);
+    let mut out = Vec::new();
+    for port in kind.extra_inputs() {
+        let src = g.inputs(id, &port.name)[0];
+        let source = match kind_of(src).stage {
+            Stage::Control => ExtraSource::Control { node: src, ty: port.ty.arg_type(Stage::Classify).unwrap_or_default().to_string() },
+            Stage::Interval => ExtraSource::Intervals { node: src },
+            _ => {
+                let volume = field_volume(g, reg, src);
+                if kind_of(volume).stage != Stage::Volume {
+                    d.push(
+                        Diagnostic::new(
+                            "P003",
+                            &g.path,
+                            format!(
+                                "input `{}` must come from a volume (through transforms only); node {volume} is `{}`",
+                                port.name,
+                                kind_of(volume).name
+                            ),
+                        )
+                        .at(g.node(id).and_then(|n| n.spans.node.clone()), "here")
+                        .node(id),
+                    );
+                    continue;
+                }
+                let mut transforms = Vec::new();
+                let mut cur = src;
+                while cur != volume {
+                    transforms.push(cur);
+                    cur = g.inputs(cur, "in")[0];
+                }
+                transforms.reverse();
+                ExtraSource::Field { volume_slot: slot_of(volumes, g, volume), volume, transforms }
+            }
+        };
+        out.push(ExtraInput { node: id, port: port.name.clone(), source });
+    }
+    out
+}
+
+/// Adds per-ray node `id` after the interval nodes it reads (once).
+fn add_per_ray(g: &SceneGraph, reg: &Registry, id: u32, out: &mut Vec<PerRay>, volumes: &mut Vec<VolumeSlot>, d: &mut Diagnostics, depth: usize) {
+    // `check` refuses cycles; the depth bound keeps a bug from recursing forever.
+    if out.iter().any(|r| r.node == id) || depth > 64 {
+        return;
+    }
+    let extras = extra_inputs(g, reg, id, volumes, d);
+    for e in &extras {
+        if let ExtraSource::Intervals { node } = e.source {
+            add_per_ray(g, reg, node, out, volumes, d, depth + 1);
+        }
+    }
+    out.push(PerRay { node: id, extras });
 }
 
 /// The slot of volume node `node`, added after the others on first use.

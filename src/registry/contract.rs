@@ -11,8 +11,15 @@
 //! | modulate | `fn modulate(c: vec4f, s: Sample, p: Params) -> vec4f` |
 //! | combine | `fn combine(cs: array<vec4f, N>, ss: array<Sample, N>, p: Params) -> vec4f` (N = number of inputs) |
 //! | composite | `struct State`, `fn composite_init(p: Params) -> State`, `fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params) -> bool` (false stops the ray), `fn composite_finish(st: State, p: Params) -> vec4f` (premultiplied RGBA) |
-//! | ray | `fn ray(pixel: vec2f, p: Params) -> Ray` |
-//! | interval | `fn interval(ray: Ray, p: Params) -> Intervals` |
+//! | ray | `fn ray(pixel: vec2f, p: Params) -> Ray`; optionally `fn ray_focal(ray: Ray, ivs: Intervals, p: Params) -> vec4f` for rays marked `focal` |
+//! | interval | `fn interval(ray: Ray, ivs: Intervals, p: Params) -> Intervals` — restricts the ray's sampling intervals |
+//! | section | `fn section_t(ray: Ray, p: Params) -> f32` (where the ray meets the surface; < 0 misses) and `fn section(ray: Ray, t: f32, p: Params) -> vec4f` (its straight RGBA) |
+//!
+//! Extra inputs a manifest declares arrive after `p`, in name order: a field
+//! as the chain's `Sample` at the point (per-sample stages) or as a
+//! `FieldRef` the body samples itself with `field_value` (interval, ray and
+//! section stages); a plane or point from a control node; for interval kinds,
+//! another interval node's `Intervals` (evaluated on the same incoming `ivs`).
 //!
 //! `Params` is the struct the compiler declares from the kind's uniform
 //! parameters (bool and enum arrive as `u32`, a `lut1d` resource as its atlas
@@ -39,13 +46,15 @@ pub enum Stage {
     Composite,
     Ray,
     Interval,
+    /// An opaque surface embedded in the volume (a section of raw data).
+    Section,
     /// Shared parameters (a master plane, a focus point) other nodes read
     /// through an edge; no body.
     Control,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 11] = [
+    pub const ALL: [Stage; 12] = [
         Stage::Volume,
         Stage::Transform,
         Stage::Clip,
@@ -56,6 +65,7 @@ impl Stage {
         Stage::Composite,
         Stage::Ray,
         Stage::Interval,
+        Stage::Section,
         Stage::Control,
     ];
 
@@ -71,6 +81,7 @@ impl Stage {
             Stage::Composite => "composite",
             Stage::Ray => "ray",
             Stage::Interval => "interval",
+            Stage::Section => "section",
             Stage::Control => "control",
         }
     }
@@ -93,11 +104,14 @@ impl Stage {
                     port("in", PortType::Rgba, false, true),
                     port("ray", PortType::Ray, false, false),
                     port("intervals", PortType::Intervals, true, false),
+                    port("sections", PortType::Section, true, false),
                 ],
                 None,
             ),
             Stage::Ray => (vec![], Some(PortType::Ray)),
-            Stage::Interval => (vec![], Some(PortType::Intervals)),
+            // `apply_to` names the volumes the cut applies to; none means all.
+            Stage::Interval => (vec![port("apply_to", PortType::Field, true, false)], Some(PortType::Intervals)),
+            Stage::Section => (vec![], Some(PortType::Section)),
             // A control node's output type comes from its manifest.
             Stage::Control => (vec![], None),
         }
@@ -116,6 +130,7 @@ impl Stage {
             Stage::Composite => &["composite_init", "composite", "composite_finish"],
             Stage::Ray => &["ray"],
             Stage::Interval => &["interval"],
+            Stage::Section => &["section_t", "section"],
         }
     }
 
@@ -133,7 +148,8 @@ impl Stage {
                 "struct State; fn composite_init(p: Params) -> State; fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params) -> bool; fn composite_finish(st: State, p: Params) -> vec4f"
             }
             Stage::Ray => "fn ray(pixel: vec2f, p: Params) -> Ray",
-            Stage::Interval => "fn interval(ray: Ray, p: Params) -> Intervals",
+            Stage::Interval => "fn interval(ray: Ray, ivs: Intervals, p: Params) -> Intervals",
+            Stage::Section => "fn section_t(ray: Ray, p: Params) -> f32; fn section(ray: Ray, t: f32, p: Params) -> vec4f",
         }
     }
 
@@ -163,7 +179,11 @@ impl Stage {
                 "fn vg_contract(c: vec4f, ctx: SampleCtx, p: Params) -> vec4f { var st: State = composite_init(p); let go: bool = composite(&st, c, ctx, p); return composite_finish(st, p); }"
             }
             Stage::Ray => "fn vg_contract(pixel: vec2f, p: Params) -> Ray { return ray(pixel, p); }",
-            Stage::Interval => "fn vg_contract(r: Ray, p: Params) -> Intervals { return interval(r, p); }",
+            Stage::Interval => "fn vg_contract(r: Ray, ivs: Intervals, p: Params) -> Intervals { return interval(r, ivs, p); }",
+            // `section_t` is geometry only: extra inputs go to `section`.
+            Stage::Section => {
+                "fn vg_contract(r: Ray, t: f32, p: Params) -> vec4f { return section(r, t, p); }\nfn vg_contract_t(r: Ray, q: Params) -> f32 { return section_t(r, q); }"
+            }
         }
     }
 }
@@ -202,6 +222,15 @@ pub fn globals(volume_slots: usize) -> String {
     for k in 0..volume_slots {
         s.push_str(&format!("@group(1) @binding({k}) var vol{k}: texture_3d<f32>;\n"));
     }
+    // Per-ray stages read volumes through a slot number: WGSL cannot index
+    // an array of 3D textures, so the slot picks its texture here.
+    s.push_str("fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {\n    switch slot {\n");
+    for k in 0..volume_slots {
+        s.push_str(&format!(
+            "        case {k}u: {{ if (nearest) {{ return voxel_nearest(vol{k}, v); }} return voxel_trilinear(vol{k}, v); }}\n"
+        ));
+    }
+    s.push_str("        default: { return 0.0; }\n    }\n}\n");
     s
 }
 
@@ -209,7 +238,7 @@ pub fn globals(volume_slots: usize) -> String {
 /// The stage signature with the kind's extra inputs appended, for messages.
 pub fn kind_signature(kind: &NodeKind) -> String {
     let base = kind.stage.signature();
-    let extras: Vec<String> = kind.extra_inputs().map(|i| format!("{}: {}", i.name, i.ty.arg_type().unwrap_or("?"))).collect();
+    let extras: Vec<String> = kind.extra_inputs().map(|i| format!("{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("?"))).collect();
     if extras.is_empty() {
         return base.to_string();
     }
@@ -223,10 +252,21 @@ pub fn kind_signature(kind: &NodeKind) -> String {
 fn contract_call_for(kind: &NodeKind) -> String {
     let call = kind.stage.contract_call().to_string();
     let extras: Vec<&crate::registry::PortSpec> = kind.extra_inputs().collect();
+    if kind.stage == Stage::Ray {
+        // A ray kind's extra inputs go to `ray_focal`, which renders focal rays.
+        if !kind.has_focal {
+            return call;
+        }
+        let params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
+        let args: String = extras.iter().map(|i| format!(", x_{}", i.name)).collect();
+        return format!(
+            "{call}\nfn vg_contract_focal(r: Ray, ivs: Intervals, p: Params{params}) -> vec4f {{ return ray_focal(r, ivs, p{args}); }}"
+        );
+    }
     if extras.is_empty() {
         return call;
     }
-    let params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type().unwrap_or("f32"))).collect();
+    let params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
     let args: String = extras.iter().map(|i| format!(", x_{}", i.name)).collect();
     // Declared parameters end with `p: Params)`; the call ends with `p)`.
     call.replacen("p: Params)", &format!("p: Params{params})"), 1).replacen(", p)", &format!(", p{args})"), 1)
@@ -275,7 +315,7 @@ pub fn check_body(kind: &NodeKind) -> Result<(), Diagnostics> {
                 None,
             ));
         }
-        let params: String = kind.extra_inputs().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type().unwrap_or("f32"))).collect();
+        let params: String = kind.extra_inputs().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
         let args: String = kind.extra_inputs().map(|i| format!(", x_{}", i.name)).collect();
         calls.push_str(&format!("\nfn vg_contract_range(r: Ray, p: Params{params}) -> vec2f {{ return clip_range(r, p{args}); }}"));
     }

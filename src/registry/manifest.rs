@@ -46,6 +46,9 @@ pub struct NodeKind {
     /// a t range along the ray outside which nothing is kept, so the ray
     /// caster can skip those samples.
     pub has_clip_range: bool,
+    /// A ray kind that also defines `fn ray_focal(ray: Ray, ivs: Intervals, p: Params) -> vec4f`:
+    /// rays it marks `focal != 0u` are rendered by that function instead of the sample loop.
+    pub has_focal: bool,
     /// WGSL source of the body (empty for the `volume` source, whose sampling
     /// code is generated).
     pub body: String,
@@ -280,6 +283,8 @@ pub enum PortType {
     Plane,
     /// A point shared by several nodes (a focus of attention): prelude `struct Point`.
     Point,
+    /// An opaque surface (a section plane of raw data) the composite embeds.
+    Section,
 }
 
 impl PortType {
@@ -291,11 +296,12 @@ impl PortType {
             PortType::Intervals => "intervals",
             PortType::Plane => "plane",
             PortType::Point => "point",
+            PortType::Section => "section",
         }
     }
 
     pub fn parse(s: &str) -> Option<PortType> {
-        [PortType::Field, PortType::Rgba, PortType::Ray, PortType::Intervals, PortType::Plane, PortType::Point]
+        [PortType::Field, PortType::Rgba, PortType::Ray, PortType::Intervals, PortType::Plane, PortType::Point, PortType::Section]
             .into_iter()
             .find(|t| t.name() == s)
     }
@@ -310,10 +316,16 @@ impl PortType {
         }
     }
 
-    /// The WGSL argument type an extra input of this type arrives as.
-    pub fn arg_type(self) -> Option<&'static str> {
+    /// The WGSL argument type an extra input of this type arrives as in a
+    /// body of `stage`: a field is the chain's `Sample` at the current point
+    /// for per-sample stages, and a `FieldRef` (a handle the body samples
+    /// itself along the ray) for per-ray stages (interval, ray, section).
+    pub fn arg_type(self, stage: Stage) -> Option<&'static str> {
+        let per_ray = matches!(stage, Stage::Interval | Stage::Ray | Stage::Section);
         match self {
+            PortType::Field if per_ray => Some("FieldRef"),
             PortType::Field => Some("Sample"),
+            PortType::Intervals if stage == Stage::Interval => Some("Intervals"),
             _ => self.control_struct().map(|(s, _)| s),
         }
     }
@@ -492,21 +504,21 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
     let (mut inputs, mut output) = stage.ports();
     for (name, ri) in raw.inputs {
         let ty = match PortType::parse(&ri.ty) {
-            Some(t) if t.arg_type().is_some() => t,
+            Some(t) if t.arg_type(stage).is_some() => t,
             _ => {
                 diags.push(Diagnostic::new(
                     "N012",
                     path,
-                    format!("input `{name}`: type `{}` cannot be an extra input (expected field, plane or point)", ri.ty),
+                    format!("input `{name}`: type `{}` cannot be an extra input here (expected field, plane or point; intervals for interval kinds)", ri.ty),
                 ));
                 continue;
             }
         };
-        if !matches!(stage, Stage::Clip | Stage::Classify | Stage::Shade | Stage::Modulate) {
+        if !matches!(stage, Stage::Clip | Stage::Classify | Stage::Shade | Stage::Modulate | Stage::Interval | Stage::Ray | Stage::Section) {
             diags.push(Diagnostic::new(
                 "N012",
                 path,
-                format!("input `{name}`: only clip, classify, shade and modulate kinds take extra inputs"),
+                format!("input `{name}`: only clip, classify, shade, modulate, interval, ray and section kinds take extra inputs"),
             ));
             continue;
         }
@@ -548,8 +560,10 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
         return Err(diags);
     }
     let has_clip_range = stage == Stage::Clip && super::contract::declared_names(&body).contains("clip_range");
+    let has_focal = stage == Stage::Ray && super::contract::declared_names(&body).contains("ray_focal");
     Ok(NodeKind {
         has_clip_range,
+        has_focal,
         arity,
         name: raw.kind,
         stage,

@@ -2,6 +2,7 @@
 // (`NV`, the number of volume slots, is declared just above by the compiler.)
 
 const MAX_INTERVALS: u32 = 4u;
+const T_FAR: f32 = 3.4e38;
 const LUT_WIDTH: u32 = 256u;
 const PI: f32 = 3.14159265358979;
 
@@ -9,6 +10,16 @@ const PI: f32 = 3.14159265358979;
 struct Ray {
     origin: vec3f,
     dir: vec3f,
+    focal: u32, // non-zero: a ray kind's `ray_focal` renders this ray (e.g. inside a lens)
+}
+
+// A volume a per-ray body (interval, ray, section) samples along the ray
+// itself, through `field_value`. Built by the compiler from an extra input.
+struct FieldRef {
+    voxel_from_world: mat4x4f, // voxel index <- world mm (registration included)
+    dims: vec3f,
+    slot: u32,
+    nearest: u32, // 1: nearest-neighbour (label maps), 0: trilinear
 }
 
 // Up to MAX_INTERVALS sorted, disjoint [a, b] ranges of the ray parameter t.
@@ -109,6 +120,114 @@ fn intervals_intersect(x: Intervals, y: Intervals) -> Intervals {
         }
     }
     return r;
+}
+
+// Set union of two interval lists (both sorted and disjoint). When the result
+// would need more than MAX_INTERVALS pieces, the closest neighbours merge,
+// so the union only ever grows (a superset is safe for sampling extents).
+fn intervals_union(x: Intervals, y: Intervals) -> Intervals {
+    // Merge the endpoints in order of start.
+    var a: array<f32, 8>;
+    var b: array<f32, 8>;
+    var n = 0u;
+    var i = 0u;
+    var j = 0u;
+    loop {
+        if (i >= x.count && j >= y.count) { break; }
+        var sa: f32;
+        var sb: f32;
+        if (j >= y.count || (i < x.count && x.a[i] <= y.a[j])) {
+            sa = x.a[i]; sb = x.b[i]; i++;
+        } else {
+            sa = y.a[j]; sb = y.b[j]; j++;
+        }
+        if (n > 0u && sa <= b[n - 1u]) {
+            b[n - 1u] = max(b[n - 1u], sb);
+        } else {
+            a[n] = sa; b[n] = sb; n++;
+        }
+    }
+    // Too many pieces: close the smallest gaps.
+    while (n > MAX_INTERVALS) {
+        var best = 1u;
+        for (var k = 2u; k < n; k++) {
+            if (a[k] - b[k - 1u] < a[best] - b[best - 1u]) { best = k; }
+        }
+        b[best - 1u] = b[best];
+        for (var k = best; k + 1u < n; k++) { a[k] = a[k + 1u]; b[k] = b[k + 1u]; }
+        n--;
+    }
+    var r = intervals_empty();
+    for (var k = 0u; k < n; k++) { r.a[k] = a[k]; r.b[k] = b[k]; }
+    r.count = n;
+    return r;
+}
+
+// x minus [c0, c1]: cutting by exclusion leaves up to two pieces per interval.
+fn intervals_subtract(x: Intervals, c0: f32, c1: f32) -> Intervals {
+    if (c1 < c0) { return x; }
+    var r = intervals_empty();
+    for (var i = 0u; i < x.count; i++) {
+        intervals_push(&r, x.a[i], min(x.b[i], c0));
+        intervals_push(&r, max(x.a[i], c1), x.b[i]);
+    }
+    return r;
+}
+
+fn intervals_contains(x: Intervals, t: f32) -> bool {
+    for (var i = 0u; i < x.count; i++) {
+        if (t >= x.a[i] && t <= x.b[i]) { return true; }
+    }
+    return false;
+}
+
+// Entry and exit t of a ray through a sphere; t0 > t1 when it misses.
+fn ray_sphere(origin: vec3f, dir: vec3f, center: vec3f, radius: f32) -> vec2f {
+    let oc = origin - center;
+    let b = dot(oc, dir);
+    let disc = b * b - (dot(oc, oc) - radius * radius);
+    if (disc < 0.0) { return vec2f(1.0, -1.0); }
+    let h = sqrt(disc);
+    return vec2f(-b - h, -b + h);
+}
+
+// The t-range where a ray lies in the half-space dot(n, x) <= d
+// (-T_FAR / T_FAR for an unbounded end; x > y when it never does).
+fn ray_halfspace(origin: vec3f, dir: vec3f, n: vec3f, d: f32) -> vec2f {
+    let e = dot(n, origin) - d;
+    let f = dot(n, dir);
+    if (f > 0.0) { return vec2f(-T_FAR, -e / f); }
+    if (f < 0.0) { return vec2f(-e / f, T_FAR); }
+    return select(vec2f(1.0, -1.0), vec2f(-T_FAR, T_FAR), e <= 0.0);
+}
+
+// A cutting object met by the ray on [c.x, c.y] (c.x > c.y: missed):
+// mode 0 (inclusion) keeps that segment, mode 1 (exclusion) removes it.
+fn cut_object(ivs: Intervals, c: vec2f, mode: u32) -> Intervals {
+    if (mode == 0u) {
+        if (c.x > c.y) { return intervals_empty(); }
+        return intervals_intersect(ivs, intervals_one(c.x, c.y));
+    }
+    return intervals_subtract(ivs, c.x, c.y);
+}
+
+// Rotation about x, then y, then z, by angles in degrees (the transform node's convention).
+fn rotation_xyz(deg: vec3f) -> mat3x3f {
+    let r = radians(deg);
+    let cx = cos(r.x); let sx = sin(r.x);
+    let cy = cos(r.y); let sy = sin(r.y);
+    let cz = cos(r.z); let sz = sin(r.z);
+    let rx = mat3x3f(vec3f(1.0, 0.0, 0.0), vec3f(0.0, cx, sx), vec3f(0.0, -sx, cx));
+    let ry = mat3x3f(vec3f(cy, 0.0, -sy), vec3f(0.0, 1.0, 0.0), vec3f(sy, 0.0, cy));
+    let rz = mat3x3f(vec3f(cz, sz, 0.0), vec3f(-sz, cz, 0.0), vec3f(0.0, 0.0, 1.0));
+    return rz * ry * rx;
+}
+
+// A volume's value at a world point, 0 outside its grid (see FieldRef).
+fn field_value(f: FieldRef, world: vec3f) -> f32 {
+    let v = (f.voxel_from_world * vec4f(world, 1.0)).xyz;
+    if (any(v < vec3f(-0.5)) || any(v > f.dims - vec3f(0.5))) { return 0.0; }
+    return field_fetch(f.slot, v, f.nearest == 1u);
 }
 
 // Entry and exit t of a ray through the box [lo, hi]; t0 > t1 when it misses.
@@ -296,5 +415,5 @@ fn camera_ray(pixel: vec2f) -> Ray {
     let far = frame.world_from_clip * vec4f(ndc, 1.0, 1.0);
     let p0 = near.xyz / near.w;
     let p1 = far.xyz / far.w;
-    return Ray(p0, normalize(p1 - p0));
+    return Ray(p0, normalize(p1 - p0), 0u);
 }
