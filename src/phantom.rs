@@ -63,6 +63,26 @@ impl Phantom {
         enc.finish()?.sync_all()
     }
 
+    /// Writes `frames` (same grid; the first one's affine) as one 4D NIfTI-1
+    /// file, float32, frame after frame: a time series for tests.
+    ///
+    /// # Panics
+    /// If `frames` is empty or the grids differ.
+    pub fn write_nifti_4d(frames: &[Phantom], path: &Path) -> std::io::Result<()> {
+        assert!(!frames.is_empty() && frames.iter().all(|f| f.dims == frames[0].dims), "4D frames must share one grid");
+        let mut h = frames[0].nifti_bytes(false);
+        h.truncate(352);
+        h[40..42].copy_from_slice(&4i16.to_le_bytes()); // dim[0]: 4D
+        h[48..50].copy_from_slice(&(frames.len() as i16).to_le_bytes()); // dim[4]: frames
+        h[92..96].copy_from_slice(&1.0f32.to_le_bytes()); // pixdim[4]: one time unit per frame
+        for f in frames {
+            h.extend(f.values.iter().flat_map(|v| v.to_le_bytes()));
+        }
+        let mut file = std::fs::File::create(path)?;
+        file.write_all(&h)?;
+        file.sync_all()
+    }
+
     fn nifti_bytes(&self, as_u8: bool) -> Vec<u8> {
         let max = self.values.iter().fold(0.0f32, |m, v| m.max(*v));
         let slope = if as_u8 && max > 0.0 { max / 255.0 } else { 1.0 };

@@ -1,7 +1,8 @@
 //! The CPU reference ray caster: the oracle the GPU images are tested
 //! against. It implements the same semantics as the generated shader —
 //! camera rays through pixel centres, each volume's own box, samples at
-//! `entry + (n + ½)·step`, hand-written trilinear interpolation, 256-texel
+//! `entry + (n + ½)·step`, hand-written trilinear interpolation (of each volume at its
+//! node's `time`, blended from two frames as the renderer uploads it), 256-texel
 //! LUT rows, opacity correction, early ray termination — for the node kinds
 //! it models, in plain Rust with glam. A graph using a kind it does not model
 //! is an error, never a silent difference.
@@ -341,7 +342,10 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
         }
         Ok(m)
     };
-    let frames: Vec<Vec<f32>> = volumes.iter().map(|v| v.frame_f32(0)).collect();
+    // Each volume at its node's `time` (a blend of two frames for a 4D file),
+    // exactly the values the renderer uploads.
+    let times = data::volume_times(plan, g, reg).map_err(|d| d.to_string())?;
+    let frames: Vec<Vec<f32>> = volumes.iter().zip(&times).map(|(v, t)| v.time_f32(*t)).collect();
     let grids: Vec<Grid> = volumes
         .iter()
         .zip(&frames)
@@ -399,7 +403,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
     let composite_p = params(plan.composite)?;
     // Precomputed gradient grids, for the slots that use them.
     let grad_grids: Vec<Option<Vec<[f32; 4]>>> = (0..volumes.len())
-        .map(|k| chains.iter().any(|c| c.slot == k && c.precomputed).then(|| data::central_gradients(volumes[k])))
+        .map(|k| chains.iter().any(|c| c.slot == k && c.precomputed).then(|| data::central_gradients_at(volumes[k], times[k], |_| {})))
         .collect();
     let grad_at = |slot: usize, v: Vec3| -> Vec3 {
         let grid = grad_grids[slot].as_ref().expect("precomputed gradients exist for this slot");

@@ -80,9 +80,35 @@ pub fn central_gradients(v: &Volume) -> Vec<[f32; 4]> {
 }
 
 /// [`central_gradients`], calling `slice_done(k)` after each z slice (for progress).
-pub fn central_gradients_with(v: &Volume, mut slice_done: impl FnMut(usize)) -> Vec<[f32; 4]> {
-    let vals = v.frame_f32(0);
-    let [nx, ny, nz] = v.dims;
+pub fn central_gradients_with(v: &Volume, slice_done: impl FnMut(usize)) -> Vec<[f32; 4]> {
+    gradients_of(&v.frame_f32(0), v.dims, slice_done)
+}
+
+/// [`central_gradients`] of the volume at continuous time `t` (see
+/// [`Volume::time_f32`]): what a 4D volume's precomputed gradients hold.
+pub fn central_gradients_at(v: &Volume, t: f32, slice_done: impl FnMut(usize)) -> Vec<[f32; 4]> {
+    gradients_of(&v.time_f32(t), v.dims, slice_done)
+}
+
+/// Per volume slot of `plan`: its volume node's `time` parameter as written
+/// (not yet clamped to the file's frames; see [`Volume::clamp_time`]).
+pub fn volume_times(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<f32>, Diagnostics> {
+    let mut d = Diagnostics::default();
+    let mut out = Vec::with_capacity(plan.volumes.len());
+    for slot in &plan.volumes {
+        match node_params(g, reg, slot.node) {
+            Ok(p) => out.push(match p.get("time") {
+                Some(Typed::Floats(x)) => x[0],
+                _ => 0.0,
+            }),
+            Err(e) => d.push(e),
+        }
+    }
+    if d.is_empty() { Ok(out) } else { Err(d) }
+}
+
+fn gradients_of(vals: &[f32], dims: [usize; 3], mut slice_done: impl FnMut(usize)) -> Vec<[f32; 4]> {
+    let [nx, ny, nz] = dims;
     let at = |i: usize, j: usize, k: usize| vals[i + nx * (j + ny * k)];
     let mut out = Vec::with_capacity(vals.len());
     for k in 0..nz {

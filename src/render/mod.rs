@@ -133,6 +133,16 @@ pub struct Prepared {
     lut_rows: u32,
     lut_view: wgpu::TextureView,
     vol_views: Vec<wgpu::TextureView>,
+    /// Per volume slot: the texture bound. A 3D volume's is shared through the
+    /// renderer's cache; a 4D volume's belongs to this slot, because it is
+    /// rewritten in place whenever the volume node's `time` changes.
+    vol_textures: Vec<Arc<wgpu::Texture>>,
+    /// Per volume slot: the (clamped) time a 4D slot's own texture holds;
+    /// `None` for a 3D volume.
+    vol_times: Vec<Option<f32>>,
+    /// Per volume slot: a 4D volume's own precomputed gradient texture and the
+    /// time it holds, while one is bound (gradients follow `time` too).
+    grad_textures: Vec<Option<(wgpu::Texture, f32)>>,
     /// Per volume slot: the gradient texture bound (precomputed, or a 1×1×1
     /// stand-in while no node asks for precomputed gradients).
     grad_views: Vec<wgpu::TextureView>,
@@ -152,6 +162,16 @@ impl Prepared {
     /// Per volume slot: whether a precomputed gradient texture is bound.
     pub fn precomputed_gradients(&self) -> &[bool] {
         &self.grad_on
+    }
+    /// Per volume slot: the time (a frame index, clamped) its texture holds
+    /// for a 4D volume; `None` for a 3D volume (always its only frame).
+    pub fn volume_times(&self) -> &[Option<f32>] {
+        &self.vol_times
+    }
+    /// The 3D texture bound for volume slot `k` (a time change rewrites it in
+    /// place, so it stays the same texture).
+    pub fn volume_texture(&self, k: usize) -> &wgpu::Texture {
+        &self.vol_textures[k]
     }
 }
 
@@ -206,9 +226,26 @@ impl Renderer {
         for slot in &compiled.plan.volumes {
             volumes.push(self.volumes.get(&g.resolve_path(&slot.file))?);
         }
+        let times = data::volume_times(&compiled.plan, g, reg).map_err(RenderError::Graph)?;
         let mut vol_textures = Vec::new();
-        for v in &volumes {
-            vol_textures.push(self.volume_texture(v, 0)?);
+        let mut vol_times = Vec::new();
+        for (v, t) in volumes.iter().zip(&times) {
+            if v.frames > 1 {
+                // A 4D volume: this slot's own texture, holding the frame at `time`.
+                self.check_3d_limit(v)?;
+                let t = v.clamp_time(*t);
+                let voxels = v.time_f32(t);
+                vol_textures.push(Arc::new(self.texture_3d(
+                    "volume",
+                    v.dims,
+                    wgpu::TextureFormat::R32Float,
+                    bytemuck::cast_slice(&voxels),
+                )));
+                vol_times.push(Some(t));
+            } else {
+                vol_textures.push(self.volume_texture(v, 0)?);
+                vol_times.push(None);
+            }
         }
         let device = &self.gpu.device;
         let hash = compiled.plan.structure_hash.clone();
@@ -254,6 +291,9 @@ impl Renderer {
             lut_rows,
             lut_view,
             vol_views,
+            vol_textures,
+            vol_times,
+            grad_textures: (0..n).map(|_| None).collect(),
             grad_views: vec![stand_in; n],
             grad_on: vec![false; n],
             bind_groups: Vec::new(),
@@ -315,14 +355,20 @@ impl Renderer {
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
-        let texel = format.block_copy_size(None).unwrap_or(4);
+        self.write_3d(&tex, bytes);
+        tex
+    }
+
+    /// Overwrites all of the 3D texture `tex` with `bytes` (tightly packed, x fastest).
+    fn write_3d(&self, tex: &wgpu::Texture, bytes: &[u8]) {
+        let size = tex.size();
+        let texel = tex.format().block_copy_size(None).unwrap_or(4);
         self.gpu.queue.write_texture(
-            wgpu::TexelCopyTextureInfo { texture: &tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
             bytes,
             wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(texel * size.width), rows_per_image: Some(size.height) },
             size,
         );
-        tex
     }
 
     /// The precomputed gradient texture of a volume's first frame (cached).
@@ -356,7 +402,18 @@ impl Renderer {
 
     /// Binds precomputed gradients where a chain's `gradient` parameter asks
     /// for them (a texture upload and new bind groups, never a pipeline).
-    fn sync_gradients(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry) -> Result<(), RenderError> {
+    /// A 4D volume's precomputed gradients are this slot's own texture,
+    /// computed from the frame at `time` and rewritten when it changes.
+    fn sync_gradients(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry, times: &[f32]) -> Result<(), RenderError> {
+        for (k, own) in p.grad_textures.iter_mut().enumerate() {
+            if let Some((tex, held)) = own {
+                let t = p.volumes[k].clamp_time(times[k]);
+                if t != *held {
+                    self.write_3d(tex, bytemuck::cast_slice(&data::central_gradients_at(&p.volumes[k], t, |_| {})));
+                    *held = t;
+                }
+            }
+        }
         let mut want = vec![false; p.volumes.len()];
         for c in &p.compiled.plan.chains {
             if let Some(n) = c.gradient_mode {
@@ -370,10 +427,19 @@ impl Renderer {
             return Ok(());
         }
         for (k, on) in want.iter().enumerate() {
-            p.grad_views[k] = if *on {
-                let v = p.volumes[k].clone();
+            let v = p.volumes[k].clone();
+            p.grad_views[k] = if *on && v.frames > 1 {
+                if p.grad_textures[k].is_none() {
+                    let t = v.clamp_time(times[k]);
+                    let grads = data::central_gradients_at(&v, t, |_| {});
+                    p.grad_textures[k] =
+                        Some((self.texture_3d("gradients", v.dims, wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&grads)), t));
+                }
+                p.grad_textures[k].as_ref().map(|(tex, _)| tex.create_view(&wgpu::TextureViewDescriptor::default())).expect("just made")
+            } else if *on {
                 self.gradient_texture(&v).create_view(&wgpu::TextureViewDescriptor::default())
             } else {
+                p.grad_textures[k] = None;
                 self.stand_in_gradient().create_view(&wgpu::TextureViewDescriptor::default())
             };
         }
@@ -387,6 +453,14 @@ impl Renderer {
         if let Some(t) = self.textures.get(&key) {
             return Ok(t.clone());
         }
+        self.check_3d_limit(v)?;
+        let voxels = v.frame_f32(frame);
+        let tex = Arc::new(self.texture_3d("volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&voxels)));
+        self.textures.insert(key, tex.clone());
+        Ok(tex)
+    }
+
+    fn check_3d_limit(&self, v: &Volume) -> Result<(), RenderError> {
         let max = self.gpu.device.limits().max_texture_dimension_3d as usize;
         if v.dims.iter().any(|d| *d > max) {
             return Err(RenderError::Limits(format!(
@@ -397,16 +471,24 @@ impl Renderer {
                 v.dims[2]
             )));
         }
-        let voxels = v.frame_f32(frame);
-        let tex = Arc::new(self.texture_3d("volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&voxels)));
-        self.textures.insert(key, tex.clone());
-        Ok(tex)
+        Ok(())
     }
 
-    /// Writes parameters and LUT rows, and binds precomputed gradients when a
-    /// parameter asks for them (no pipeline, no compile).
+    /// Writes parameters and LUT rows, binds precomputed gradients when a
+    /// parameter asks for them, and rewrites a 4D volume's texture in place
+    /// when its `time` changed (no pipeline, no compile, no new texture).
     pub fn update(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry) -> Result<(), RenderError> {
-        self.sync_gradients(p, g, reg)?;
+        let times = data::volume_times(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
+        for (k, held) in p.vol_times.iter_mut().enumerate() {
+            if let Some(held) = held {
+                let t = p.volumes[k].clamp_time(times[k]);
+                if t != *held {
+                    self.write_3d(&p.vol_textures[k], bytemuck::cast_slice(&p.volumes[k].time_f32(t)));
+                    *held = t;
+                }
+            }
+        }
+        self.sync_gradients(p, g, reg, &times)?;
         let params = data::params_bytes(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
         self.gpu.queue.write_buffer(&p.params_buf, 0, &params);
         let rows = data::lut_rows(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;

@@ -304,6 +304,33 @@ impl Volume {
         with_voxels!(&self.voxels, v => scaled_vec(&v[t * n..(t + 1) * n], s, b))
     }
 
+    /// A continuous frame index clamped to the frames this volume has:
+    /// `[0, frames − 1]` (so always 0 for a 3D volume); NaN becomes 0.
+    pub fn clamp_time(&self, t: f32) -> f32 {
+        if t.is_nan() { 0.0 } else { t.clamp(0.0, (self.frames - 1) as f32) }
+    }
+
+    /// The volume at continuous time `t` (a frame index, clamped by
+    /// [`Volume::clamp_time`]) as scaled real values, x fastest: per voxel
+    /// `(1 − f)·frame[⌊t⌋] + f·frame[⌊t⌋ + 1]` with `f = t − ⌊t⌋`; an integer
+    /// `t` is that frame exactly. The renderer uploads this and the CPU
+    /// reference samples it, so both see the same numbers; blending before
+    /// trilinear interpolation equals blending after, as both are linear.
+    pub fn time_f32(&self, t: f32) -> Vec<f32> {
+        let t = self.clamp_time(t);
+        let i0 = t.floor() as usize;
+        let f = t - i0 as f32;
+        if f == 0.0 || i0 + 1 >= self.frames {
+            return self.frame_f32(i0);
+        }
+        let mut a = self.frame_f32(i0);
+        let b = self.frame_f32(i0 + 1);
+        for (x, y) in a.iter_mut().zip(&b) {
+            *x = (1.0 - f) * *x + f * *y;
+        }
+        a
+    }
+
     /// The scaled value at voxel `(i, j, k)` of frame `t`.
     ///
     /// # Panics
