@@ -1,6 +1,7 @@
 //! The wgpu renderer: turns a compiled graph into pixels, headless (PNG) or
 //! into a texture the viewer shows. Pipelines are cached by the plan's
-//! structure hash; a parameter edit is a uniform/LUT write and never builds a
+//! structure hash; a parameter edit is a uniform/LUT write (or, for a 4D
+//! volume's `time`, a rewrite of that volume's texture) and never builds a
 //! pipeline ([`Renderer::pipeline_builds`] counts builds so tests can prove it).
 //! Bind group layouts come from naga's reflection of the compiled module.
 //! Never parses graph files.
