@@ -7,6 +7,7 @@
 //!   angiography ships with the sample data): tubes along the main cerebral
 //!   arteries and dural sinuses in MNI space, with an AVM nidus in the right
 //!   parietal lobe fed by the right MCA and drained to the sagittal sinus.
+//! - `deep_voi.nii.gz`: an ellipsoid label around the left thalamus (the IDVR cutaway's VOI), 2 mm grid.
 //! - `pet.nii.gz`: a PET stand-in on a 2 mm grid: smoothed grey matter uptake,
 //!   a hypometabolic left temporal lobe and a hot right frontal lesion.
 //! - `manssour_sphere.nii.gz`, `manssour_cube.nii.gz`: the two 100³ volumes of
@@ -126,6 +127,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         uptake as f32
     });
     pet.write_nifti_u8_gz(&out.join("pet.nii.gz"))?;
+
+    // A deep volume of interest for the IDVR cutaway: an ellipsoid label
+    // (value 1) around the left thalamus, on the same 2 mm grid.
+    let mut voi = Phantom::new([76, 94, 70], [2.0; 3], [-75.0, -111.0, -50.0]);
+    voi.fill(|wpos, _| {
+        let q = (wpos - DVec3::new(-12.0, -18.0, 6.0)) / DVec3::new(9.0, 15.0, 9.0);
+        if q.length() <= 1.0 { 1.0 } else { 0.0 }
+    });
+    voi.write_nifti_u8_gz(&out.join("deep_voi.nii.gz"))?;
 
     phantom::layered_sphere(100).write_nifti_u8_gz(&out.join("manssour_sphere.nii.gz"))?;
     phantom::layered_cube(100).write_nifti_u8_gz(&out.join("manssour_cube.nii.gz"))?;

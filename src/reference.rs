@@ -495,16 +495,36 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
     let sample_dyn = |slot: usize, v: Vec3, nearest: bool| sample(slot, v, if nearest { 1 } else { 0 });
     let fctx = FrameCtx { step: frame.step_mm, max_samples: frame.max_samples, forward: frame.forward };
     let (w, h) = (size[0] as usize, size[1] as usize);
+    let camera_ray = |px: usize, py: usize| -> Ray {
+        let pixel = Vec2::new(px as f32 + 0.5, py as f32 + 0.5);
+        let ndc = Vec2::new(pixel.x / w as f32 * 2.0 - 1.0, 1.0 - pixel.y / h as f32 * 2.0);
+        let near = frame.world_from_clip * ndc.extend(0.0).extend(1.0);
+        let far = frame.world_from_clip * ndc.extend(1.0).extend(1.0);
+        let origin = near.truncate() / near.w;
+        Ray { origin, dir: (far.truncate() / far.w - origin).normalize(), focal: false }
+    };
+    // Pre-passes first, as on the GPU: one texel per pixel.
+    let mut pass_images: BTreeMap<u32, Vec<Vec4>> = BTreeMap::new();
+    for node in plan.passes.iter().filter_map(|p| p.node) {
+        let (_, p, args) = &per_ray[&node];
+        let Some(PerRayArg::Field(voi)) = args.first() else { return Err("the idvr pre-pass needs its VOI".into()) };
+        let mut img = Vec::with_capacity(w * h);
+        for py in 0..h {
+            for px in 0..w {
+                let r = camera_ray(px, py);
+                let o = (voi.m * r.origin.extend(1.0)).truncate();
+                let d = (voi.m * r.dir.extend(0.0)).truncate();
+                let (t0, t1) = cutting::ray_box(o, d, Vec3::splat(-0.5), voi.dims - Vec3::splat(0.5));
+                img.push(cutting::idvr_pre_pass(p, &r, &Ivs::one(t0.max(0.0), t1), voi, &fctx, &sample_dyn));
+            }
+        }
+        pass_images.insert(node, img);
+    }
     let mut out = Vec::with_capacity(w * h);
     let bg = Vec4::from(frame.background);
     for py in 0..h {
         for px in 0..w {
-            let pixel = Vec2::new(px as f32 + 0.5, py as f32 + 0.5);
-            let ndc = Vec2::new(pixel.x / w as f32 * 2.0 - 1.0, 1.0 - pixel.y / h as f32 * 2.0);
-            let near = frame.world_from_clip * ndc.extend(0.0).extend(1.0);
-            let far = frame.world_from_clip * ndc.extend(1.0).extend(1.0);
-            let camera_origin = near.truncate() / near.w;
-            let camera = Ray { origin: camera_origin, dir: (far.truncate() / far.w - camera_origin).normalize(), focal: false };
+            let camera = camera_ray(px, py);
             let ray = match plan.ray.and_then(|r| per_ray.get(&r)) {
                 Some((k, p, _)) if k == "ray.lens" => cutting::lens_ray(p, camera, &fctx),
                 _ => camera,
@@ -547,7 +567,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             for use_ in &plan.intervals {
                 for &c in &use_.chains {
                     cut[c] = true;
-                    ivs_c[c] = eval_interval(use_.node, &per_ray, &ray, &ivs_c[c], &fctx, &sample_dyn, 0)?;
+                    let px = PixelPasses { pixel: (px as i32, py as i32), size, passes: &pass_images };
+                    ivs_c[c] = eval_interval(use_.node, &per_ray, &ray, &ivs_c[c], &fctx, &sample_dyn, &px, 0)?;
                 }
             }
             let union = ivs_c.iter().skip(1).fold(ivs_c[0].clone(), |acc, x| acc.union(x));
@@ -738,8 +759,27 @@ enum PerRayArg {
 type PerRayModels = BTreeMap<u32, (String, Params, Vec<PerRayArg>)>;
 
 /// Evaluates interval node `node` (its interval inputs first) on `ivs`.
-fn eval_interval(node: u32, models: &PerRayModels, ray: &Ray, ivs: &Ivs, fr: &FrameCtx, sample: cutting::Sampler, depth: usize) -> Result<Ivs, String> {
+struct PixelPasses<'a> {
+    pixel: (i32, i32),
+    size: [u32; 2],
+    passes: &'a BTreeMap<u32, Vec<Vec4>>,
+}
+
+fn eval_interval(
+    node: u32,
+    models: &PerRayModels,
+    ray: &Ray,
+    ivs: &Ivs,
+    fr: &FrameCtx,
+    sample: cutting::Sampler,
+    px: &PixelPasses,
+    depth: usize,
+) -> Result<Ivs, String> {
     let Some((kind, p, args)) = models.get(&node) else { return Err(format!("interval node {node} is not planned")) };
+    if kind == "interval.idvr_frustum" {
+        let pass = px.passes.get(&node).ok_or("the idvr pre-pass did not run")?;
+        return Ok(cutting::idvr_frustum(p, ivs, px.pixel, pass, px.size));
+    }
     if depth > 64 {
         return Err("interval nodes nest too deeply".into());
     }
@@ -747,7 +787,7 @@ fn eval_interval(node: u32, models: &PerRayModels, ray: &Ray, ivs: &Ivs, fr: &Fr
     for a in args {
         resolved.push(match a {
             PerRayArg::Field(f) => IntervalArg::Field(*f),
-            PerRayArg::Intervals(dep) => IntervalArg::Intervals(eval_interval(*dep, models, ray, ivs, fr, sample, depth + 1)?),
+            PerRayArg::Intervals(dep) => IntervalArg::Intervals(eval_interval(*dep, models, ray, ivs, fr, sample, px, depth + 1)?),
         });
     }
     Ok(cutting::interval(kind, p, ray, ivs, &resolved, fr, sample))

@@ -337,3 +337,50 @@ fn moving_a_cutting_object_or_the_probe_builds_no_pipeline() {
     assert_eq!(r.pipeline_builds(), builds, "moving the sphere built a pipeline");
     assert!(max_diff(&before, &after) > 40, "moving the sphere changed nothing");
 }
+
+/// IDVR frustum cutaway (two passes): an opaque solid hides a small sphere
+/// (the VOI); the cutout, applied to the solid only, opens a view onto it.
+#[test]
+fn idvr_frustum_opens_a_view_onto_the_voi_and_matches_the_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    phantoms(dir.path());
+    let mut v = Phantom::centred([32, 32, 32], [1.0; 3]);
+    v.fill(|w, _| if (w - glam::DVec3::new(3.0, -2.0, -2.0)).length() < 5.0 { 1.0 } else { 0.0 });
+    v.write_nifti(&dir.path().join("voi.nii")).unwrap();
+    let graph = |cut: bool, stride: u32| {
+        let g = G::new(32, "orthographic", TOP, UPY)
+            .node(1, "volume", "", "file = \"solid.nii\"")
+            .node(2, "classify.lut1d", "in = 1", "tf = [[0.0, 0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0, 0.0], [0.51, 0.9, 0.5, 0.2, 0.08], [1.0, 0.9, 0.5, 0.2, 0.08]], window_center = 0.5, window_width = 1.0")
+            .node(3, "volume", "", "file = \"voi.nii\", interpolation = \"nearest\"")
+            .node(4, "classify.lut1d", "in = 3", "tf = [[0.0, 0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0, 0.0], [0.51, 0.1, 0.4, 1.0, 1.0], [1.0, 0.1, 0.4, 1.0, 1.0]], window_center = 0.5, window_width = 1.0")
+            .node(5, "combine.linear", "in = [2, 4]", "")
+            .node(6, "interval.idvr_frustum", "voi = 3, apply_to = [1]", &format!("d = 8, r2 = 5.0, stride = {stride}"));
+        if cut { g.node(7, "composite.front_to_back", "in = 5, intervals = [6]", "") } else { g.node(7, "composite.front_to_back", "in = 5", "") }
+    };
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let g_cut = graph_in(dir.path(), "cut.toml", &graph(true, 1).text);
+    let (gpu, cpu) = gpu_and_reference(&mut r, &g_cut, &reg);
+    keep(&gpu, "cut_idvr_gpu.png");
+    keep(&cpu, "cut_idvr_cpu.png");
+    assert!(max_diff(&gpu, &cpu) <= 2, "IDVR: GPU and reference differ by {}/255", max_diff(&gpu, &cpu));
+    let g_plain = graph_in(dir.path(), "plain.toml", &graph(false, 1).text);
+    let p = r.prepare(&g_plain, &reg).unwrap();
+    let plain = r.render_image(&p, &g_plain, [32, 32]).unwrap();
+    keep(&plain, "cut_idvr_uncut.png");
+    // Above the VOI's centre (world (3, -2) = pixel (18, 17)): hidden by the solid without the cut, blue with it.
+    let blue = |img: &image::RgbaImage, c: u32, r: u32| {
+        let p = img.get_pixel(c, r).0;
+        p[2] as i32 - p[0] as i32
+    };
+    assert!(blue(&plain, 18, 17) < 0, "without the cutout the solid hides the VOI: {:?}", plain.get_pixel(18, 17));
+    assert!(blue(&gpu, 18, 17) > 100, "the cutout shows the VOI: {:?}", gpu.get_pixel(18, 17));
+    // Far from the VOI (beyond d + r1 pixels) nothing changes.
+    assert_eq!(gpu.get_pixel(1, 1), plain.get_pixel(1, 1));
+    assert_eq!(gpu.get_pixel(30, 30), plain.get_pixel(30, 30));
+    // The stride changes the search, not the overall picture; it still matches the reference.
+    let g3 = graph_in(dir.path(), "stride3.toml", &graph(true, 3).text);
+    let (gpu3, cpu3) = gpu_and_reference(&mut r, &g3, &reg);
+    assert!(max_diff(&gpu3, &cpu3) <= 2, "IDVR stride 3 differs from the reference");
+    assert!(blue(&gpu3, 18, 17) > 100);
+}

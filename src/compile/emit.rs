@@ -66,6 +66,9 @@ pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) 
     );
     o.push(&globals(plan.volumes.len()), Origin::Generated { node: None });
     o.push(&gradient_globals(&super::plan::gradient_slots(&plan.chains)), Origin::Generated { node: None });
+    for (j, pass) in plan.passes.iter().filter(|p| p.node.is_some()).enumerate() {
+        o.push(&format!("@group(3) @binding({j}) var {}: texture_2d<f32>;\n", pass.name), Origin::Generated { node: pass.node });
+    }
     o.push("@group(0) @binding(1) var<uniform> params: Params;\n\n", Origin::Generated { node: None });
     o.push(PRELUDE, Origin::Prelude);
 
@@ -105,6 +108,9 @@ pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) 
     }
 
     emit_main(&mut o, plan, g, reg);
+    for pass in plan.passes.iter().filter_map(|p| p.node) {
+        emit_pre_pass(&mut o, plan, pass);
+    }
     (o.text, o.map)
 }
 
@@ -155,6 +161,9 @@ fn per_ray_call(plan: &Plan, node: u32, suffix: &str, base: &str, reg: &Registry
             ExtraSource::Control { node: ctl, ty } => s.push_str(&format!(", {}", control_value(*ctl, ty, reg))),
         }
     }
+    if plan.passes.iter().any(|p| p.node == Some(node)) {
+        s.push_str(&format!(", pass{node}"));
+    }
     s
 }
 
@@ -177,6 +186,42 @@ fn emit_field_ref(o: &mut Out, name: &str, k: usize, volume: u32, transforms: &[
         format!("frame.volumes[{k}].voxel_from_world * inverse4({reg_expr})")
     };
     o.line(1, &format!("let {name} = FieldRef({m}, frame.volumes[{k}].dims.xyz, {k}u, params.n{volume}.interpolation);"), Some(node));
+}
+
+/// The entry point of node `node`'s pre-pass: the camera ray through the
+/// pixel, the intervals where it crosses the pass's first field input, and
+/// the node's `pre_pass` on them (one Rgba32Float texel per pixel).
+fn emit_pre_pass(o: &mut Out, plan: &Plan, node: u32) {
+    o.push(&format!("\n// ---- pre-pass of node {node} ----\n"), Origin::Generated { node: Some(node) });
+    o.line(0, "@fragment", Some(node));
+    o.line(0, &format!("fn fs_pass{node}(@builtin(position) frag: vec4f) -> @location(0) vec4f {{"), Some(node));
+    o.line(1, "frag_pixel = frag.xy;", Some(node));
+    o.line(1, "let ray = camera_ray(frag.xy);", Some(node));
+    let r = plan.per_ray.iter().find(|r| r.node == node).expect("planned pass node");
+    for (j, e) in r.extras.iter().enumerate() {
+        if let ExtraSource::Field { volume_slot, volume, transforms } = &e.source {
+            emit_field_ref(o, &format!("f{node}_{j}"), *volume_slot, *volume, transforms, node);
+        }
+    }
+    let first = r.extras.iter().position(|e| matches!(e.source, ExtraSource::Field { .. }));
+    match first {
+        Some(j) => {
+            let f = format!("f{node}_{j}");
+            o.line(1, &format!("let po = ({f}.voxel_from_world * vec4f(ray.origin, 1.0)).xyz;"), Some(node));
+            o.line(1, &format!("let pd = ({f}.voxel_from_world * vec4f(ray.dir, 0.0)).xyz;"), Some(node));
+            o.line(1, &format!("let pb = ray_box(po, pd, vec3f(-0.5), {f}.dims - vec3f(0.5));"), Some(node));
+            o.line(1, "let ivs = intervals_one(max(pb.x, 0.0), pb.y);", Some(node));
+        }
+        None => o.line(1, "let ivs = intervals_empty();", Some(node)),
+    }
+    let mut args = format!("ray, ivs, params.n{node}");
+    for (j, e) in r.extras.iter().enumerate() {
+        if let ExtraSource::Field { .. } = e.source {
+            args.push_str(&format!(", f{node}_{j}"));
+        }
+    }
+    o.line(1, &format!("return n{node}_pre_pass({args});"), Some(node));
+    o.line(0, "}", Some(node));
 }
 
 /// Composites section `sec` once, when `when` first holds.
@@ -315,6 +360,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(0, "", None);
     o.line(0, "@fragment", None);
     o.line(0, "fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {", None);
+    o.line(1, "frag_pixel = frag.xy;", None);
     match plan.ray {
         Some(r) => o.line(1, &format!("let ray = n{r}_ray(frag.xy, params.n{r});"), Some(r)),
         None => o.line(1, "let ray = camera_ray(frag.xy);", None),

@@ -44,6 +44,8 @@ pub struct Plan {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PassPlan {
     pub name: String,
+    /// The interval node whose `pre_pass` this pass runs (none for the ray caster).
+    pub node: Option<u32>,
     /// What the pass writes: `"image"` for the final ray-casting pass.
     pub writes: String,
 }
@@ -378,6 +380,22 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         });
     }
 
+    // Passes: each interval node with a `pre_pass` writes a texture (group 3)
+    // before the ray caster runs.
+    let mut passes: Vec<PassPlan> = Vec::new();
+    for r in &per_ray {
+        if kind_of(r.node).has_pass {
+            bindings.push(Binding {
+                group: 3,
+                binding: passes.len() as u32,
+                name: format!("pass{}", r.node),
+                what: format!("texture_2d<f32> written by the pre-pass of node {} (one texel per pixel)", r.node),
+            });
+            passes.push(PassPlan { name: format!("pass{}", r.node), node: Some(r.node), writes: "texture".into() });
+        }
+    }
+    passes.push(PassPlan { name: "raycast".into(), node: None, writes: "image".into() });
+
     // The prelude is part of the structure: a shader built against another
     // prelude must never be taken from the cache.
     let mut structure = format!("prelude:{}\n", blake3::hash(crate::registry::contract::PRELUDE.as_bytes()).to_hex());
@@ -395,7 +413,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
     let structure_hash = blake3::hash(structure.as_bytes()).to_hex()[..16].to_string();
 
     Ok(Plan {
-        passes: vec![PassPlan { name: "raycast".into(), writes: "image".into() }],
+        passes,
         volumes,
         chains,
         combine,

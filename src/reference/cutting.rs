@@ -159,7 +159,7 @@ pub enum IntervalArg {
 
 /// The interval kinds the oracle models.
 pub const INTERVAL_KINDS: &[&str] =
-    &["interval.plane", "interval.box", "interval.sphere", "interval.convex", "interval.union", "interval.cvr"];
+    &["interval.plane", "interval.box", "interval.sphere", "interval.convex", "interval.union", "interval.cvr", "interval.idvr_frustum"];
 
 /// Scene-wide numbers per-ray bodies read from the frame uniform.
 pub struct FrameCtx {
@@ -307,4 +307,72 @@ pub fn lens_focal(p: &Params, ray: &Ray, ivs: &Ivs, volume: &FieldRef, lut: &[[f
         }
     }
     Vec4::ZERO
+}
+
+/// `interval.idvr_frustum`, pass 1: (deepest VOI t, VOI length, first VOI t, hit).
+pub fn idvr_pre_pass(p: &Params, ray: &Ray, ivs: &Ivs, voi: &FieldRef, fr: &FrameCtx, sample: Sampler) -> Vec4 {
+    let mut budget = fr.max_samples;
+    let (mut last, mut first, mut len, mut hit) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+    for &(a, b) in &ivs.0 {
+        let mut k = 0u32;
+        loop {
+            let t = a + (k as f32 + 0.5) * fr.step;
+            if t > b || budget == 0 {
+                break;
+            }
+            budget -= 1;
+            if field_value(voi, ray.origin + t * ray.dir, sample) >= f(p, "voi_threshold") {
+                if hit == 0.0 {
+                    first = t;
+                }
+                last = t;
+                len += fr.step;
+                hit = 1.0;
+            }
+            k += 1;
+        }
+    }
+    Vec4::new(last, len, first, hit)
+}
+
+/// `interval.idvr_frustum`, pass 2 at pixel `px` of the pass-1 image `pass` (`size` pixels).
+pub fn idvr_frustum(p: &Params, ivs: &Ivs, px: (i32, i32), pass: &[Vec4], size: [u32; 2]) -> Ivs {
+    let Some(&(entry, _)) = ivs.0.first() else { return ivs.clone() };
+    let d = u(p, "d") as i32;
+    let s = (u(p, "stride") as i32).max(1);
+    let (mut nearest, mut longest, mut depth_d) = (3.4e38f32, -1.0f32, 0.0f32);
+    let mut dy = -d;
+    while dy <= d {
+        let mut dx = -d;
+        while dx <= d {
+            let q = (px.0 + dx, px.1 + dy);
+            if q.0 >= 0 && q.1 >= 0 && q.0 < size[0] as i32 && q.1 < size[1] as i32 {
+                let texel = pass[q.1 as usize * size[0] as usize + q.0 as usize];
+                if texel.w > 0.0 {
+                    nearest = nearest.min(glam::Vec2::new(dx as f32, dy as f32).length());
+                    if texel.y > longest {
+                        longest = texel.y;
+                        depth_d = texel.x;
+                    }
+                }
+            }
+            dx += s;
+        }
+        dy += s;
+    }
+    if longest < 0.0 {
+        return ivs.clone();
+    }
+    let r1_max = 2.0f32.sqrt() * d as f32;
+    let r1 = if f(p, "r1") > 0.0 { f(p, "r1").min(r1_max) } else { r1_max };
+    let r2 = f(p, "r2").min(r1);
+    let rv = (depth_d - entry).max(0.0);
+    let mut c = rv;
+    if nearest > r2 {
+        c = rv - rv * (nearest - r2) / (r1 - r2).max(1e-6);
+    }
+    if c <= 0.0 {
+        return ivs.clone();
+    }
+    ivs.intersect(&Ivs::one(entry + c, T_FAR))
 }

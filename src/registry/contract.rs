@@ -263,13 +263,19 @@ fn contract_call_for(kind: &NodeKind) -> String {
             "{call}\nfn vg_contract_focal(r: Ray, ivs: Intervals, p: Params{params}) -> vec4f {{ return ray_focal(r, ivs, p{args}); }}"
         );
     }
-    if extras.is_empty() {
+    if extras.is_empty() && !kind.has_pass {
         return call;
     }
-    let params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
-    let args: String = extras.iter().map(|i| format!(", x_{}", i.name)).collect();
+    let mut params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
+    let mut args: String = extras.iter().map(|i| format!(", x_{}", i.name)).collect();
+    let pass_call = format!("\nfn vg_contract_pass(r: Ray, ivs: Intervals, p: Params{params}) -> vec4f {{ return pre_pass(r, ivs, p{args}); }}");
+    if kind.has_pass {
+        params.push_str(", vg_pass: texture_2d<f32>");
+        args.push_str(", vg_pass");
+    }
     // Declared parameters end with `p: Params)`; the call ends with `p)`.
-    call.replacen("p: Params)", &format!("p: Params{params})"), 1).replacen(", p)", &format!(", p{args})"), 1)
+    let call = call.replacen("p: Params)", &format!("p: Params{params})"), 1).replacen(", p)", &format!(", p{args})"), 1);
+    if kind.has_pass { call + &pass_call } else { call }
 }
 
 pub fn check_body(kind: &NodeKind) -> Result<(), Diagnostics> {

@@ -49,6 +49,11 @@ pub struct NodeKind {
     /// A ray kind that also defines `fn ray_focal(ray: Ray, ivs: Intervals, p: Params) -> vec4f`:
     /// rays it marks `focal != 0u` are rendered by that function instead of the sample loop.
     pub has_focal: bool,
+    /// An interval kind that also defines `fn pre_pass(ray: Ray, ivs: Intervals, p: Params, extras…) -> vec4f`:
+    /// the compiler runs it as a pass before the ray caster, one texel per pixel
+    /// (Rgba32Float), and hands the result to `interval` as a last argument
+    /// `texture_2d<f32>` (read with `textureLoad` at `frag_pixel`).
+    pub has_pass: bool,
     /// WGSL source of the body (empty for the `volume` source, whose sampling
     /// code is generated).
     pub body: String,
@@ -561,9 +566,11 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
     }
     let has_clip_range = stage == Stage::Clip && super::contract::declared_names(&body).contains("clip_range");
     let has_focal = stage == Stage::Ray && super::contract::declared_names(&body).contains("ray_focal");
+    let has_pass = stage == Stage::Interval && super::contract::declared_names(&body).contains("pre_pass");
     Ok(NodeKind {
         has_clip_range,
         has_focal,
+        has_pass,
         arity,
         name: raw.kind,
         stage,

@@ -102,6 +102,20 @@ impl Gpu {
 struct CachedPipeline {
     pipeline: wgpu::RenderPipeline,
     layouts: Vec<wgpu::BindGroupLayout>,
+    /// Pre-passes (node, pipeline), in plan order: each renders its node's
+    /// `pre_pass` into a texture the ray caster reads (group 3).
+    prepasses: Vec<(u32, wgpu::RenderPipeline)>,
+}
+
+/// Format of the textures pre-passes write (a depth and a length per pixel need floats).
+const PASS_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+
+/// A prepared graph's pre-pass textures at one image size, and the group-3
+/// bind group that shows them to the ray caster. Made on first draw at a size.
+struct PassTargets {
+    size: [u32; 2],
+    views: Vec<wgpu::TextureView>,
+    bind_group: Option<wgpu::BindGroup>,
 }
 
 /// Volumes loaded from disk, shared between graphs and frames.
@@ -151,6 +165,8 @@ pub struct Prepared {
     bind_groups: Vec<wgpu::BindGroup>,
     /// The size the frame uniform was last written for.
     size: [u32; 2],
+    /// Pre-pass textures (none without pre-passes); drawing needs only `&self`, hence the lock.
+    pass_targets: std::sync::Mutex<Option<PassTargets>>,
 }
 
 impl Prepared {
@@ -299,6 +315,7 @@ impl Renderer {
             grad_on: vec![false; n],
             bind_groups: Vec::new(),
             size: [0, 0],
+            pass_targets: std::sync::Mutex::new(None),
         };
         p.bind_groups = self.bind_groups(&p)?;
         self.update(&mut p, g, reg)?;
@@ -310,7 +327,8 @@ impl Renderer {
         let compiled = &p.compiled;
         let cached = &self.pipelines[p.structure_hash()];
         let mut bind_groups = Vec::new();
-        for (group, layout) in cached.layouts.iter().enumerate() {
+        // Group 3 (pre-pass textures) depends on the image size: made at draw time.
+        for (group, layout) in cached.layouts.iter().enumerate().take(3) {
             let mut entries = Vec::new();
             for (handle, var) in compiled.module.global_variables.iter() {
                 let Some(b) = &var.binding else { continue };
@@ -532,6 +550,34 @@ impl Renderer {
         size: [u32; 2],
     ) {
         self.write_frame(p, g, size);
+        let cached = &self.pipelines[p.structure_hash()];
+        let mut targets = p.pass_targets.lock().unwrap_or_else(|e| e.into_inner());
+        if !cached.prepasses.is_empty() {
+            if targets.as_ref().is_none_or(|t| t.size != size) {
+                *targets = Some(self.pass_targets(cached, size));
+            }
+            let t = targets.as_ref().expect("just made");
+            for ((_, prepass), target) in cached.prepasses.iter().zip(&t.views) {
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("pre-pass"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: target,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+                    })],
+                    depth_stencil_attachment: None,
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_pipeline(prepass);
+                for (i, bg) in p.bind_groups.iter().enumerate() {
+                    pass.set_bind_group(i as u32, bg, &[]);
+                }
+                pass.draw(0..3, 0..1);
+            }
+        }
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("raycast"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -549,7 +595,42 @@ impl Renderer {
         for (i, bg) in p.bind_groups.iter().enumerate() {
             pass.set_bind_group(i as u32, bg, &[]);
         }
+        if let Some(bg) = targets.as_ref().and_then(|t| t.bind_group.as_ref()) {
+            pass.set_bind_group(3, bg, &[]);
+        }
         pass.draw(0..3, 0..1);
+    }
+
+    /// Pre-pass textures of `size` pixels and the bind group showing them.
+    fn pass_targets(&self, cached: &CachedPipeline, size: [u32; 2]) -> PassTargets {
+        let device = &self.gpu.device;
+        let views: Vec<wgpu::TextureView> = cached
+            .prepasses
+            .iter()
+            .map(|_| {
+                device
+                    .create_texture(&wgpu::TextureDescriptor {
+                        label: Some("pre-pass target"),
+                        size: wgpu::Extent3d { width: size[0].max(1), height: size[1].max(1), depth_or_array_layers: 1 },
+                        mip_level_count: 1,
+                        sample_count: 1,
+                        dimension: wgpu::TextureDimension::D2,
+                        format: PASS_FORMAT,
+                        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+                        view_formats: &[],
+                    })
+                    .create_view(&wgpu::TextureViewDescriptor::default())
+            })
+            .collect();
+        let bind_group = cached.layouts.get(3).map(|layout| {
+            let entries: Vec<wgpu::BindGroupEntry> = views
+                .iter()
+                .enumerate()
+                .map(|(j, v)| wgpu::BindGroupEntry { binding: j as u32, resource: wgpu::BindingResource::TextureView(v) })
+                .collect();
+            device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("pre-pass textures"), layout, entries: &entries })
+        });
+        PassTargets { size, views, bind_group }
     }
 
     /// Renders one frame of `size` pixels and reads it back.
@@ -630,6 +711,18 @@ fn raycast_pipeline(
     wgsl: &str,
     label: &str,
 ) -> Result<wgpu::RenderPipeline, RenderError> {
+    fullscreen_pipeline(device, layouts, wgsl, label, "fs_main", TARGET_FORMAT)
+}
+
+/// A pipeline drawing one full-screen triangle with fragment entry `entry`.
+fn fullscreen_pipeline(
+    device: &wgpu::Device,
+    layouts: &[wgpu::BindGroupLayout],
+    wgsl: &str,
+    label: &str,
+    entry: &str,
+    format: wgpu::TextureFormat,
+) -> Result<wgpu::RenderPipeline, RenderError> {
     let layout_refs: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(Some).collect();
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -648,9 +741,9 @@ fn raycast_pipeline(
         multisample: wgpu::MultisampleState::default(),
         fragment: Some(wgpu::FragmentState {
             module: &module,
-            entry_point: Some("fs_main"),
+            entry_point: Some(entry),
             compilation_options: Default::default(),
-            targets: &[Some(wgpu::ColorTargetState { format: TARGET_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL })],
+            targets: &[Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })],
         }),
         multiview_mask: None,
         cache: None,
@@ -709,5 +802,11 @@ fn build_pipeline(device: &wgpu::Device, c: &Compiled) -> Result<CachedPipeline,
         })
         .collect();
     let pipeline = raycast_pipeline(device, &layouts, &c.wgsl, "volgraph raycast")?;
-    Ok(CachedPipeline { pipeline, layouts })
+    // A pre-pass reads groups 0–2 only: it must not see the texture it writes.
+    let mut prepasses = Vec::new();
+    for node in c.plan.passes.iter().filter_map(|p| p.node) {
+        let label = format!("volgraph pre-pass {node}");
+        prepasses.push((node, fullscreen_pipeline(device, &layouts[..layouts.len().min(3)], &c.wgsl, &label, &format!("fs_pass{node}"), PASS_FORMAT)?));
+    }
+    Ok(CachedPipeline { pipeline, layouts, prepasses })
 }

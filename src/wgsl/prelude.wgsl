@@ -13,6 +13,11 @@ struct Ray {
     focal: u32, // non-zero: a ray kind's `ray_focal` renders this ray (e.g. inside a lens)
 }
 
+// The pixel (framebuffer coordinates, centres at +0.5) the current
+// invocation shades; set first thing by every fragment entry point, for
+// per-ray bodies that read a pass texture at their pixel.
+var<private> frag_pixel: vec2f;
+
 // A volume a per-ray body (interval, ray, section) samples along the ray
 // itself, through `field_value`. Built by the compiler from an extra input.
 struct FieldRef {
