@@ -34,4 +34,5 @@ pub mod reference;
 pub mod registry;
 pub mod render;
 pub mod value;
+pub mod viewer;
 pub mod volume;

@@ -7,6 +7,7 @@ use crate::registry::Registry;
 use clap::{Parser, Subcommand, ValueEnum};
 
 pub mod tf;
+pub mod view;
 use std::path::{Path, PathBuf};
 
 #[derive(Parser, Debug)]
@@ -46,6 +47,8 @@ pub enum Command {
     Render(RenderArgs),
     /// Measure compile, pipeline and frame times of a graph.
     Bench(BenchArgs),
+    /// Open the interactive viewer on a graph, or on volume files (quick look).
+    View(view::ViewArgs),
     /// Transfer-function tools.
     Tf {
         #[command(subcommand)]
@@ -112,7 +115,7 @@ pub struct BenchArgs {
     pub json: bool,
 }
 
-fn parse_size(s: &str) -> Result<[u32; 2], String> {
+pub(crate) fn parse_size(s: &str) -> Result<[u32; 2], String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or("expected WIDTHxHEIGHT, e.g. 512x512")?;
     let w: u32 = w.trim().parse().map_err(|_| format!("bad width `{w}`"))?;
     let h: u32 = h.trim().parse().map_err(|_| format!("bad height `{h}`"))?;
@@ -205,6 +208,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         }
         Command::Render(args) => render_cmd(&cli.nodes, args),
         Command::Bench(args) => crate::bench::run(&cli.nodes, args),
+        Command::View(args) => view::run(&cli.nodes, args),
         Command::Tf { command } => tf::run(command),
     }
 }

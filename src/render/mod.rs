@@ -86,6 +86,22 @@ impl Gpu {
         Ok(Gpu { device, queue, adapter_info, uncaptured })
     }
 
+    /// Wraps a device and queue someone else opened (the viewer: eframe's),
+    /// so the viewer draws with the same [`Renderer`] as `render`. Installs
+    /// the same uncaptured-error sink as [`Gpu::new`] (replacing the owner's
+    /// handler: a wgpu validation error then shows as a frame error instead
+    /// of a panic). Needs only the features and limits [`Gpu::new`] asks for.
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, adapter_info: wgpu::AdapterInfo) -> Gpu {
+        let uncaptured = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let sink = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut v) = sink.lock() {
+                v.push(e.to_string());
+            }
+        }));
+        Gpu { device, queue, adapter_info, uncaptured }
+    }
+
     /// Errors recorded since the last call (see `uncaptured`).
     pub fn take_errors(&self) -> Result<(), RenderError> {
         let errors = self.uncaptured.lock().map(|mut v| std::mem::take(&mut *v)).unwrap_or_default();

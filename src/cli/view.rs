@@ -1,0 +1,60 @@
+//! `volgraph view GRAPH | FILE... [--screenshot OUT.png [--frames N]]`.
+
+use super::QuickArgs;
+use std::path::PathBuf;
+
+#[derive(clap::Args, Debug)]
+pub struct ViewArgs {
+    /// A graph file (.toml), or one or more volume files / DICOM folders.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Render N frames, write the window's image to this PNG and exit.
+    #[arg(long, value_name = "OUT.png")]
+    pub screenshot: Option<PathBuf>,
+    /// Frames to render before the screenshot (it also waits for loading and compiling).
+    #[arg(long, default_value_t = 3)]
+    pub frames: u32,
+    /// Window size in points, e.g. 1280x800.
+    #[arg(long, value_parser = super::parse_size, default_value = "1280x800")]
+    pub window_size: [u32; 2],
+    /// Longest side (pixels) of a still 3D frame; lower is faster on software Vulkan.
+    #[arg(long, default_value_t = 256)]
+    pub max_res: u32,
+    #[command(flatten)]
+    pub quick: QuickArgs,
+}
+
+pub fn run(dirs: &[PathBuf], args: ViewArgs) -> Result<(), String> {
+    let reg = super::registry(dirs)?;
+    // Missing inputs are reported here, before a window opens.
+    for p in &args.inputs {
+        if !p.exists() {
+            return Err(format!("{}: no such file or folder", p.display()));
+        }
+    }
+    let source = if super::is_graph_input(&args.inputs) {
+        // A broken graph is reported on stderr too, not only in the window.
+        super::load_graph(&args.inputs[0])?;
+        crate::viewer::Source::Graph(args.inputs[0].clone())
+    } else {
+        let q = &args.quick;
+        crate::viewer::Source::Files(
+            args.inputs.clone(),
+            crate::quicklook::QuickLook {
+                mode: q.mode,
+                view: q.view,
+                ortho: q.ortho,
+                window: q.window,
+                modality: q.modality.clone(),
+                size: None,
+            },
+        )
+    };
+    let opts = crate::viewer::ViewerOptions {
+        max_res: args.max_res.clamp(8, 4096),
+        screenshot: args.screenshot.clone(),
+        frames: args.frames,
+        ..Default::default()
+    };
+    crate::viewer::run(reg, source, opts, [args.window_size[0] as f32, args.window_size[1] as f32])
+}

@@ -1,0 +1,1112 @@
+//! The viewer's state and its egui UI: menus and files on top, volumes and
+//! global nodes on the left, the 3D view and the three slice views in the
+//! middle, the node editor at the bottom.
+
+use super::camera::{self, StdView};
+use super::node_editor::NodeEditor;
+use super::scene::{self, StructureKey};
+use super::slices::{self, Axis, Slice};
+use super::tf_editor::{Histogram, TfEditor};
+use super::view3d::{Core, RayCast};
+use crate::diag::Diagnostics;
+use crate::graph::{Camera, SceneGraph, file as graph_file};
+use crate::quicklook::QuickLook;
+use crate::registry::{ParamSpec, ParamType, Registry, Stage};
+use crate::render::{Gpu, Renderer};
+use crate::value::Value;
+use crate::volume::Volume;
+use glam::DVec3;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, channel};
+use std::sync::{Arc, Mutex};
+
+/// What to open.
+#[derive(Debug, Clone)]
+pub enum Source {
+    /// A graph (case) file.
+    Graph(PathBuf),
+    /// Volume files with a quick-look graph, as `volgraph render FILE...`.
+    Files(Vec<PathBuf>, QuickLook),
+}
+
+impl Source {
+    /// A graph for one `.toml` path, quick look with default settings otherwise.
+    pub fn from_paths(paths: &[PathBuf]) -> Source {
+        if paths.len() == 1 && paths[0].extension().and_then(|e| e.to_str()) == Some("toml") {
+            Source::Graph(paths[0].clone())
+        } else {
+            Source::Files(paths.to_vec(), default_quicklook())
+        }
+    }
+}
+
+pub fn default_quicklook() -> QuickLook {
+    QuickLook {
+        mode: crate::quicklook::Mode::Dvr,
+        view: crate::quicklook::View::ThreeD,
+        ortho: false,
+        window: None,
+        modality: None,
+        size: None,
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct ViewerOptions {
+    /// Longest side, in pixels, of a still 3D frame (software Vulkan is slow:
+    /// keep it modest there).
+    pub max_res: u32,
+    /// Resolution factor while the view is being dragged or edited.
+    pub interactive_scale: f32,
+    /// Write the window's image here after `frames` frames and exit.
+    pub screenshot: Option<PathBuf>,
+    pub frames: u32,
+}
+
+impl Default for ViewerOptions {
+    fn default() -> Self {
+        ViewerOptions { max_res: 256, interactive_scale: 0.4, screenshot: None, frames: 3 }
+    }
+}
+
+/// A graph with its volumes, loaded off the UI thread.
+struct Loaded {
+    graph: SceneGraph,
+    volumes: Vec<(PathBuf, Arc<Volume>)>,
+}
+
+fn load(source: &Source, reg: &Registry) -> Result<Loaded, String> {
+    let (graph, mut volumes) = match source {
+        Source::Graph(p) => {
+            let g = graph_file::load(p).map_err(|d| crate::cli::render_diags(&d, None))?;
+            (g, Vec::new())
+        }
+        Source::Files(files, q) => {
+            let mut vols = Vec::new();
+            for f in files {
+                let abs = std::path::absolute(f).map_err(|e| format!("{}: {e}", f.display()))?;
+                let v = crate::volume::load(&abs).map_err(|e| e.to_string())?;
+                vols.push((abs, Arc::new(v)));
+            }
+            let refs: Vec<(PathBuf, &Volume)> = vols.iter().map(|(p, v)| (p.clone(), v.as_ref())).collect();
+            let path = std::env::current_dir().map_err(|e| e.to_string())?.join("quicklook.toml");
+            (crate::quicklook::build(&refs, q, reg, &path)?, vols)
+        }
+    };
+    for n in graph.nodes() {
+        if let Some(Value::Str(f)) = n.params.get("file") {
+            let p = graph.resolve_path(f);
+            if !volumes.iter().any(|(q, _)| *q == p) {
+                let v = crate::volume::load(&p).map_err(|e| format!("node {}: {e}", n.id))?;
+                volumes.push((p, Arc::new(v)));
+            }
+        }
+    }
+    Ok(Loaded { graph, volumes })
+}
+
+enum Shot {
+    None,
+    /// Requested; the image arrives as an `egui::Event::Screenshot`.
+    Waiting(PathBuf, bool),
+}
+
+/// The viewer. [`Viewer::show`] draws it into any `Ui` (eframe's or a test
+/// harness's); it renders with the `egui_wgpu::RenderState` it was made with.
+pub struct Viewer {
+    rs: egui_wgpu::RenderState,
+    reg: Arc<Registry>,
+    core: Arc<Mutex<Core>>,
+    opts: ViewerOptions,
+    loading: Option<(String, Receiver<Result<Loaded, String>>)>,
+    graph: Option<SceneGraph>,
+    initial_camera: Camera,
+    volumes: BTreeMap<PathBuf, Arc<Volume>>,
+    hists: BTreeMap<PathBuf, Histogram>,
+    tex_id: Option<egui::TextureId>,
+    last_interaction: f64,
+    /// Background check + compile of a structural edit: (generation, graph, result).
+    compile: Option<(u64, SceneGraph, Receiver<Result<(), Diagnostics>>)>,
+    generation: u64,
+    /// Structure of the graph the core draws / of the one being compiled.
+    drawn_key: Option<StructureKey>,
+    pending_key: Option<StructureKey>,
+    node_errors: BTreeMap<u32, String>,
+    error: Option<String>,
+    crosshair: DVec3,
+    slices: Vec<Option<(Slice, egui::TextureHandle)>>,
+    slices_dirty: bool,
+    tf_editors: BTreeMap<u32, TfEditor>,
+    node_editor: NodeEditor,
+    show_nodes: bool,
+    wl_volume: usize,
+    open_path: String,
+    save_path: String,
+    shot_path: String,
+    frames: u64,
+    frame_ms: f32,
+    shot: Shot,
+    shot_done: bool,
+    view3d_rect: egui::Rect,
+    slice_rects: [egui::Rect; 3],
+    hidden_opacity: BTreeMap<u32, Value>,
+    status: String,
+    /// Edits this frame: parameters/camera (uniform writes) or slices only.
+    edited: bool,
+}
+
+impl Viewer {
+    /// A viewer on eframe's (or a harness's) device; loading starts at once
+    /// in the background.
+    pub fn new(rs: egui_wgpu::RenderState, reg: Registry, source: Source, opts: ViewerOptions) -> Viewer {
+        let gpu = Gpu::from_device(rs.device.clone(), rs.queue.clone(), rs.adapter.get_info());
+        let reg = Arc::new(reg);
+        let core = Arc::new(Mutex::new(Core::new(Renderer::with_gpu(gpu), reg.clone())));
+        let mut v = Viewer {
+            rs,
+            reg,
+            core,
+            opts,
+            loading: None,
+            graph: None,
+            initial_camera: Camera::default(),
+            volumes: BTreeMap::new(),
+            hists: BTreeMap::new(),
+            tex_id: None,
+            last_interaction: -10.0,
+            compile: None,
+            generation: 0,
+            drawn_key: None,
+            pending_key: None,
+            node_errors: BTreeMap::new(),
+            error: None,
+            crosshair: DVec3::ZERO,
+            slices: vec![None, None, None],
+            slices_dirty: true,
+            tf_editors: BTreeMap::new(),
+            node_editor: NodeEditor::default(),
+            show_nodes: true,
+            wl_volume: 0,
+            open_path: String::new(),
+            save_path: String::new(),
+            shot_path: "screenshot.png".into(),
+            frames: 0,
+            frame_ms: 0.0,
+            shot: Shot::None,
+            shot_done: false,
+            view3d_rect: egui::Rect::NOTHING,
+            slice_rects: [egui::Rect::NOTHING; 3],
+            hidden_opacity: BTreeMap::new(),
+            status: String::new(),
+            edited: false,
+        };
+        v.open(source);
+        v
+    }
+
+    /// Starts loading `source` in a background thread (the current case keeps showing).
+    pub fn open(&mut self, source: Source) {
+        let (tx, rx) = channel();
+        let reg = self.reg.clone();
+        let what = match &source {
+            Source::Graph(p) => p.display().to_string(),
+            Source::Files(f, _) => f.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
+        };
+        std::thread::spawn(move || {
+            let _ = tx.send(load(&source, &reg));
+        });
+        self.loading = Some((what, rx));
+    }
+
+    // --- a small API for tests and the CLI ---
+
+    pub fn is_loading(&self) -> bool {
+        self.loading.is_some()
+    }
+    /// Loading, compiling, or a 3D frame still to draw.
+    pub fn is_busy(&self) -> bool {
+        self.loading.is_some() || self.compile.is_some() || self.core.lock().map(|c| c.dirty).unwrap_or(false)
+    }
+    pub fn graph(&self) -> Option<&SceneGraph> {
+        self.graph.as_ref()
+    }
+    /// Edits the model as a widget would (parameters, camera, or structure:
+    /// which one is told apart by the structure key).
+    pub fn edit(&mut self, f: impl FnOnce(&mut SceneGraph, &Registry)) {
+        if let Some(g) = self.graph.as_mut() {
+            f(g, &self.reg);
+            self.edited = true;
+            self.apply_edits(0.0);
+        }
+    }
+    pub fn registry(&self) -> &Registry {
+        &self.reg
+    }
+    pub fn pipeline_builds(&self) -> u64 {
+        self.core.lock().map(|c| c.renderer.pipeline_builds()).unwrap_or(0)
+    }
+    /// Structure hash of the pipeline drawing now.
+    pub fn structure_hash(&self) -> Option<String> {
+        self.core.lock().ok()?.prepared.as_ref().map(|p| p.structure_hash().to_string())
+    }
+    pub fn frames_drawn(&self) -> u64 {
+        self.core.lock().map(|c| c.drawn).unwrap_or(0)
+    }
+    pub fn view3d_rect(&self) -> egui::Rect {
+        self.view3d_rect
+    }
+    pub fn slice_rect(&self, axis: Axis) -> egui::Rect {
+        self.slice_rects[axis as usize]
+    }
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+    pub fn node_errors(&self) -> &BTreeMap<u32, String> {
+        &self.node_errors
+    }
+    pub fn crosshair(&self) -> DVec3 {
+        self.crosshair
+    }
+    /// Renders the drawn graph offscreen (same renderer, same pipeline).
+    pub fn render_image(&self, size: [u32; 2]) -> Result<image::RgbaImage, String> {
+        let c = self.core.lock().map_err(|e| e.to_string())?;
+        match (&c.prepared, &c.graph) {
+            (Some(p), Some(g)) => c.renderer.render_image(p, g, size).map_err(|e| e.to_string()),
+            _ => Err("nothing loaded".into()),
+        }
+    }
+
+    /// Saves the case (graph, every parameter, camera) atomically; volume
+    /// paths are rewritten relative to the new file's folder.
+    pub fn save_case(&mut self, path: &Path) -> Result<(), String> {
+        let g = self.graph.as_ref().ok_or("nothing loaded")?;
+        let mut out = g.clone();
+        let abs_path = std::path::absolute(path).map_err(|e| e.to_string())?;
+        let dir = abs_path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        let ids: Vec<u32> = out.nodes().map(|n| n.id).collect();
+        for id in ids {
+            let Some(kind) = out.node(id).and_then(|n| self.reg.kind(&n.kind)).cloned() else { continue };
+            for p in kind.params.iter().filter(|p| p.ty == ParamType::Path) {
+                if let Some(Value::Str(f)) = out.node(id).and_then(|n| n.params.get(&p.name)).cloned() {
+                    let abs = std::path::absolute(g.resolve_path(&f)).map_err(|e| e.to_string())?;
+                    let rel = crate::quicklook::relative_to(&abs, &dir);
+                    scene::set_param(&mut out, id, &p.name, Value::Str(rel.to_string_lossy().replace('\\', "/")));
+                }
+            }
+        }
+        out.path = abs_path.clone();
+        graph_file::save(&out, &abs_path).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    }
+
+    // --- model → renderer ---
+
+    fn install(&mut self, l: Loaded) {
+        if let Ok(mut c) = self.core.lock() {
+            for (p, v) in &l.volumes {
+                c.renderer.volumes.insert(p.clone(), v.clone());
+            }
+        }
+        self.volumes = l.volumes.into_iter().collect();
+        let vols: Vec<Arc<Volume>> = self.volumes.values().cloned().collect();
+        let (lo, hi) = slices::bounds(&vols);
+        self.crosshair = (lo + hi) * 0.5;
+        self.initial_camera = l.graph.camera.clone();
+        self.save_path = l.graph.path.display().to_string();
+        self.node_errors.clear();
+        self.error = None;
+        self.drawn_key = None;
+        self.pending_key = None;
+        self.compile = None;
+        self.tf_editors.clear();
+        self.hidden_opacity.clear();
+        self.node_editor = NodeEditor::default();
+        self.sync_now(l.graph.clone());
+        self.graph = Some(l.graph);
+        self.slices_dirty = true;
+    }
+
+    /// Brings the core to `g` now (compiling and building a pipeline if the
+    /// structure is new); on failure the core keeps its last good graph.
+    fn sync_now(&mut self, g: SceneGraph) {
+        let key = scene::structure_key(&g);
+        let core = self.core.clone();
+        let Ok(mut guard) = core.lock() else { return };
+        let c = &mut *guard;
+        let reg = c.reg.clone();
+        // `sync` replaces `prepared` only on success: on failure the last
+        // good one stays and keeps drawing.
+        match c.renderer.sync(&mut c.prepared, &g, &reg) {
+            Ok(()) => {
+                c.graph = Some(g);
+                c.dirty = true;
+                drop(guard);
+                self.drawn_key = Some(key);
+                self.node_errors.clear();
+                self.error = None;
+            }
+            Err(e) => {
+                drop(guard);
+                self.report(e);
+            }
+        }
+    }
+
+    fn report(&mut self, e: crate::render::RenderError) {
+        match e {
+            crate::render::RenderError::Graph(d) => self.report_diags(&d),
+            other => self.error = Some(other.to_string()),
+        }
+    }
+
+    fn report_diags(&mut self, d: &Diagnostics) {
+        self.node_errors.clear();
+        for x in d.iter() {
+            if let Some(n) = x.node {
+                let e = self.node_errors.entry(n).or_default();
+                if !e.is_empty() {
+                    e.push('\n');
+                }
+                e.push_str(&format!("{}: {}", x.code, x.message));
+            }
+        }
+        let src: Vec<(PathBuf, String)> = Vec::new();
+        self.error = Some(d.render(&src));
+    }
+
+    /// Pushes this frame's edits to the renderer: structure → background
+    /// compile; parameters/camera → a uniform write (no pipeline).
+    fn apply_edits(&mut self, now: f64) {
+        if !self.edited {
+            return;
+        }
+        self.edited = false;
+        self.last_interaction = now;
+        self.slices_dirty = true;
+        let Some(g) = self.graph.clone() else { return };
+        let key = scene::structure_key(&g);
+        if Some(&key) == self.drawn_key.as_ref() && self.compile.is_none() {
+            let Ok(mut guard) = self.core.lock() else { return };
+            let c = &mut *guard;
+            let reg = c.reg.clone();
+            let mut res = Ok(());
+            if let Some(p) = c.prepared.as_mut() {
+                res = c.renderer.update(p, &g, &reg);
+            }
+            c.graph = Some(g);
+            c.dirty = true;
+            drop(guard);
+            match res {
+                Ok(()) => {
+                    self.error = None;
+                    self.node_errors.clear();
+                }
+                Err(e) => self.report(e),
+            }
+            return;
+        }
+        // Structure differs: draw the last good graph with the new camera meanwhile.
+        if let Ok(mut c) = self.core.lock() {
+            if let Some(old) = c.graph.as_mut() {
+                old.camera = g.camera.clone();
+                old.scene = g.scene.clone();
+            }
+            c.dirty = true;
+        }
+        if Some(&key) != self.pending_key.as_ref() {
+            self.generation += 1;
+            let (tx, rx) = channel();
+            let reg = self.reg.clone();
+            let gc = g.clone();
+            std::thread::spawn(move || {
+                let r = crate::check::check(&gc, &reg).and_then(|_| crate::compile::compile(&gc, &reg).map(|_| ()));
+                let _ = tx.send(r);
+            });
+            self.compile = Some((self.generation, g, rx));
+            self.pending_key = Some(key);
+        }
+    }
+
+    fn poll_background(&mut self) {
+        if let Some((_, rx)) = &self.loading
+            && let Ok(r) = rx.try_recv()
+        {
+            self.loading = None;
+            match r {
+                Ok(l) => self.install(l),
+                Err(e) => self.error = Some(e),
+            }
+        }
+        if let Some((_, g, rx)) = &self.compile
+            && let Ok(r) = rx.try_recv()
+        {
+            let g = g.clone();
+            self.compile = None;
+            self.pending_key = None;
+            match r {
+                Ok(()) => {
+                    // Compiled: the pipeline build is all that is left (the
+                    // latest model, which may have new parameter values).
+                    let latest = self.graph.clone().unwrap_or(g);
+                    self.sync_now(latest);
+                    self.edited = true;
+                }
+                Err(d) => self.report_diags(&d),
+            }
+        }
+    }
+
+    // --- UI ---
+
+    /// Draws the whole viewer into `ui`.
+    pub fn show(&mut self, ui: &mut egui::Ui) {
+        self.frames += 1;
+        let dt = ui.ctx().input(|i| i.unstable_dt) * 1000.0;
+        self.frame_ms = if self.frame_ms == 0.0 { dt } else { self.frame_ms * 0.8 + dt * 0.2 };
+        self.poll_background();
+        self.handle_screenshot_events(ui.ctx());
+        let now = ui.ctx().input(|i| i.time);
+
+        egui::Panel::top("volgraph top").show(ui, |ui| self.top_bar(ui));
+        if self.show_nodes {
+            egui::Panel::bottom("volgraph nodes").resizable(true).default_size(200.0).min_size(120.0).show(ui, |ui| {
+                ui.set_min_height(ui.available_height());
+                if let Some(g) = self.graph.as_mut()
+                    && self.node_editor.show(ui, g, &self.reg, &self.node_errors)
+                {
+                    self.edited = true;
+                }
+            });
+        }
+        egui::Panel::left("volgraph side").resizable(true).default_size(270.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| self.side_panel(ui));
+        });
+        egui::CentralPanel::default_margins().show(ui, |ui| self.central(ui, now));
+        self.keys(ui.ctx());
+        self.apply_edits(now);
+
+        let interacting = now - self.last_interaction < 0.3;
+        if interacting || self.loading.is_some() || self.compile.is_some() {
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
+        }
+        if self.opts.screenshot.is_some() && !self.shot_done {
+            ui.ctx().request_repaint();
+            let ready = self.graph.is_some() && !self.is_busy() && !interacting;
+            if (ready || self.error.is_some() && self.loading.is_none())
+                && self.frames >= self.opts.frames as u64
+                && matches!(self.shot, Shot::None)
+                && let Some(p) = self.opts.screenshot.clone()
+            {
+                self.shot = Shot::Waiting(p, true);
+                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Screenshot(egui::UserData::default()));
+            }
+        }
+    }
+
+    fn handle_screenshot_events(&mut self, ctx: &egui::Context) {
+        let Shot::Waiting(path, exit) = &self.shot else { return };
+        let (path, exit) = (path.clone(), *exit);
+        let img = ctx.input(|i| {
+            i.raw.events.iter().find_map(|e| match e {
+                egui::Event::Screenshot { image, .. } => Some(image.clone()),
+                _ => None,
+            })
+        });
+        let Some(img) = img else { return };
+        let [w, h] = img.size;
+        let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_srgba_unmultiplied()).collect();
+        let res = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
+            .ok_or_else(|| "bad screenshot size".to_string())
+            .and_then(|i| crate::cli::save_png(&i, &path));
+        match &res {
+            Ok(()) => self.status = format!("wrote {}", path.display()),
+            Err(e) => self.status = e.clone(),
+        }
+        self.shot = Shot::None;
+        if exit {
+            if let Err(e) = res {
+                eprintln!("{e}");
+            } else {
+                eprintln!("{}: {w}×{h}", path.display());
+            }
+            if let Some(e) = &self.error {
+                eprintln!("{e}");
+            }
+            self.shot_done = true;
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
+    }
+
+    fn keys(&mut self, ctx: &egui::Context) {
+        if ctx.egui_wants_keyboard_input() {
+            return;
+        }
+        let pressed: Vec<egui::Key> = ctx.input(|i| {
+            i.events
+                .iter()
+                .filter_map(|e| match e {
+                    egui::Event::Key { key, pressed: true, .. } => Some(*key),
+                    _ => None,
+                })
+                .collect()
+        });
+        for k in pressed {
+            let v = match k {
+                egui::Key::A => Some(StdView::Anterior),
+                egui::Key::P => Some(StdView::Posterior),
+                egui::Key::L => Some(StdView::Left),
+                egui::Key::R => Some(StdView::Right),
+                egui::Key::S => Some(StdView::Superior),
+                egui::Key::I => Some(StdView::Inferior),
+                _ => None,
+            };
+            if let Some(v) = v {
+                self.standard_view(v);
+            }
+            if k == egui::Key::Home {
+                self.reset_view();
+            }
+        }
+    }
+
+    fn standard_view(&mut self, v: StdView) {
+        let vols: Vec<Arc<Volume>> = self.volumes.values().cloned().collect();
+        let (lo, hi) = slices::bounds(&vols);
+        if let Some(g) = self.graph.as_mut() {
+            camera::standard(&mut g.camera, v, ((lo + hi) * 0.5).as_vec3());
+            self.edited = true;
+        }
+    }
+
+    fn reset_view(&mut self) {
+        if let Some(g) = self.graph.as_mut() {
+            g.camera = self.initial_camera.clone();
+            self.edited = true;
+        }
+    }
+
+    fn top_bar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal_wrapped(|ui| {
+            ui.add(egui::TextEdit::singleline(&mut self.open_path).hint_text("graph.toml or volume files").desired_width(170.0));
+            if ui.button("Open").clicked() && !self.open_path.trim().is_empty() {
+                let paths: Vec<PathBuf> = self.open_path.split_whitespace().map(PathBuf::from).collect();
+                self.open(Source::from_paths(&paths));
+            }
+            ui.separator();
+            ui.add(egui::TextEdit::singleline(&mut self.save_path).desired_width(150.0));
+            if ui.button("Save case").clicked() {
+                let p = PathBuf::from(self.save_path.trim());
+                self.status = match self.save_case(&p) {
+                    Ok(()) => format!("saved {}", p.display()),
+                    Err(e) => e,
+                };
+            }
+            ui.separator();
+            ui.add(egui::TextEdit::singleline(&mut self.shot_path).desired_width(110.0));
+            if ui.button("Screenshot").clicked() {
+                self.shot = Shot::Waiting(PathBuf::from(self.shot_path.trim()), false);
+                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Screenshot(egui::UserData::default()));
+            }
+            ui.separator();
+            ui.checkbox(&mut self.show_nodes, "Nodes");
+            ui.add(egui::DragValue::new(&mut self.opts.max_res).range(16..=2048).prefix("max res "));
+        });
+        ui.horizontal(|ui| {
+            if let Some((what, _)) = &self.loading {
+                ui.spinner();
+                ui.label(format!("loading {what}…"));
+            }
+            if self.compile.is_some() {
+                ui.spinner();
+                ui.label("compiling…");
+            }
+            let size = self.core.lock().ok().and_then(|c| c.target.as_ref().map(|t| t.size)).unwrap_or([0, 0]);
+            ui.label(format!("frame {:.0} ms · 3D {}×{} · pipelines built {}", self.frame_ms, size[0], size[1], self.pipeline_builds()));
+            if !self.status.is_empty() {
+                ui.label(&self.status);
+            }
+        });
+        if let Some(e) = &self.error {
+            ui.colored_label(egui::Color32::from_rgb(255, 120, 120), e.lines().take(6).collect::<Vec<_>>().join("\n"));
+        }
+    }
+
+    fn side_panel(&mut self, ui: &mut egui::Ui) {
+        let Some(mut g) = self.graph.take() else {
+            ui.label("no case loaded");
+            return;
+        };
+        let reg = self.reg.clone();
+        let chains = scene::chains(&g, &reg);
+        let in_chain: Vec<u32> = chains.iter().flat_map(|c| c.nodes.iter().copied().chain([c.volume])).collect();
+        ui.heading("Volumes");
+        for (i, ch) in chains.iter().enumerate() {
+            let name = g.node(ch.volume).map(|n| n.label.clone().unwrap_or_else(|| format!("volume {}", n.id))).unwrap_or_default();
+            egui::CollapsingHeader::new(&name).id_salt(("vol", ch.volume)).default_open(i == 0).show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    if let Some(l) = ch.lut1d {
+                        let mut visible = !self.hidden_opacity.contains_key(&l);
+                        if ui.checkbox(&mut visible, "visible").changed() {
+                            // Hiding is opacity 0 (a uniform), not a structural edit.
+                            if visible {
+                                let v = self.hidden_opacity.remove(&l).unwrap_or(Value::Float(1.0));
+                                scene::set_param(&mut g, l, "opacity", v);
+                            } else {
+                                let v = scene::param(&g, &reg, l, "opacity").unwrap_or(Value::Float(1.0));
+                                self.hidden_opacity.insert(l, v);
+                                scene::set_param(&mut g, l, "opacity", Value::Float(0.0));
+                            }
+                            self.edited = true;
+                        }
+                    }
+                    ui.radio_value(&mut self.wl_volume, i, "W/L in slices");
+                });
+                if let Some(l) = ch.lut1d {
+                    let vol = scene::param(&g, &reg, ch.volume, "file")
+                        .and_then(|f| if let Value::Str(f) = f { Some(g.resolve_path(&f)) } else { None })
+                        .and_then(|p| self.volumes.get(&p).cloned());
+                    if let Some(vol) = vol {
+                        let hist = self.hists.entry(vol.source.clone()).or_insert_with(|| Histogram::of(&vol));
+                        if self.tf_editors.entry(l).or_default().show(ui, &mut g, &reg, l, &vol, hist) {
+                            self.edited = true;
+                        }
+                    }
+                }
+                for id in ch.nodes.iter().copied().chain([ch.volume]) {
+                    if node_params(ui, &mut g, &reg, id) {
+                        self.edited = true;
+                    }
+                }
+            });
+        }
+        ui.separator();
+        ui.heading("Global nodes");
+        let globals: Vec<u32> = g.nodes().map(|n| n.id).filter(|id| !in_chain.contains(id)).collect();
+        for id in globals {
+            if node_params(ui, &mut g, &reg, id) {
+                self.edited = true;
+            }
+        }
+        ui.separator();
+        ui.heading("Scene");
+        let mut step = g.scene.step;
+        if ui.add(egui::Slider::new(&mut step, 0.05..=4.0).logarithmic(true).text("step")).changed() {
+            g.scene.step = step;
+            self.edited = true;
+        }
+        if g.camera.projection == crate::graph::Projection::Perspective {
+            let mut fov = g.camera.fov_y;
+            if ui.add(egui::Slider::new(&mut fov, 5.0..=90.0).text("fov_y")).changed() {
+                g.camera.fov_y = fov;
+                self.edited = true;
+            }
+        }
+        self.graph = Some(g);
+    }
+
+    fn central(&mut self, ui: &mut egui::Ui, now: f64) {
+        let avail = ui.available_rect_before_wrap();
+        let split = avail.left() + avail.width() * 0.62;
+        let left = egui::Rect::from_min_max(avail.min, egui::pos2(split - 4.0, avail.bottom()));
+        let right = egui::Rect::from_min_max(egui::pos2(split, avail.top()), avail.max);
+        let mut lui = ui.new_child(egui::UiBuilder::new().max_rect(left));
+        self.view3d(&mut lui, now);
+        let h = right.height() / 3.0;
+        for (i, axis) in Axis::ALL.into_iter().enumerate() {
+            let r = egui::Rect::from_min_size(egui::pos2(right.left(), right.top() + h * i as f32), egui::vec2(right.width(), h - 2.0));
+            let mut sui = ui.new_child(egui::UiBuilder::new().max_rect(r));
+            self.slice_view(&mut sui, axis);
+        }
+        ui.allocate_rect(avail, egui::Sense::hover());
+    }
+
+    fn view3d(&mut self, ui: &mut egui::Ui, now: f64) {
+        ui.horizontal(|ui| {
+            if ui.button("Reset").on_hover_text("Home").clicked() {
+                self.reset_view();
+            }
+            for (v, name) in StdView::ALL {
+                if ui.button(name).on_hover_text(format!("view from {v:?} (key {name})")).clicked() {
+                    self.standard_view(v);
+                }
+            }
+        });
+        let rect = ui.available_rect_before_wrap();
+        self.view3d_rect = rect;
+        let resp = ui.allocate_rect(rect, egui::Sense::click_and_drag());
+        if self.graph.is_none() {
+            ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
+            return;
+        }
+        // Interaction on the graph's camera.
+        if let Some(g) = self.graph.as_mut() {
+            let d = resp.drag_delta();
+            let shift = ui.input(|i| i.modifiers.shift);
+            if d != egui::Vec2::ZERO {
+                if resp.dragged_by(egui::PointerButton::Primary) && !shift {
+                    camera::orbit(&mut g.camera, d.x, d.y);
+                } else {
+                    camera::pan(&mut g.camera, d.x, d.y, rect.height());
+                }
+                self.edited = true;
+            }
+            if resp.hovered() {
+                let s = wheel(ui);
+                if s != 0.0 {
+                    camera::zoom(&mut g.camera, (-s * 0.002).exp());
+                    self.edited = true;
+                }
+            }
+        }
+        if resp.double_clicked()
+            && let Some(pos) = resp.interact_pointer_pos()
+        {
+            self.pick(pos, rect);
+        }
+        let interacting = now - self.last_interaction < 0.3 || resp.dragged();
+        // Target size: the view's pixels, capped, reduced while interacting.
+        let ppp = ui.ctx().pixels_per_point();
+        let (w, h) = (rect.width() * ppp, rect.height() * ppp);
+        let cap = self.opts.max_res as f32 / w.max(h).max(1.0);
+        let mut scale = cap.min(1.0);
+        if interacting {
+            scale *= self.opts.interactive_scale;
+        }
+        let size = [((w * scale).round() as u32).max(8), ((h * scale).round() as u32).max(8)];
+        let mut need_callback = false;
+        if let Ok(mut c) = self.core.lock() {
+            if c.ensure_target(size)
+                && let Some(t) = &c.target
+            {
+                let mut r = self.rs.renderer.write();
+                match self.tex_id {
+                    Some(id) => r.update_egui_texture_from_wgpu_texture(&self.rs.device, &t.view, wgpu::FilterMode::Linear, id),
+                    None => self.tex_id = Some(r.register_native_texture(&self.rs.device, &t.view, wgpu::FilterMode::Linear)),
+                }
+            }
+            need_callback = c.dirty && c.prepared.is_some();
+        }
+        if need_callback {
+            ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, RayCast(self.core.clone())));
+        }
+        if let Some(id) = self.tex_id {
+            ui.painter().image(id, rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
+        }
+        if interacting {
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(320));
+        }
+    }
+
+    /// Double-click on the 3D view: the first sample along the pixel's ray
+    /// whose classified opacity (the chain's lut1d table over its window,
+    /// times its opacity) exceeds 0.1, marched on the CPU through the
+    /// volumes' file affines at half the smallest voxel spacing (clip and
+    /// registration nodes are not applied). The focus point
+    /// (`control.point`) and the crosshair move there.
+    fn pick(&mut self, pos: egui::Pos2, rect: egui::Rect) {
+        let Some(g) = self.graph.as_ref() else { return };
+        let reg = self.reg.clone();
+        let chains = scene::chains(g, &reg);
+        let mut layers = Vec::new();
+        for ch in &chains {
+            let Some(Value::Str(f)) = scene::param(g, &reg, ch.volume, "file") else { continue };
+            let Some(v) = self.volumes.get(&g.resolve_path(&f)).cloned() else { continue };
+            let (Some(l), Some(tf)) = (ch.lut1d, scene::tf_points(g, &reg, ch)) else { continue };
+            let op = scene::param_f64(g, &reg, l, "opacity").unwrap_or(1.0) as f32;
+            layers.push((v.clone(), v.world_to_voxel(), scene::window(g, &reg, ch, v.value_range()), tf, op));
+        }
+        let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.0.clone()).collect();
+        if vols.is_empty() {
+            return;
+        }
+        let (lo, hi) = slices::bounds(&vols);
+        let size = [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32];
+        let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
+        let Ok(core) = self.core.lock() else { return };
+        let Some(p) = core.prepared.as_ref() else { return };
+        let f = crate::render::data::frame_data(g, p.plan(), &refs, size);
+        drop(core);
+        let (o, d) = camera::pixel_ray(f.world_from_clip, [pos.x - rect.left(), pos.y - rect.top()], [rect.width(), rect.height()]);
+        let (o, d) = (o.as_dvec3(), d.as_dvec3());
+        // Ray–box interval.
+        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+        for a in 0..3 {
+            if d[a].abs() < 1e-12 {
+                if o[a] < lo[a] || o[a] > hi[a] {
+                    return;
+                }
+                continue;
+            }
+            let (u, w) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
+            t0 = t0.max(u.min(w));
+            t1 = t1.min(u.max(w));
+        }
+        let step = vols.iter().flat_map(|v| v.spacing).fold(f32::INFINITY, f32::min).max(0.1) as f64 * 0.5;
+        let mut t = t0;
+        while t < t1 {
+            let pt = o + d * t;
+            for (v, w2v, (c, w), tf, op) in &layers {
+                let ijk = w2v.transform_point3(pt);
+                let (i, j, k) = (ijk.x.round(), ijk.y.round(), ijk.z.round());
+                if i < 0.0 || j < 0.0 || k < 0.0 || i >= v.dims[0] as f64 || j >= v.dims[1] as f64 || k >= v.dims[2] as f64 {
+                    continue;
+                }
+                let val = v.value(i as usize, j as usize, k as usize, 0) as f64;
+                let x = ((val - c) / w + 0.5).clamp(0.0, 1.0) as f32;
+                if crate::registry::presets::eval_tf(tf, x)[3] * op > 0.1 {
+                    self.set_focus(pt);
+                    self.status = format!("picked [{:.1}, {:.1}, {:.1}] mm", pt.x, pt.y, pt.z);
+                    return;
+                }
+            }
+            t += step;
+        }
+        self.status = "nothing visible under the pointer".into();
+    }
+
+    /// Moves the crosshair and the focus point (if the graph has one).
+    fn set_focus(&mut self, p: DVec3) {
+        self.crosshair = p;
+        self.slices_dirty = true;
+        if let Some(g) = self.graph.as_mut()
+            && let Some(id) = scene::first_of_kind(g, "control.point")
+        {
+            scene::set_param(g, id, "pos", scene::vec3_value(p.as_vec3().to_array()));
+            self.edited = true;
+        }
+    }
+
+    fn slice_layers(&self) -> Vec<slices::Layer> {
+        let Some(g) = self.graph.as_ref() else { return Vec::new() };
+        let mut out = Vec::new();
+        for ch in scene::chains(g, &self.reg) {
+            let Some(Value::Str(f)) = scene::param(g, &self.reg, ch.volume, "file") else { continue };
+            let Some(v) = self.volumes.get(&g.resolve_path(&f)).cloned() else { continue };
+            let visible = ch.lut1d.is_none_or(|l| !self.hidden_opacity.contains_key(&l));
+            out.push(slices::Layer {
+                window: scene::window(g, &self.reg, &ch, v.value_range()),
+                tf: scene::tf_points(g, &self.reg, &ch),
+                volume: v,
+                visible,
+            });
+        }
+        out
+    }
+
+    fn slice_view(&mut self, ui: &mut egui::Ui, axis: Axis) {
+        let ai = axis as usize;
+        let has_plane = self.graph.as_ref().and_then(|g| scene::first_of_kind(g, "control.plane"));
+        ui.horizontal(|ui| {
+            ui.label(axis.name());
+            if ui
+                .add_enabled(has_plane.is_some(), egui::Button::new("clip here").small())
+                .on_hover_text("set the master clip plane (control.plane) to this slice")
+                .on_disabled_hover_text("the graph has no control.plane node")
+                .clicked()
+                && let (Some(id), Some(g)) = (has_plane, self.graph.as_mut())
+            {
+                let n = axis.basis().2;
+                scene::set_param(g, id, "normal", scene::vec3_value(n.as_vec3().to_array()));
+                scene::set_param(g, id, "point", scene::vec3_value(self.crosshair.as_vec3().to_array()));
+                self.edited = true;
+            }
+        });
+        let rect = ui.available_rect_before_wrap();
+        self.slice_rects[ai] = rect;
+        let resp = ui.allocate_rect(rect, egui::Sense::click_and_drag());
+        ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
+        if self.slices_dirty && ai == 0 {
+            let layers = self.slice_layers();
+            let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.volume.clone()).collect();
+            let b = slices::bounds(&vols);
+            for (k, a) in Axis::ALL.into_iter().enumerate() {
+                if layers.is_empty() {
+                    self.slices[k] = None;
+                    continue;
+                }
+                let s = slices::resample(&layers, a, self.crosshair, b, 1.0);
+                match &mut self.slices[k] {
+                    Some((old, tex)) => {
+                        tex.set(s.image.clone(), egui::TextureOptions::LINEAR);
+                        *old = s;
+                    }
+                    None => {
+                        let tex = ui.ctx().load_texture(format!("slice {}", a.name()), s.image.clone(), egui::TextureOptions::LINEAR);
+                        self.slices[k] = Some((s, tex));
+                    }
+                }
+            }
+            self.slices_dirty = false;
+        }
+        let Some((slice, tex)) = &self.slices[ai] else { return };
+        // Fit, keeping millimetres square.
+        let [iw, ih] = slice.image.size;
+        let s = (rect.width() / iw as f32).min(rect.height() / ih as f32);
+        let img = egui::Rect::from_center_size(rect.center(), egui::vec2(iw as f32 * s, ih as f32 * s));
+        ui.painter().image(tex.id(), img, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
+        let c = slice.pixel(self.crosshair);
+        let cp = egui::pos2(img.left() + c[0] as f32 * s, img.top() + c[1] as f32 * s);
+        let stroke = egui::Stroke::new(1.0, egui::Color32::from_rgba_unmultiplied(80, 255, 80, 160));
+        ui.painter().line_segment([egui::pos2(img.left(), cp.y), egui::pos2(img.right(), cp.y)], stroke);
+        ui.painter().line_segment([egui::pos2(cp.x, img.top()), egui::pos2(cp.x, img.bottom())], stroke);
+        let to_world =
+            |p: egui::Pos2, through: DVec3| slice.world([((p.x - img.left()) / s) as f64, ((p.y - img.top()) / s) as f64], through);
+        let shift = ui.input(|i| i.modifiers.shift);
+        if (resp.clicked() || resp.dragged_by(egui::PointerButton::Primary))
+            && let Some(p) = resp.interact_pointer_pos()
+        {
+            let w = to_world(p, self.crosshair);
+            if shift {
+                self.set_focus(w);
+            } else {
+                self.crosshair = w;
+                self.slices_dirty = true;
+            }
+        }
+        if resp.dragged_by(egui::PointerButton::Secondary) {
+            let d = resp.drag_delta();
+            self.window_level(d.x, d.y);
+        }
+        if resp.hovered() {
+            let sc = wheel(ui);
+            if sc != 0.0 {
+                let n = axis.basis().2;
+                let step = self.volumes.values().flat_map(|v| v.spacing).fold(f32::INFINITY, f32::min).clamp(0.1, 10.0) as f64;
+                self.crosshair += n * sc.signum() as f64 * step;
+                self.slices_dirty = true;
+            }
+        }
+    }
+
+    /// Right-drag in a slice: horizontal = width, vertical = level, of the
+    /// chosen volume's lut1d window (both views and the 3D view follow).
+    fn window_level(&mut self, dx: f32, dy: f32) {
+        let Some(g) = self.graph.as_mut() else { return };
+        let chains = scene::chains(g, &self.reg);
+        let Some(ch) = chains.get(self.wl_volume).or(chains.first()) else { return };
+        let Some(l) = ch.lut1d else { return };
+        let (c, w) = (
+            scene::param_f64(g, &self.reg, l, "window_center").unwrap_or(0.5),
+            scene::param_f64(g, &self.reg, l, "window_width").unwrap_or(1.0),
+        );
+        let w2 = (w * (dx as f64 * 0.01).exp()).max(1e-6);
+        let c2 = c - dy as f64 * w * 0.005;
+        scene::set_param(g, l, "window_width", Value::Float(w2));
+        scene::set_param(g, l, "window_center", Value::Float(c2));
+        self.edited = true;
+    }
+}
+
+/// Mouse-wheel movement this frame (lines count as 50 points): read from
+/// the raw events so slice stepping is not smoothed away.
+fn wheel(ui: &egui::Ui) -> f32 {
+    ui.input(|i| {
+        i.raw
+            .events
+            .iter()
+            .map(|e| match e {
+                egui::Event::MouseWheel { unit: egui::MouseWheelUnit::Point, delta, .. } => delta.y,
+                egui::Event::MouseWheel { delta, .. } => delta.y * 50.0,
+                _ => 0.0,
+            })
+            .sum()
+    })
+}
+
+/// Widgets for every parameter of node `id`, generated from its kind's
+/// `ParamSpec`s; returns whether one changed.
+fn node_params(ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry, id: u32) -> bool {
+    let Some(kind) = g.node(id).and_then(|n| reg.kind(&n.kind)).cloned() else { return false };
+    let specs: Vec<&ParamSpec> = kind.params.iter().filter(|p| !matches!(p.ty, ParamType::Tf | ParamType::Tf2d)).collect();
+    let mut changed = false;
+    ui.label(egui::RichText::new(format!("{id} {}", kind.name)).strong());
+    if kind.stage == Stage::Volume {
+        if let Some(Value::Str(f)) = scene::param(g, reg, id, "file") {
+            ui.small(f);
+        }
+        return false;
+    }
+    for p in specs {
+        if let Some(v) = param_widget(ui, p, scene::param(g, reg, id, &p.name)) {
+            changed |= scene::set_param(g, id, &p.name, v);
+        }
+    }
+    changed
+}
+
+fn param_widget(ui: &mut egui::Ui, p: &ParamSpec, v: Option<Value>) -> Option<Value> {
+    let range = p.range.filter(|(a, b)| a.is_finite() && b.is_finite() && b - a <= 1e5);
+    let mut out = None;
+    ui.horizontal(|ui| match &p.ty {
+        ParamType::F32 => {
+            let mut x = v.as_ref().and_then(|v| v.as_f64()).unwrap_or(0.0);
+            let r = match range {
+                Some((a, b)) => ui.add(egui::Slider::new(&mut x, a..=b).text(&p.name)),
+                None => {
+                    let speed = (x.abs() * 0.01).max(0.01);
+                    let r = ui.add(egui::DragValue::new(&mut x).speed(speed));
+                    ui.label(&p.name);
+                    r
+                }
+            };
+            if r.on_hover_text(&p.doc).changed() {
+                out = Some(Value::Float(x));
+            }
+        }
+        ParamType::I32 | ParamType::U32 => {
+            let mut x = v.as_ref().and_then(|v| v.as_f64()).unwrap_or(0.0) as i64;
+            let lo = if p.ty == ParamType::U32 { 0 } else { i32::MIN as i64 };
+            let r = match range {
+                Some((a, b)) => ui.add(egui::Slider::new(&mut x, a as i64..=b as i64).text(&p.name)),
+                None => {
+                    let r = ui.add(egui::DragValue::new(&mut x).range(lo..=u32::MAX as i64));
+                    ui.label(&p.name);
+                    r
+                }
+            };
+            if r.on_hover_text(&p.doc).changed() {
+                out = Some(Value::Int(x));
+            }
+        }
+        ParamType::Bool => {
+            let mut b = matches!(v, Some(Value::Bool(true)));
+            if ui.checkbox(&mut b, &p.name).on_hover_text(&p.doc).changed() {
+                out = Some(Value::Bool(b));
+            }
+        }
+        ParamType::Enum(choices) => {
+            let cur = match &v {
+                Some(Value::Str(s)) => s.clone(),
+                _ => choices[0].clone(),
+            };
+            egui::ComboBox::from_label(&p.name).selected_text(&cur).show_ui(ui, |ui| {
+                for c in choices {
+                    if ui.selectable_label(*c == cur, c).clicked() && *c != cur {
+                        out = Some(Value::Str(c.clone()));
+                    }
+                }
+            });
+        }
+        ParamType::Vec2 | ParamType::Vec3 | ParamType::Vec4 => {
+            let n = match p.ty {
+                ParamType::Vec2 => 2,
+                ParamType::Vec3 => 3,
+                _ => 4,
+            };
+            let mut xs = v.as_ref().and_then(|v| v.as_f64_list()).unwrap_or_default();
+            xs.resize(n, 0.0);
+            let mut any = false;
+            for x in xs.iter_mut() {
+                any |= ui.add(egui::DragValue::new(x).speed(0.5).max_decimals(2)).changed();
+            }
+            ui.label(&p.name).on_hover_text(&p.doc);
+            if any {
+                out = Some(Value::List(xs.into_iter().map(Value::Float).collect()));
+            }
+        }
+        _ => {
+            ui.label(format!("{}: {}", p.name, v.map(|v| v.to_string()).unwrap_or_default()));
+        }
+    });
+    out
+}

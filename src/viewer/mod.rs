@@ -1,0 +1,49 @@
+//! The interactive viewer, `volgraph view GRAPH | FILE...` (eframe/egui on
+//! wgpu). It owns the UI only: the 3D view draws with the same
+//! [`crate::render::Renderer`] as `volgraph render`, on eframe's device (see
+//! [`view3d`]); the scene graph stays the model every widget edits, so a saved
+//! case reproduces the view. Parameter and camera edits are uniform writes;
+//! structural edits (node editor) are checked and compiled in a background
+//! thread while the last good pipeline keeps drawing, and errors are shown on
+//! the offending node.
+//!
+//! Modules: [`app`] (state, panels, files), [`view3d`] (paint callback),
+//! [`slices`] (CPU MPR), [`tf_editor`], [`node_editor`] (egui-snarl),
+//! [`camera`] (orbit/pan/zoom/standard views), [`scene`] (graph queries).
+
+pub mod app;
+pub mod camera;
+pub mod node_editor;
+pub mod scene;
+pub mod slices;
+pub mod tf_editor;
+pub mod view3d;
+
+pub use app::{Source, Viewer, ViewerOptions, default_quicklook};
+
+/// Opens the viewer window (eframe, wgpu backend) and runs until it closes.
+/// `window` is the inner size in points.
+pub fn run(reg: crate::registry::Registry, source: Source, opts: ViewerOptions, window: [f32; 2]) -> Result<(), String> {
+    let native = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default().with_inner_size(window).with_title("volgraph"),
+        renderer: eframe::Renderer::Wgpu,
+        ..Default::default()
+    };
+    eframe::run_native(
+        "volgraph",
+        native,
+        Box::new(move |cc| {
+            let rs = cc.wgpu_render_state.clone().ok_or("eframe did not start its wgpu renderer")?;
+            Ok(Box::new(App(Viewer::new(rs, reg, source, opts))))
+        }),
+    )
+    .map_err(|e| format!("cannot open the viewer window: {e}"))
+}
+
+struct App(Viewer);
+
+impl eframe::App for App {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.0.show(ui);
+    }
+}

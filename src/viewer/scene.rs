@@ -1,0 +1,117 @@
+//! What the viewer reads out of a scene graph: the volume chains, their
+//! windows and tables, the structure key that tells a parameter edit from a
+//! structural one, and parameter edits themselves.
+
+use crate::graph::SceneGraph;
+use crate::registry::{Registry, Stage};
+use crate::value::Value;
+
+/// Nodes and edges, without parameter values: when this changes the shader
+/// may change (recompile); otherwise an edit is a uniform write.
+pub type StructureKey = (Vec<(u32, String)>, Vec<(u32, u32, String, u32)>);
+
+pub fn structure_key(g: &SceneGraph) -> StructureKey {
+    (g.nodes().map(|n| (n.id, n.kind.clone())).collect(), g.edge_list())
+}
+
+pub fn stage_of(g: &SceneGraph, reg: &Registry, id: u32) -> Option<Stage> {
+    g.node(id).and_then(|n| reg.kind(&n.kind)).map(|k| k.stage)
+}
+
+/// A volume and the per-volume nodes below it (transform, clip, classify,
+/// shade, modulate), following the first consumer of each stage.
+#[derive(Debug, Clone)]
+pub struct Chain {
+    pub volume: u32,
+    pub nodes: Vec<u32>,
+    /// The chain's `classify.lut1d`, if it has one (TF editor, windows).
+    pub lut1d: Option<u32>,
+}
+
+pub fn chains(g: &SceneGraph, reg: &Registry) -> Vec<Chain> {
+    let mut out = Vec::new();
+    for v in g.nodes().filter(|n| stage_of(g, reg, n.id) == Some(Stage::Volume)) {
+        let mut nodes = Vec::new();
+        let mut at = v.id;
+        // Bounded: a cycle (reported by check) must not hang the UI.
+        for _ in 0..64 {
+            let next = g.consumers(at).into_iter().map(|(c, _)| c).find(|c| {
+                matches!(stage_of(g, reg, *c), Some(Stage::Transform | Stage::Clip | Stage::Classify | Stage::Shade | Stage::Modulate))
+                    && !nodes.contains(c)
+            });
+            match next {
+                Some(c) => {
+                    nodes.push(c);
+                    at = c;
+                }
+                None => break,
+            }
+        }
+        let lut1d = nodes.iter().copied().find(|id| g.node(*id).is_some_and(|n| n.kind == "classify.lut1d"));
+        out.push(Chain { volume: v.id, nodes, lut1d });
+    }
+    out
+}
+
+/// A parameter's value: the node's, else the kind's default.
+pub fn param(g: &SceneGraph, reg: &Registry, id: u32, name: &str) -> Option<Value> {
+    let n = g.node(id)?;
+    n.params.get(name).cloned().or_else(|| reg.kind(&n.kind)?.param(name)?.default.clone())
+}
+
+pub fn param_f64(g: &SceneGraph, reg: &Registry, id: u32, name: &str) -> Option<f64> {
+    param(g, reg, id, name).and_then(|v| v.as_f64())
+}
+
+/// Sets a parameter (dropping its file span, which no longer describes it).
+pub fn set_param(g: &mut SceneGraph, id: u32, name: &str, v: Value) -> bool {
+    let Some(n) = g.node_mut(id) else { return false };
+    if n.params.get(name) == Some(&v) {
+        return false;
+    }
+    n.params.insert(name.to_string(), v);
+    n.spans.params.remove(name);
+    true
+}
+
+/// The first node of a kind, e.g. the master `control.plane`.
+pub fn first_of_kind(g: &SceneGraph, kind: &str) -> Option<u32> {
+    g.nodes().find(|n| n.kind == kind).map(|n| n.id)
+}
+
+pub fn vec3(v: Option<Value>) -> Option<[f32; 3]> {
+    let l = v?.as_f64_list()?;
+    (l.len() == 3).then(|| [l[0] as f32, l[1] as f32, l[2] as f32])
+}
+
+pub fn vec3_value(v: [f32; 3]) -> Value {
+    Value::List(v.iter().map(|x| Value::Float(*x as f64)).collect())
+}
+
+/// The (centre, width) window of a chain: its lut1d's, else the volume's
+/// modality preset's, else the data range.
+pub fn window(g: &SceneGraph, reg: &Registry, chain: &Chain, range: (f32, f32)) -> (f64, f64) {
+    if let Some(id) = chain.lut1d
+        && let (Some(c), Some(w)) = (param_f64(g, reg, id, "window_center"), param_f64(g, reg, id, "window_width"))
+    {
+        return (c, w.max(1e-9));
+    }
+    if let Some(Value::Str(m)) = param(g, reg, chain.volume, "modality")
+        && let Some(p) = reg.preset(&m)
+        && p.auto_window.is_none()
+    {
+        return p.window;
+    }
+    let (lo, hi) = (range.0 as f64, range.1 as f64);
+    ((lo + hi) * 0.5, (hi - lo).max(1e-9))
+}
+
+/// The chain's transfer-function points (its lut1d's `tf`), if it has any.
+pub fn tf_points(g: &SceneGraph, reg: &Registry, chain: &Chain) -> Option<Vec<crate::registry::presets::TfPoint>> {
+    let v = param(g, reg, chain.lut1d?, "tf")?;
+    let src = match v {
+        Value::Str(s) => crate::registry::presets::TfSource::Named(s),
+        other => crate::registry::presets::TfSource::Points(crate::value::tf_points(&other).ok()?),
+    };
+    reg.resolve_tf(&src)
+}

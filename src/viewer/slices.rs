@@ -1,0 +1,159 @@
+//! Multiplanar reconstruction on the CPU: axial, coronal and sagittal slices
+//! through the crosshair, resampled in world millimetres (1 pixel = `mm_per_px`)
+//! through each volume's file affine (nearest voxel). The first volume is
+//! drawn in grey with its window; the others are laid over it with their
+//! transfer function's colour and opacity. Registration (`transform` nodes)
+//! is not applied here; the 3D view applies it.
+//!
+//! Orientation follows the quick-look convention (neurological): axial seen
+//! from above (anterior up, the patient's left on the left), coronal from
+//! behind, sagittal from the patient's left (anterior on the left).
+
+use crate::registry::presets::TfPoint;
+use crate::volume::Volume;
+use glam::{DVec3, DVec4};
+use std::sync::Arc;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Axis {
+    Axial,
+    Coronal,
+    Sagittal,
+}
+
+impl Axis {
+    pub const ALL: [Axis; 3] = [Axis::Axial, Axis::Coronal, Axis::Sagittal];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::Axial => "axial",
+            Axis::Coronal => "coronal",
+            Axis::Sagittal => "sagittal",
+        }
+    }
+
+    /// (image right, image down, normal) in world (RAS) directions.
+    pub fn basis(self) -> (DVec3, DVec3, DVec3) {
+        match self {
+            Axis::Axial => (DVec3::X, -DVec3::Y, DVec3::Z),
+            Axis::Coronal => (DVec3::X, -DVec3::Z, DVec3::Y),
+            Axis::Sagittal => (-DVec3::Y, -DVec3::Z, DVec3::X),
+        }
+    }
+}
+
+/// One volume as a slice layer.
+#[derive(Clone)]
+pub struct Layer {
+    pub volume: Arc<Volume>,
+    /// (centre, width) in data units.
+    pub window: (f64, f64),
+    /// Overlay colours (ignored for the base layer, which is grey).
+    pub tf: Option<Vec<TfPoint>>,
+    pub visible: bool,
+}
+
+/// The world box every volume fits in.
+pub fn bounds(vols: &[Arc<Volume>]) -> (DVec3, DVec3) {
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for v in vols {
+        for c in 0..8 {
+            let ijk = DVec4::new(
+                if c & 1 == 0 { -0.5 } else { v.dims[0] as f64 - 0.5 },
+                if c & 2 == 0 { -0.5 } else { v.dims[1] as f64 - 0.5 },
+                if c & 4 == 0 { -0.5 } else { v.dims[2] as f64 - 0.5 },
+                1.0,
+            );
+            let w = (v.affine * ijk).truncate();
+            lo = lo.min(w);
+            hi = hi.max(w);
+        }
+    }
+    if !lo.x.is_finite() {
+        return (DVec3::splat(-100.0), DVec3::splat(100.0));
+    }
+    (lo, hi)
+}
+
+/// A slice image and how its pixels map to the world.
+pub struct Slice {
+    pub image: egui::ColorImage,
+    /// World position of the top-left pixel's outer corner.
+    pub origin: DVec3,
+    pub mm_per_px: f64,
+    pub axis: Axis,
+}
+
+impl Slice {
+    /// World point at image position (pixels, fractional).
+    pub fn world(&self, px: [f64; 2], through: DVec3) -> DVec3 {
+        let (u, v, n) = self.axis.basis();
+        let p = self.origin + u * px[0] * self.mm_per_px + v * px[1] * self.mm_per_px;
+        // Keep the slice's own depth (the crosshair's coordinate along n).
+        p - n * n.dot(p) + n * n.dot(through)
+    }
+    /// Image position (pixels) of a world point.
+    pub fn pixel(&self, w: DVec3) -> [f64; 2] {
+        let (u, v, _) = self.axis.basis();
+        let d = w - self.origin;
+        [u.dot(d) / self.mm_per_px, v.dot(d) / self.mm_per_px]
+    }
+}
+
+fn sample(v: &Volume, w2v: &glam::DMat4, p: DVec3) -> Option<f32> {
+    let ijk = w2v.transform_point3(p);
+    let (i, j, k) = (ijk.x.round(), ijk.y.round(), ijk.z.round());
+    if i < 0.0 || j < 0.0 || k < 0.0 || i >= v.dims[0] as f64 || j >= v.dims[1] as f64 || k >= v.dims[2] as f64 {
+        return None;
+    }
+    Some(v.value(i as usize, j as usize, k as usize, 0))
+}
+
+/// Resamples the slice of `axis` through `center`.
+pub fn resample(layers: &[Layer], axis: Axis, center: DVec3, box_: (DVec3, DVec3), mm_per_px: f64) -> Slice {
+    let (u, v, n) = axis.basis();
+    let corners: Vec<DVec3> = (0..8)
+        .map(|c| {
+            DVec3::new(
+                if c & 1 == 0 { box_.0.x } else { box_.1.x },
+                if c & 2 == 0 { box_.0.y } else { box_.1.y },
+                if c & 4 == 0 { box_.0.z } else { box_.1.z },
+            )
+        })
+        .collect();
+    let (umin, umax) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| (a.min(u.dot(*c)), b.max(u.dot(*c))));
+    let (vmin, vmax) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| (a.min(v.dot(*c)), b.max(v.dot(*c))));
+    let w = (((umax - umin) / mm_per_px).ceil() as usize).clamp(1, 1024);
+    let h = (((vmax - vmin) / mm_per_px).ceil() as usize).clamp(1, 1024);
+    let origin = u * umin + v * vmin + n * n.dot(center);
+    let w2v: Vec<glam::DMat4> = layers.iter().map(|l| l.volume.world_to_voxel()).collect();
+    let luts: Vec<Option<Vec<[f32; 4]>>> =
+        layers.iter().map(|l| l.tf.as_ref().map(|p| crate::registry::presets::rasterize(p, 256))).collect();
+    let mut pixels = vec![egui::Color32::BLACK; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let p = origin + u * ((x as f64 + 0.5) * mm_per_px) + v * ((y as f64 + 0.5) * mm_per_px);
+            let mut rgb = [0.0f32; 3];
+            for (li, l) in layers.iter().enumerate() {
+                if !l.visible {
+                    continue;
+                }
+                let Some(val) = sample(&l.volume, &w2v[li], p) else { continue };
+                let t = (((val as f64 - l.window.0) / l.window.1) + 0.5).clamp(0.0, 1.0) as f32;
+                if li == 0 {
+                    rgb = [t; 3];
+                } else if let Some(lut) = &luts[li] {
+                    let c = lut[((t * 255.0) as usize).min(255)];
+                    // Overlays at least half opaque where the table shows them at all.
+                    let a = if c[3] > 0.0 { c[3].max(0.5) } else { 0.0 };
+                    for k in 0..3 {
+                        rgb[k] = rgb[k] * (1.0 - a) + c[k] * a;
+                    }
+                }
+            }
+            pixels[y * w + x] = egui::Color32::from_rgb((rgb[0] * 255.0) as u8, (rgb[1] * 255.0) as u8, (rgb[2] * 255.0) as u8);
+        }
+    }
+    Slice { image: egui::ColorImage::new([w, h], pixels), origin, mm_per_px, axis }
+}

@@ -1,0 +1,216 @@
+//! The transfer-function editor of a `classify.lut1d` node: control points
+//! (x across the window, opacity up) over the volume's histogram, a colour
+//! per point, presets from the modality files and colour maps, and the
+//! Gaussian-mixture auto TF ([`crate::autotf`]). Edits write the node's `tf`,
+//! `window_center` and `window_width` parameters: LUT rows and uniforms,
+//! never a new pipeline.
+
+use super::scene;
+use crate::graph::SceneGraph;
+use crate::registry::Registry;
+use crate::registry::presets::TfPoint;
+use crate::value::Value;
+use crate::volume::Volume;
+
+/// Value histogram of a volume's first frame over its value range.
+pub struct Histogram {
+    pub lo: f64,
+    pub hi: f64,
+    pub counts: Vec<u32>,
+}
+
+impl Histogram {
+    pub fn of(v: &Volume) -> Histogram {
+        let (lo, hi) = v.value_range();
+        let (lo, hi) = (lo as f64, (hi as f64).max(lo as f64 + 1e-9));
+        let mut counts = vec![0u32; 256];
+        for x in v.frame_f32(0) {
+            if x.is_finite() {
+                let b = (((x as f64 - lo) / (hi - lo)) * 255.0).clamp(0.0, 255.0) as usize;
+                counts[b] += 1;
+            }
+        }
+        Histogram { lo, hi, counts }
+    }
+    fn at(&self, value: f64) -> u32 {
+        if value < self.lo || value > self.hi {
+            return 0;
+        }
+        self.counts[(((value - self.lo) / (self.hi - self.lo)) * 255.0).clamp(0.0, 255.0) as usize]
+    }
+}
+
+/// Per-editor UI state.
+#[derive(Default)]
+pub struct TfEditor {
+    pub log_scale: bool,
+    pub selected: Option<usize>,
+    pub classes: usize,
+    pub message: Option<String>,
+}
+
+pub fn points_value(points: &[TfPoint]) -> Value {
+    Value::List(
+        points
+            .iter()
+            .map(|p| {
+                let mut v = vec![Value::Float(p.x.clamp(0.0, 1.0) as f64)];
+                v.extend(p.rgba.iter().map(|c| Value::Float(c.clamp(0.0, 1.0) as f64)));
+                Value::List(v)
+            })
+            .collect(),
+    )
+}
+
+impl TfEditor {
+    /// Shows the editor for node `id` (a classify.lut1d); returns whether a parameter changed.
+    pub fn show(&mut self, ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry, id: u32, vol: &Volume, hist: &Histogram) -> bool {
+        let mut changed = false;
+        let chain = scene::Chain { volume: 0, nodes: vec![id], lut1d: Some(id) };
+        let Some(mut points) = scene::tf_points(g, reg, &chain) else {
+            ui.colored_label(egui::Color32::LIGHT_RED, "the transfer function does not resolve");
+            return false;
+        };
+        let c = scene::param_f64(g, reg, id, "window_center").unwrap_or(0.5);
+        let w = scene::param_f64(g, reg, id, "window_width").unwrap_or(1.0).max(1e-9);
+
+        let (rect, resp) = ui.allocate_exact_size(egui::vec2(ui.available_width().max(120.0), 90.0), egui::Sense::click_and_drag());
+        let painter = ui.painter_at(rect);
+        painter.rect_filled(rect, 2.0, egui::Color32::from_gray(25));
+        // Histogram over the window, one bar per screen column group.
+        let cols = 64;
+        let max = (0..cols).map(|i| hist.at(c - w / 2.0 + w * (i as f64 + 0.5) / cols as f64)).max().unwrap_or(1).max(1);
+        for i in 0..cols {
+            let n = hist.at(c - w / 2.0 + w * (i as f64 + 0.5) / cols as f64);
+            let f = if self.log_scale { ((n as f64).ln_1p() / (max as f64).ln_1p()) as f32 } else { n as f32 / max as f32 };
+            let x0 = rect.left() + rect.width() * i as f32 / cols as f32;
+            let x1 = rect.left() + rect.width() * (i + 1) as f32 / cols as f32;
+            painter.rect_filled(
+                egui::Rect::from_min_max(egui::pos2(x0, rect.bottom() - f * rect.height()), egui::pos2(x1, rect.bottom())),
+                0.0,
+                egui::Color32::from_gray(70),
+            );
+        }
+        let to_screen =
+            |p: &TfPoint| egui::pos2(rect.left() + p.x * rect.width(), rect.bottom() - p.rgba[3].clamp(0.0, 1.0) * rect.height());
+        let line: Vec<egui::Pos2> = points.iter().map(to_screen).collect();
+        painter.add(egui::Shape::line(line, egui::Stroke::new(1.5, egui::Color32::WHITE)));
+        let mut hit = None;
+        if let Some(pos) = resp.interact_pointer_pos().or(resp.hover_pos()) {
+            hit = points.iter().position(|p| to_screen(p).distance(pos) < 7.0);
+        }
+        for (i, p) in points.iter().enumerate() {
+            let col = egui::Color32::from_rgb((p.rgba[0] * 255.0) as u8, (p.rgba[1] * 255.0) as u8, (p.rgba[2] * 255.0) as u8);
+            let stroke = if Some(i) == self.selected { egui::Color32::YELLOW } else { egui::Color32::WHITE };
+            painter.circle(to_screen(p), 5.0, col, egui::Stroke::new(1.5, stroke));
+        }
+        let from_screen = |pos: egui::Pos2| {
+            (((pos.x - rect.left()) / rect.width()).clamp(0.0, 1.0), ((rect.bottom() - pos.y) / rect.height()).clamp(0.0, 1.0))
+        };
+        if resp.drag_started() {
+            self.selected = hit;
+        }
+        if resp.dragged()
+            && let (Some(i), Some(pos)) = (self.selected, resp.interact_pointer_pos())
+        {
+            let (x, a) = from_screen(pos);
+            let lo = if i == 0 { 0.0 } else { points[i - 1].x };
+            let hi = if i + 1 == points.len() { 1.0 } else { points[i + 1].x };
+            points[i].x = x.clamp(lo, hi);
+            points[i].rgba[3] = a;
+            changed = true;
+        }
+        if resp.clicked()
+            && let Some(pos) = resp.interact_pointer_pos()
+        {
+            match hit {
+                Some(i) => self.selected = Some(i),
+                None => {
+                    // A new point on the curve's colour at that x.
+                    let (x, a) = from_screen(pos);
+                    let mut rgba = crate::registry::presets::eval_tf(&points, x);
+                    rgba[3] = a;
+                    let at = points.iter().position(|p| p.x > x).unwrap_or(points.len());
+                    points.insert(at, TfPoint { x, rgba });
+                    self.selected = Some(at);
+                    changed = true;
+                }
+            }
+        }
+        if resp.secondary_clicked()
+            && let Some(i) = hit
+            && points.len() > 2
+        {
+            points.remove(i);
+            self.selected = None;
+            changed = true;
+        }
+        resp.on_hover_text("drag a point (x: value across the window, up: opacity); click to add, right-click to delete");
+
+        ui.horizontal(|ui| {
+            ui.checkbox(&mut self.log_scale, "log");
+            if let Some(i) = self.selected.filter(|i| *i < points.len()) {
+                let mut rgb = [points[i].rgba[0], points[i].rgba[1], points[i].rgba[2]];
+                if ui.color_edit_button_rgb(&mut rgb).changed() {
+                    points[i].rgba[..3].copy_from_slice(&rgb);
+                    changed = true;
+                }
+                ui.label(format!("point {i}"));
+            }
+        });
+        if changed {
+            scene::set_param(g, id, "tf", points_value(&points));
+        }
+        ui.horizontal(|ui| {
+            egui::ComboBox::from_id_salt(("tf preset", id)).selected_text("preset…").show_ui(ui, |ui| {
+                for p in reg.presets() {
+                    if ui.selectable_label(false, format!("{} (modality)", p.name)).clicked() {
+                        scene::set_param(g, id, "tf", Value::Str(p.name.clone()));
+                        let (pc, pw) = match p.auto_window {
+                            Some((a, b)) => {
+                                let q = crate::quicklook::percentiles(vol, &[a, b]);
+                                ((q[0] + q[1]) / 2.0, (q[1] - q[0]).max(1e-6))
+                            }
+                            None => p.window,
+                        };
+                        scene::set_param(g, id, "window_center", Value::Float(pc));
+                        scene::set_param(g, id, "window_width", Value::Float(pw));
+                        self.selected = None;
+                        changed = true;
+                    }
+                }
+                for m in reg.colormaps() {
+                    if ui.selectable_label(false, &m.name).clicked() {
+                        scene::set_param(g, id, "tf", Value::Str(m.name.clone()));
+                        self.selected = None;
+                        changed = true;
+                    }
+                }
+            });
+            if self.classes < 2 {
+                self.classes = 3;
+            }
+            ui.add(egui::DragValue::new(&mut self.classes).range(2..=4).suffix(" classes"));
+            if ui.button("Auto TF").on_hover_text("fit a Gaussian mixture to the histogram (autotf)").clicked() {
+                match crate::autotf::mask_values(vol, None)
+                    .and_then(|v| crate::autotf::fit(&v, self.classes, &crate::autotf::FitOptions::default()))
+                {
+                    Ok(gmm) => {
+                        let tf = crate::autotf::derive_tf(&gmm);
+                        scene::set_param(g, id, "tf", points_value(&tf.points));
+                        scene::set_param(g, id, "window_center", Value::Float(tf.window_center));
+                        scene::set_param(g, id, "window_width", Value::Float(tf.window_width));
+                        self.message = Some(format!("{} classes, thresholds {:?}", gmm.components.len(), tf.thresholds));
+                        self.selected = None;
+                        changed = true;
+                    }
+                    Err(e) => self.message = Some(format!("auto TF: {e}")),
+                }
+            }
+        });
+        if let Some(m) = &self.message {
+            ui.small(m);
+        }
+        changed
+    }
+}
