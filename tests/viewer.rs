@@ -1,0 +1,163 @@
+//! The viewer, headless: egui_kittest drives the real UI with simulated
+//! input and renders it with egui-wgpu on lavapipe. The 3D view is kept at
+//! ≤ 96 pixels (software Vulkan).
+
+mod common;
+
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, wgpu::WgpuTestRenderer};
+use volgraph::viewer::{Source, Viewer, ViewerOptions, node_editor};
+
+fn harness() -> Option<Harness<'static, Viewer>> {
+    if std::env::var_os("VOLGRAPH_SKIP_GPU").is_some() {
+        eprintln!("skipping viewer test (VOLGRAPH_SKIP_GPU is set)");
+        return None;
+    }
+    let rs = egui_kittest::wgpu::create_render_state(egui_kittest::wgpu::default_wgpu_setup(), egui_wgpu::RendererOptions::PREDICTABLE);
+    let opts = ViewerOptions { max_res: 96, ..Default::default() };
+    let viewer = Viewer::new(rs.clone(), common::registry(), Source::Graph(common::root().join("graphs/demo.toml")), opts);
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(800.0, 600.0))
+        .renderer(WgpuTestRenderer::from_render_state(rs))
+        .build_ui_state(|ui, v: &mut Viewer| v.show(ui), viewer);
+    settle(&mut h);
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    assert!(h.state().graph().is_some(), "the demo case loaded");
+    Some(h)
+}
+
+/// Steps until loading and compiling are done and the view has stopped
+/// refining (each step is 0.25 s of UI time; the real wait is bounded).
+fn settle(h: &mut Harness<'static, Viewer>) {
+    let start = std::time::Instant::now();
+    while h.state().is_loading() || h.state().is_busy() {
+        h.step();
+        if h.state().is_busy() {
+            // A 3D frame is drawn during render, not during step.
+            let _ = h.render();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+        assert!(start.elapsed().as_secs() < 120, "viewer did not settle: {:?}", h.state().error());
+    }
+    h.run_steps(3);
+}
+
+/// The 3D view's pixels in a rendered UI image.
+fn view3d(h: &mut Harness<'static, Viewer>) -> image::RgbaImage {
+    let img = h.render().expect("render");
+    let r = h.state().view3d_rect();
+    image::imageops::crop_imm(&img, r.left() as u32, r.top() as u32, r.width() as u32, r.height() as u32).to_image()
+}
+
+fn differing(a: &image::RgbaImage, b: &image::RgbaImage) -> usize {
+    a.pixels().zip(b.pixels()).filter(|(x, y)| x.0.iter().zip(y.0).any(|(p, q)| p.abs_diff(q) > 8)).count()
+}
+
+fn distinct(a: &image::RgbaImage) -> usize {
+    a.pixels().map(|p| p.0).collect::<std::collections::BTreeSet<_>>().len()
+}
+
+#[test]
+fn viewer_drag_slider_and_node_editor() {
+    let Some(mut h) = harness() else { return };
+    let before = view3d(&mut h);
+    common::keep(&before, "viewer_3d_before.png");
+    assert!(distinct(&before) > 200, "the 3D view shows the volume ({} colours)", distinct(&before));
+    let builds = h.state().pipeline_builds();
+    assert_eq!(builds, 1);
+
+    // A drag on the 3D view orbits the camera and changes the image.
+    let eye = h.state().graph().unwrap().camera.eye;
+    let c = h.state().view3d_rect().center();
+    h.hover_at(c);
+    h.step();
+    h.drag_at(c);
+    h.step();
+    for k in 1..=6 {
+        h.hover_at(c + egui::vec2(12.0 * k as f32, 4.0 * k as f32));
+        h.step();
+    }
+    h.drop_at(c + egui::vec2(72.0, 24.0));
+    h.step();
+    assert_ne!(h.state().graph().unwrap().camera.eye, eye, "the drag moved the camera");
+    settle(&mut h);
+    let orbited = view3d(&mut h);
+    common::keep(&orbited, "viewer_3d_orbited.png");
+    let n = differing(&before, &orbited);
+    assert!(n > 500, "the orbit changed the drawn image ({n} pixels)");
+    assert_eq!(h.state().pipeline_builds(), builds, "camera edits build no pipeline");
+
+    // A slider (the T1's opacity) changes the image and builds no pipeline.
+    let op0 = h.state().graph().unwrap().node(2).unwrap().params.get("opacity").cloned();
+    let r = h.get_all_by_label("opacity").next().expect("an opacity slider").rect();
+    let p = egui::pos2(r.left() + r.width() * 0.95, r.center().y);
+    h.hover_at(p);
+    h.step();
+    h.drag_at(p);
+    h.step();
+    h.drop_at(p);
+    h.step();
+    let op1 = h.state().graph().unwrap().node(2).unwrap().params.get("opacity").cloned();
+    assert_ne!(op0, op1, "the slider changed node 2's opacity");
+    settle(&mut h);
+    let opaque = view3d(&mut h);
+    common::keep(&opaque, "viewer_3d_opacity.png");
+    let n = differing(&orbited, &opaque);
+    assert!(n > 300, "the opacity change altered the image ({n} pixels)");
+    assert_eq!(h.state().pipeline_builds(), builds, "a slider builds no pipeline");
+
+    // Node editor model: a clip plane without its master plane is an error
+    // shown on that node, and the last good pipeline keeps drawing.
+    let hash0 = h.state().structure_hash().unwrap();
+    let good = h.state().render_image([48, 48]).expect("render");
+    let mut clip = 0;
+    h.state_mut().edit(|g, reg| {
+        clip = node_editor::add_node(g, "clip.plane");
+        node_editor::insert_after(g, reg, 1, clip);
+    });
+    settle(&mut h);
+    assert!(h.state().node_errors().contains_key(&clip), "error on the clip node: {:?}", h.state().node_errors());
+    assert_eq!(h.state().structure_hash().unwrap(), hash0, "the broken graph never replaced the drawn one");
+    // (The error text above the views moves them, so compare the drawn graph offscreen.)
+    let still = view3d(&mut h);
+    assert!(distinct(&still) > 200, "the view is not blank while the graph is broken");
+    assert_eq!(common::max_diff(&good, &h.state().render_image([48, 48]).expect("render")), 0, "the last good pipeline keeps drawing");
+
+    // Wiring the master plane fixes it: new structure, one new pipeline, a cut image.
+    h.state_mut().edit(|g, reg| {
+        let plane = node_editor::add_node(g, "control.plane");
+        node_editor::connect(g, reg, plane, clip, "plane");
+    });
+    settle(&mut h);
+    assert!(h.state().node_errors().is_empty(), "{:?}", h.state().node_errors());
+    assert_ne!(h.state().structure_hash().unwrap(), hash0, "the structure hash changed");
+    assert_eq!(h.state().pipeline_builds(), builds + 1, "one pipeline for the new structure");
+    let cut = view3d(&mut h);
+    common::keep(&cut, "viewer_3d_clipped.png");
+    let n = differing(&opaque, &cut);
+    assert!(n > 300, "the clip plane changed what is drawn ({n} pixels)");
+}
+
+#[test]
+fn viewer_case_save_load_renders_identically() {
+    let Some(mut h) = harness() else { return };
+    // Edit camera and a parameter the way the UI does, then save the case.
+    h.state_mut().edit(|g, _| {
+        volgraph::viewer::camera::orbit(&mut g.camera, 30.0, -10.0);
+        volgraph::viewer::scene::set_param(g, 5, "window_width", volgraph::value::Value::Float(90.0));
+    });
+    settle(&mut h);
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("sub/case.toml");
+    std::fs::create_dir_all(case.parent().unwrap()).unwrap();
+    h.state_mut().save_case(&case).expect("save");
+    let original = h.state().render_image([64, 64]).expect("render");
+    let g = volgraph::graph::file::load(&case).unwrap_or_else(|d| panic!("{}", d.render(&[])));
+    assert_eq!(&g.camera, &h.state().graph().unwrap().camera, "camera saved");
+    let reg = common::registry();
+    let mut r = common::renderer().expect("renderer");
+    let p = r.prepare(&g, &reg).expect("prepare reloaded");
+    let reloaded = r.render_image(&p, &g, [64, 64]).expect("render reloaded");
+    common::keep(&original, "viewer_case_original.png");
+    assert_eq!(common::max_diff(&original, &reloaded), 0, "save → load → render gives the identical image");
+}
