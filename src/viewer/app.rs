@@ -532,6 +532,15 @@ impl Viewer {
             if let Some(e) = &self.error {
                 eprintln!("{e}");
             }
+            // Where the views are, in image pixels (for tests and scripts).
+            let ppp = ctx.pixels_per_point();
+            let px = |r: egui::Rect| {
+                format!("{} {} {} {}", (r.left() * ppp) as i32, (r.top() * ppp) as i32, (r.width() * ppp) as i32, (r.height() * ppp) as i32)
+            };
+            eprintln!("layout 3d {}", px(self.view3d_rect));
+            for a in Axis::ALL {
+                eprintln!("layout {} {}", a.name(), px(self.slice_rects[a as usize]));
+            }
             self.shot_done = true;
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
