@@ -6,6 +6,7 @@ mod common;
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, wgpu::WgpuTestRenderer};
+use volgraph::viewer::slices::Axis;
 use volgraph::viewer::{Source, Viewer, ViewerOptions, node_editor};
 
 fn harness() -> Option<Harness<'static, Viewer>> {
@@ -18,6 +19,8 @@ fn harness() -> Option<Harness<'static, Viewer>> {
     let viewer = Viewer::new(rs.clone(), common::registry(), Source::Graph(common::root().join("graphs/demo.toml")), opts);
     let mut h = Harness::builder()
         .with_size(egui::vec2(800.0, 600.0))
+        // 0.1 s per step: two clicks one step apart make a double-click (egui: < 0.3 s).
+        .with_step_dt(0.1)
         .renderer(WgpuTestRenderer::from_render_state(rs))
         .build_ui_state(|ui, v: &mut Viewer| v.show(ui), viewer);
     settle(&mut h);
@@ -27,7 +30,7 @@ fn harness() -> Option<Harness<'static, Viewer>> {
 }
 
 /// Steps until loading and compiling are done and the view has stopped
-/// refining (each step is 0.25 s of UI time; the real wait is bounded).
+/// refining (each step is 0.1 s of UI time; the real wait is bounded).
 fn settle(h: &mut Harness<'static, Viewer>) {
     let start = std::time::Instant::now();
     while h.state().is_loading() || h.state().is_busy() {
@@ -39,7 +42,7 @@ fn settle(h: &mut Harness<'static, Viewer>) {
         std::thread::sleep(std::time::Duration::from_millis(10));
         assert!(start.elapsed().as_secs() < 120, "viewer did not settle: {:?}", h.state().error());
     }
-    h.run_steps(3);
+    h.run_steps(5);
 }
 
 /// The 3D view's pixels in a rendered UI image.
@@ -105,6 +108,55 @@ fn viewer_drag_slider_and_node_editor() {
     let n = differing(&orbited, &opaque);
     assert!(n > 300, "the opacity change altered the image ({n} pixels)");
     assert_eq!(h.state().pipeline_builds(), builds, "a slider builds no pipeline");
+
+    // Slice views: right-drag is window/level, the wheel steps through
+    // slices, a double-click on the 3D view picks the first visible surface.
+    let w0 = h.state().graph().unwrap().node(2).unwrap().params.get("window_width").cloned();
+    let a = h.state().slice_rect(Axis::Axial).center();
+    let press = |h: &mut Harness<'static, Viewer>, pos, button, pressed| {
+        h.event(egui::Event::PointerButton { pos, button, pressed, modifiers: egui::Modifiers::NONE });
+    };
+    h.hover_at(a);
+    h.step();
+    press(&mut h, a, egui::PointerButton::Secondary, true);
+    h.step();
+    for k in 1..=4 {
+        h.hover_at(a + egui::vec2(10.0 * k as f32, 0.0));
+        h.step();
+    }
+    press(&mut h, a + egui::vec2(40.0, 0.0), egui::PointerButton::Secondary, false);
+    h.step();
+    let w1 = h.state().graph().unwrap().node(2).unwrap().params.get("window_width").cloned();
+    assert_ne!(w0, w1, "right-drag in a slice view changed the window");
+    let z0 = h.state().crosshair().z;
+    h.hover_at(a);
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Line,
+        delta: egui::vec2(0.0, 1.0),
+        modifiers: egui::Modifiers::NONE,
+        phase: egui::TouchPhase::Move,
+    });
+    h.step();
+    assert!(h.state().crosshair().z > z0, "the wheel moved the axial slice up");
+    let before_pick = h.state().crosshair();
+    let c = h.state().view3d_rect().center();
+    h.hover_at(c);
+    h.step();
+    // Two clicks a step apart: a double-click.
+    for _ in 0..2 {
+        press(&mut h, c, egui::PointerButton::Primary, true);
+        press(&mut h, c, egui::PointerButton::Primary, false);
+        h.step();
+    }
+    let picked = h.state().crosshair();
+    assert!(picked.distance(before_pick) > 5.0, "double-click picked a surface point: {picked:?} ({})", h.state().status());
+    h.get_by_label("A").click();
+    h.step();
+    let cam = &h.state().graph().unwrap().camera;
+    assert!(cam.eye[1] > cam.target[1] + 50.0 && (cam.eye[0] - cam.target[0]).abs() < 1e-3, "A looks from anterior: {cam:?}");
+    settle(&mut h);
+    assert_eq!(h.state().pipeline_builds(), builds, "view and slice interaction build no pipeline");
+    let opaque = view3d(&mut h);
 
     // Node editor model: a clip plane without its master plane is an error
     // shown on that node, and the last good pipeline keeps drawing.

@@ -106,6 +106,9 @@ fn load(source: &Source, reg: &Registry) -> Result<Loaded, String> {
     Ok(Loaded { graph, volumes })
 }
 
+/// A structural edit being checked and compiled off the UI thread.
+type CompileJob = (SceneGraph, Receiver<Result<(), Diagnostics>>);
+
 enum Shot {
     None,
     /// Requested; the image arrives as an `egui::Event::Screenshot`.
@@ -126,9 +129,8 @@ pub struct Viewer {
     hists: BTreeMap<PathBuf, Histogram>,
     tex_id: Option<egui::TextureId>,
     last_interaction: f64,
-    /// Background check + compile of a structural edit: (generation, graph, result).
-    compile: Option<(u64, SceneGraph, Receiver<Result<(), Diagnostics>>)>,
-    generation: u64,
+    /// Background check + compile of a structural edit.
+    compile: Option<CompileJob>,
     /// Structure of the graph the core draws / of the one being compiled.
     drawn_key: Option<StructureKey>,
     pending_key: Option<StructureKey>,
@@ -176,7 +178,6 @@ impl Viewer {
             tex_id: None,
             last_interaction: -10.0,
             compile: None,
-            generation: 0,
             drawn_key: None,
             pending_key: None,
             node_errors: BTreeMap::new(),
@@ -264,6 +265,10 @@ impl Viewer {
     }
     pub fn node_errors(&self) -> &BTreeMap<u32, String> {
         &self.node_errors
+    }
+    /// The status line (last pick, save, screenshot).
+    pub fn status(&self) -> &str {
+        &self.status
     }
     pub fn crosshair(&self) -> DVec3 {
         self.crosshair
@@ -414,7 +419,6 @@ impl Viewer {
             c.dirty = true;
         }
         if Some(&key) != self.pending_key.as_ref() {
-            self.generation += 1;
             let (tx, rx) = channel();
             let reg = self.reg.clone();
             let gc = g.clone();
@@ -422,7 +426,7 @@ impl Viewer {
                 let r = crate::check::check(&gc, &reg).and_then(|_| crate::compile::compile(&gc, &reg).map(|_| ()));
                 let _ = tx.send(r);
             });
-            self.compile = Some((self.generation, g, rx));
+            self.compile = Some((g, rx));
             self.pending_key = Some(key);
         }
     }
@@ -437,7 +441,7 @@ impl Viewer {
                 Err(e) => self.error = Some(e),
             }
         }
-        if let Some((_, g, rx)) = &self.compile
+        if let Some((g, rx)) = &self.compile
             && let Ok(r) = rx.try_recv()
         {
             let g = g.clone();
@@ -768,7 +772,7 @@ impl Viewer {
             }
         }
         if resp.double_clicked()
-            && let Some(pos) = resp.interact_pointer_pos()
+            && let Some(pos) = resp.interact_pointer_pos().or(resp.hover_pos())
         {
             self.pick(pos, rect);
         }
@@ -842,6 +846,7 @@ impl Viewer {
         for a in 0..3 {
             if d[a].abs() < 1e-12 {
                 if o[a] < lo[a] || o[a] > hi[a] {
+                    self.status = "the ray misses the volumes".into();
                     return;
                 }
                 continue;
