@@ -138,7 +138,9 @@ pub struct Viewer {
     error: Option<String>,
     crosshair: DVec3,
     slices: Vec<Option<(Slice, egui::TextureHandle)>>,
-    slices_dirty: bool,
+    /// What the slices were last resampled for (crosshair, windows, tables,
+    /// visibility): camera moves leave it alone and cost nothing.
+    slice_key: String,
     tf_editors: BTreeMap<u32, TfEditor>,
     node_editor: NodeEditor,
     show_nodes: bool,
@@ -184,7 +186,7 @@ impl Viewer {
             error: None,
             crosshair: DVec3::ZERO,
             slices: vec![None, None, None],
-            slices_dirty: true,
+            slice_key: String::new(),
             tf_editors: BTreeMap::new(),
             node_editor: NodeEditor::default(),
             show_nodes: true,
@@ -328,7 +330,6 @@ impl Viewer {
         self.node_editor = NodeEditor::default();
         self.sync_now(l.graph.clone());
         self.graph = Some(l.graph);
-        self.slices_dirty = true;
     }
 
     /// Brings the core to `g` now (compiling and building a pipeline if the
@@ -387,7 +388,6 @@ impl Viewer {
         }
         self.edited = false;
         self.last_interaction = now;
-        self.slices_dirty = true;
         let Some(g) = self.graph.clone() else { return };
         let key = scene::structure_key(&g);
         if Some(&key) == self.drawn_key.as_ref() && self.compile.is_none() {
@@ -881,7 +881,6 @@ impl Viewer {
     /// Moves the crosshair and the focus point (if the graph has one).
     fn set_focus(&mut self, p: DVec3) {
         self.crosshair = p;
-        self.slices_dirty = true;
         if let Some(g) = self.graph.as_mut()
             && let Some(id) = scene::first_of_kind(g, "control.point")
         {
@@ -929,8 +928,15 @@ impl Viewer {
         self.slice_rects[ai] = rect;
         let resp = ui.allocate_rect(rect, egui::Sense::click_and_drag());
         ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
-        if self.slices_dirty && ai == 0 {
-            let layers = self.slice_layers();
+        let layers = if ai == 0 { self.slice_layers() } else { Vec::new() };
+        let key = if ai == 0 {
+            let parts: Vec<String> =
+                layers.iter().map(|l| format!("{}{:?}{:?}{}", l.volume.source.display(), l.window, l.tf, l.visible)).collect();
+            format!("{:?}{parts:?}", self.crosshair)
+        } else {
+            String::new()
+        };
+        if ai == 0 && key != self.slice_key {
             let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.volume.clone()).collect();
             let b = slices::bounds(&vols);
             for (k, a) in Axis::ALL.into_iter().enumerate() {
@@ -950,7 +956,7 @@ impl Viewer {
                     }
                 }
             }
-            self.slices_dirty = false;
+            self.slice_key = key;
         }
         let Some((slice, tex)) = &self.slices[ai] else { return };
         // Fit, keeping millimetres square.
@@ -974,8 +980,9 @@ impl Viewer {
                 self.set_focus(w);
             } else {
                 self.crosshair = w;
-                self.slices_dirty = true;
             }
+            // The slices are resampled at the start of the next frame.
+            ui.ctx().request_repaint();
         }
         if resp.dragged_by(egui::PointerButton::Secondary) {
             let d = resp.drag_delta();
@@ -987,7 +994,7 @@ impl Viewer {
                 let n = axis.basis().2;
                 let step = self.volumes.values().flat_map(|v| v.spacing).fold(f32::INFINITY, f32::min).clamp(0.1, 10.0) as f64;
                 self.crosshair += n * sc.signum() as f64 * step;
-                self.slices_dirty = true;
+                ui.ctx().request_repaint();
             }
         }
     }

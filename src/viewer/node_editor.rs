@@ -206,7 +206,7 @@ impl NodeEditor {
         for n in g.nodes() {
             let d = depth.get(&n.id).copied().unwrap_or(0);
             let r = rows.entry(d).or_default();
-            let pos = *self.positions.entry(n.id).or_insert(egui::pos2(d as f32 * 200.0, *r as f32 * 80.0));
+            let pos = *self.positions.entry(n.id).or_insert(egui::pos2(d as f32 * 250.0, *r as f32 * 80.0));
             *r += 1;
             ids.insert(n.id, snarl.insert_node(pos, n.id));
         }

@@ -110,6 +110,8 @@ impl TfEditor {
         if resp.drag_started() {
             self.selected = hit;
         }
+        // The table may have changed under us (preset, auto TF, another edit).
+        self.selected = self.selected.filter(|i| *i < points.len());
         if resp.dragged()
             && let (Some(i), Some(pos)) = (self.selected, resp.interact_pointer_pos())
         {
