@@ -10,13 +10,20 @@ use volgraph::viewer::slices::Axis;
 use volgraph::viewer::{Source, Viewer, ViewerOptions, node_editor};
 
 fn harness() -> Option<Harness<'static, Viewer>> {
+    let h = harness_on(Source::Graph(common::root().join("graphs/demo.toml")))?;
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    assert!(h.state().graph().is_some(), "the demo case loaded");
+    Some(h)
+}
+
+fn harness_on(source: Source) -> Option<Harness<'static, Viewer>> {
     if std::env::var_os("VOLGRAPH_SKIP_GPU").is_some() {
         eprintln!("skipping viewer test (VOLGRAPH_SKIP_GPU is set)");
         return None;
     }
     let rs = egui_kittest::wgpu::create_render_state(egui_kittest::wgpu::default_wgpu_setup(), egui_wgpu::RendererOptions::PREDICTABLE);
     let opts = ViewerOptions { max_res: 96, ..Default::default() };
-    let viewer = Viewer::new(rs.clone(), common::registry(), Source::Graph(common::root().join("graphs/demo.toml")), opts);
+    let viewer = Viewer::new(rs.clone(), common::registry(), source, opts);
     let mut h = Harness::builder()
         .with_size(egui::vec2(800.0, 600.0))
         // 0.1 s per step: two clicks one step apart make a double-click (egui: < 0.3 s).
@@ -24,8 +31,6 @@ fn harness() -> Option<Harness<'static, Viewer>> {
         .renderer(WgpuTestRenderer::from_render_state(rs))
         .build_ui_state(|ui, v: &mut Viewer| v.show(ui), viewer);
     settle(&mut h);
-    assert!(h.state().error().is_none(), "{:?}", h.state().error());
-    assert!(h.state().graph().is_some(), "the demo case loaded");
     Some(h)
 }
 
@@ -212,4 +217,24 @@ fn viewer_case_save_load_renders_identically() {
     let reloaded = r.render_image(&p, &g, [64, 64]).expect("render reloaded");
     common::keep(&original, "viewer_case_original.png");
     assert_eq!(common::max_diff(&original, &reloaded), 0, "save → load → render gives the identical image");
+}
+
+#[test]
+fn viewer_opens_a_broken_graph_and_recovers_when_it_is_fixed() {
+    // The demo with its compositor unplugged: loads, fails the check.
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(common::root().join("graphs/demo.toml")).unwrap();
+    let text = text.replace("inputs = { in = 7 }", "inputs = { }").replace("../data/", &format!("{}/data/", common::root().display()));
+    let path = dir.path().join("broken.toml");
+    std::fs::write(&path, text).unwrap();
+    let Some(mut h) = harness_on(Source::Graph(path)) else { return };
+    assert!(h.state().graph().is_some(), "a graph that fails the check still opens");
+    assert!(h.state().node_errors().get(&8).is_some_and(|e| e.contains("E006")), "the error is on node 8: {:?}", h.state().node_errors());
+    assert!(h.state().structure_hash().is_none(), "nothing drawable yet");
+    let _ = h.render().expect("the UI renders without a pipeline");
+    h.state_mut().edit(|g, reg| node_editor::connect(g, reg, 7, 8, "in"));
+    settle(&mut h);
+    assert!(h.state().node_errors().is_empty() && h.state().error().is_none(), "{:?}", h.state().error());
+    let img = view3d(&mut h);
+    assert!(distinct(&img) > 200, "the fixed graph draws ({} colours)", distinct(&img));
 }

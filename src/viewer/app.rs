@@ -229,7 +229,7 @@ impl Viewer {
     }
     /// Loading, compiling, or a 3D frame still to draw.
     pub fn is_busy(&self) -> bool {
-        self.loading.is_some() || self.compile.is_some() || self.core.lock().map(|c| c.dirty).unwrap_or(false)
+        self.loading.is_some() || self.compile.is_some() || self.core.lock().is_ok_and(|c| c.dirty && c.prepared.is_some())
     }
     pub fn graph(&self) -> Option<&SceneGraph> {
         self.graph.as_ref()
@@ -376,8 +376,15 @@ impl Viewer {
                 e.push_str(&format!("{}: {}", x.code, x.message));
             }
         }
-        let src: Vec<(PathBuf, String)> = Vec::new();
-        self.error = Some(d.render(&src));
+        // One line per problem (the terminal rendering's box drawing has no glyphs in egui's fonts).
+        let lines: Vec<String> = d
+            .iter()
+            .map(|x| match x.node {
+                Some(n) => format!("error[{}] (node {n}): {}", x.code, x.message),
+                None => format!("error[{}]: {}", x.code, x.message),
+            })
+            .collect();
+        self.error = Some(lines.join("\n"));
     }
 
     /// Pushes this frame's edits to the renderer: structure → background
@@ -801,6 +808,18 @@ impl Viewer {
         }
         if need_callback {
             ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, RayCast(self.core.clone())));
+        }
+        if !self.core.lock().is_ok_and(|c| c.prepared.is_some()) {
+            ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
+            let msg = if self.loading.is_some() {
+                "loading…"
+            } else if self.compile.is_some() {
+                "compiling…"
+            } else {
+                "no image: the graph does not compile (see the error above)"
+            };
+            ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, msg, egui::FontId::proportional(14.0), egui::Color32::LIGHT_GRAY);
+            return;
         }
         if let Some(id) = self.tex_id {
             ui.painter().image(id, rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
