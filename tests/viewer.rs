@@ -237,4 +237,31 @@ fn viewer_opens_a_broken_graph_and_recovers_when_it_is_fixed() {
     assert!(h.state().node_errors().is_empty() && h.state().error().is_none(), "{:?}", h.state().error());
     let img = view3d(&mut h);
     assert!(distinct(&img) > 200, "the fixed graph draws ({} colours)", distinct(&img));
+
+    // Another file for node 4 (a parameter): it loads, no pipeline is built.
+    let builds = h.state().pipeline_builds();
+    let t1 = common::root().join("data/mni_icbm152_t1.nii.gz").display().to_string();
+    h.state_mut().edit(|g, _| {
+        volgraph::viewer::scene::set_param(g, 4, "file", volgraph::value::Value::Str(t1));
+    });
+    settle(&mut h);
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    assert_eq!(h.state().pipeline_builds(), builds, "a new file is data, not structure");
+    assert_ne!(
+        common::max_diff(&h.state().render_image([48, 48]).unwrap(), &{
+            let mut r = common::renderer().unwrap();
+            let g = h.state().graph().unwrap().clone();
+            let mut g0 = g.clone();
+            volgraph::viewer::scene::set_param(
+                &mut g0,
+                4,
+                "file",
+                volgraph::value::Value::Str(common::root().join("data/mni_icbm152_gm.nii.gz").display().to_string()),
+            );
+            let p = r.prepare(&g0, &common::registry()).unwrap();
+            r.render_image(&p, &g0, [48, 48]).unwrap()
+        }),
+        0,
+        "the new file is what is drawn"
+    );
 }

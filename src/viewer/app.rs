@@ -11,7 +11,7 @@ use super::view3d::{Core, RayCast};
 use crate::diag::Diagnostics;
 use crate::graph::{Camera, SceneGraph, file as graph_file};
 use crate::quicklook::QuickLook;
-use crate::registry::{ParamSpec, ParamType, Registry, Stage};
+use crate::registry::{ParamSpec, ParamType, Registry};
 use crate::render::{Gpu, Renderer};
 use crate::value::Value;
 use crate::volume::Volume;
@@ -350,11 +350,21 @@ impl Viewer {
                 self.drawn_key = Some(key);
                 self.node_errors.clear();
                 self.error = None;
+                self.refresh_volumes();
             }
             Err(e) => {
                 drop(guard);
                 self.report(e);
             }
+        }
+    }
+
+    /// Volumes the renderer loaded for the current graph (a new `volume`
+    /// node or `file`), for the slice views, histograms and picking.
+    fn refresh_volumes(&mut self) {
+        let vols: Vec<Arc<Volume>> = self.core.lock().ok().and_then(|c| c.prepared.as_ref().map(|p| p.volumes.clone())).unwrap_or_default();
+        for v in vols {
+            self.volumes.entry(v.source.clone()).or_insert(v);
         }
     }
 
@@ -401,17 +411,26 @@ impl Viewer {
             let Ok(mut guard) = self.core.lock() else { return };
             let c = &mut *guard;
             let reg = c.reg.clone();
-            let mut res = Ok(());
-            if let Some(p) = c.prepared.as_mut() {
-                res = c.renderer.update(p, &g, &reg);
+            // Same structure: `sync` checks, finds the plan unchanged and
+            // calls `update` (uniforms and LUT rows, no pipeline); a new
+            // volume file reloads its texture, still without a pipeline.
+            let res = c.renderer.sync(&mut c.prepared, &g, &reg);
+            match &res {
+                Ok(()) => c.graph = Some(g),
+                Err(_) => {
+                    if let Some(old) = c.graph.as_mut() {
+                        old.camera = g.camera.clone();
+                        old.scene = g.scene.clone();
+                    }
+                }
             }
-            c.graph = Some(g);
             c.dirty = true;
             drop(guard);
             match res {
                 Ok(()) => {
                     self.error = None;
                     self.node_errors.clear();
+                    self.refresh_volumes();
                 }
                 Err(e) => self.report(e),
             }
@@ -1060,12 +1079,6 @@ fn node_params(ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry, id: u32) -
     let specs: Vec<&ParamSpec> = kind.params.iter().filter(|p| !matches!(p.ty, ParamType::Tf | ParamType::Tf2d)).collect();
     let mut changed = false;
     ui.label(egui::RichText::new(format!("{id} {}", kind.name)).strong());
-    if kind.stage == Stage::Volume {
-        if let Some(Value::Str(f)) = scene::param(g, reg, id, "file") {
-            ui.small(f);
-        }
-        return false;
-    }
     for p in specs {
         if let Some(v) = param_widget(ui, p, scene::param(g, reg, id, &p.name)) {
             changed |= scene::set_param(g, id, &p.name, v);
@@ -1142,6 +1155,25 @@ fn param_widget(ui: &mut egui::Ui, p: &ParamSpec, v: Option<Value>) -> Option<Va
             ui.label(&p.name).on_hover_text(&p.doc);
             if any {
                 out = Some(Value::List(xs.into_iter().map(Value::Float).collect()));
+            }
+        }
+        ParamType::Path | ParamType::Str => {
+            // Committed on Enter or when the field loses focus (a new file loads then).
+            let id = ui.id().with(("param text", &p.name));
+            let cur = match &v {
+                Some(Value::Str(s)) => s.clone(),
+                _ => String::new(),
+            };
+            let mut text = ui.data_mut(|d| d.get_temp::<String>(id)).unwrap_or_else(|| cur.clone());
+            let r = ui.add(egui::TextEdit::singleline(&mut text).desired_width(150.0)).on_hover_text(&p.doc);
+            ui.label(&p.name);
+            if r.lost_focus() {
+                ui.data_mut(|d| d.remove::<String>(id));
+                if text != cur {
+                    out = Some(Value::Str(text));
+                }
+            } else if r.has_focus() {
+                ui.data_mut(|d| d.insert_temp(id, text));
             }
         }
         _ => {
