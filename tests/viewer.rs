@@ -68,6 +68,8 @@ fn distinct(a: &image::RgbaImage) -> usize {
 #[test]
 fn viewer_drag_slider_and_node_editor() {
     let Some(mut h) = harness() else { return };
+    let still_size = h.state().render_size();
+    assert_eq!(still_size[0].max(still_size[1]), 96, "still frames at --max-res");
     let before = view3d(&mut h);
     common::keep(&before, "viewer_3d_before.png");
     assert!(distinct(&before) > 200, "the 3D view shows the volume ({} colours)", distinct(&before));
@@ -85,10 +87,13 @@ fn viewer_drag_slider_and_node_editor() {
         h.hover_at(c + egui::vec2(12.0 * k as f32, 4.0 * k as f32));
         h.step();
     }
+    let moving = h.state().render_size();
+    assert!(moving[0] < still_size[0] && moving[1] < still_size[1], "reduced resolution while dragging: {moving:?} < {still_size:?}");
     h.drop_at(c + egui::vec2(72.0, 24.0));
     h.step();
     assert_ne!(h.state().graph().unwrap().camera.eye, eye, "the drag moved the camera");
     settle(&mut h);
+    assert_eq!(h.state().render_size(), still_size, "refined when still");
     let orbited = view3d(&mut h);
     common::keep(&orbited, "viewer_3d_orbited.png");
     let n = differing(&before, &orbited);

@@ -253,6 +253,10 @@ impl Viewer {
     pub fn structure_hash(&self) -> Option<String> {
         self.core.lock().ok()?.prepared.as_ref().map(|p| p.structure_hash().to_string())
     }
+    /// Pixels of the 3D view's last target (reduced while interacting).
+    pub fn render_size(&self) -> [u32; 2] {
+        self.core.lock().ok().and_then(|c| c.target.as_ref().map(|t| t.size)).unwrap_or([0, 0])
+    }
     pub fn frames_drawn(&self) -> u64 {
         self.core.lock().map(|c| c.drawn).unwrap_or(0)
     }
