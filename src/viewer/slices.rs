@@ -157,3 +157,64 @@ pub fn resample(layers: &[Layer], axis: Axis, center: DVec3, box_: (DVec3, DVec3
     }
     Slice { image: egui::ColorImage::new([w, h], pixels), origin, mm_per_px, axis }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 9³ volume at 1 mm, centred on the origin, whose value is chosen per test.
+    fn volume(f: impl Fn(DVec3) -> f32) -> Arc<Volume> {
+        let n = 9usize;
+        let affine = glam::DMat4::from_translation(DVec3::splat(-4.0));
+        let mut v = Vec::new();
+        for k in 0..n {
+            for j in 0..n {
+                for i in 0..n {
+                    v.push(f(affine.transform_point3(DVec3::new(i as f64, j as f64, k as f64))));
+                }
+            }
+        }
+        Arc::new(Volume {
+            source: "test".into(),
+            dims: [n; 3],
+            frames: 1,
+            spacing: [1.0; 3],
+            affine,
+            voxels: crate::volume::Voxels::F32(v),
+            slope: 1.0,
+            intercept: 0.0,
+            kind_hint: crate::volume::ModalityHint::Unknown,
+        })
+    }
+
+    fn brightness(s: &Slice, px: [usize; 2]) -> u8 {
+        s.image.pixels[px[1] * s.image.size[0] + px[0]].r()
+    }
+
+    #[test]
+    fn slices_follow_the_neurological_convention() {
+        // Value rises towards +x (patient's right), +y (anterior) and +z (superior) in turn.
+        for (axis, f, bright_at, dark_at) in [
+            (Axis::Axial, Box::new(|p: DVec3| p.y as f32) as Box<dyn Fn(DVec3) -> f32>, "top", "bottom"),
+            (Axis::Axial, Box::new(|p: DVec3| p.x as f32), "right", "left"),
+            (Axis::Coronal, Box::new(|p: DVec3| p.z as f32), "top", "bottom"),
+            (Axis::Sagittal, Box::new(|p: DVec3| p.y as f32), "left", "right"),
+        ] {
+            let v = volume(f);
+            let layers = [Layer { volume: v.clone(), window: (0.0, 8.0), tf: None, visible: true }];
+            let s = resample(&layers, axis, DVec3::ZERO, bounds(&[v]), 1.0);
+            assert_eq!(s.image.size, [9, 9]);
+            let at = |w: &str| match w {
+                "top" => [4, 0],
+                "bottom" => [4, 8],
+                "left" => [0, 4],
+                _ => [8, 4],
+            };
+            assert!(brightness(&s, at(bright_at)) > brightness(&s, at(dark_at)), "{axis:?}: brighter at the {bright_at}");
+            // Pixel ↔ world round trip through the crosshair's depth.
+            let w = s.world([2.5, 6.5], DVec3::ZERO);
+            let p = s.pixel(w);
+            assert!((p[0] - 2.5).abs() < 1e-9 && (p[1] - 6.5).abs() < 1e-9);
+        }
+    }
+}
