@@ -1,0 +1,272 @@
+//! The viewer, headless: egui_kittest drives the real UI with simulated
+//! input and renders it with egui-wgpu on lavapipe. The 3D view is kept at
+//! ≤ 96 pixels (software Vulkan).
+
+mod common;
+
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, wgpu::WgpuTestRenderer};
+use volgraph::viewer::slices::Axis;
+use volgraph::viewer::{Source, Viewer, ViewerOptions, node_editor};
+
+fn harness() -> Option<Harness<'static, Viewer>> {
+    let h = harness_on(Source::Graph(common::root().join("graphs/demo.toml")))?;
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    assert!(h.state().graph().is_some(), "the demo case loaded");
+    Some(h)
+}
+
+fn harness_on(source: Source) -> Option<Harness<'static, Viewer>> {
+    if std::env::var_os("VOLGRAPH_SKIP_GPU").is_some() {
+        eprintln!("skipping viewer test (VOLGRAPH_SKIP_GPU is set)");
+        return None;
+    }
+    let rs = egui_kittest::wgpu::create_render_state(egui_kittest::wgpu::default_wgpu_setup(), egui_wgpu::RendererOptions::PREDICTABLE);
+    let opts = ViewerOptions { max_res: 96, ..Default::default() };
+    let viewer = Viewer::new(rs.clone(), common::registry(), source, opts);
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(800.0, 600.0))
+        // 0.1 s per step: two clicks one step apart make a double-click (egui: < 0.3 s).
+        .with_step_dt(0.1)
+        .renderer(WgpuTestRenderer::from_render_state(rs))
+        .build_ui_state(|ui, v: &mut Viewer| v.show(ui), viewer);
+    settle(&mut h);
+    Some(h)
+}
+
+/// Steps until loading and compiling are done and the view has stopped
+/// refining (each step is 0.1 s of UI time; the real wait is bounded).
+fn settle(h: &mut Harness<'static, Viewer>) {
+    let start = std::time::Instant::now();
+    while h.state().is_loading() || h.state().is_busy() {
+        h.step();
+        if h.state().is_busy() {
+            // A 3D frame is drawn during render, not during step.
+            let _ = h.render();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+        assert!(start.elapsed().as_secs() < 120, "viewer did not settle: {:?}", h.state().error());
+    }
+    h.run_steps(5);
+}
+
+/// The 3D view's pixels in a rendered UI image.
+fn view3d(h: &mut Harness<'static, Viewer>) -> image::RgbaImage {
+    let img = h.render().expect("render");
+    let r = h.state().view3d_rect();
+    image::imageops::crop_imm(&img, r.left() as u32, r.top() as u32, r.width() as u32, r.height() as u32).to_image()
+}
+
+fn differing(a: &image::RgbaImage, b: &image::RgbaImage) -> usize {
+    a.pixels().zip(b.pixels()).filter(|(x, y)| x.0.iter().zip(y.0).any(|(p, q)| p.abs_diff(q) > 8)).count()
+}
+
+fn distinct(a: &image::RgbaImage) -> usize {
+    a.pixels().map(|p| p.0).collect::<std::collections::BTreeSet<_>>().len()
+}
+
+#[test]
+fn viewer_drag_slider_and_node_editor() {
+    let Some(mut h) = harness() else { return };
+    let still_size = h.state().render_size();
+    assert_eq!(still_size[0].max(still_size[1]), 96, "still frames at --max-res");
+    let before = view3d(&mut h);
+    common::keep(&before, "viewer_3d_before.png");
+    assert!(distinct(&before) > 200, "the 3D view shows the volume ({} colours)", distinct(&before));
+    let builds = h.state().pipeline_builds();
+    assert_eq!(builds, 1);
+
+    // A drag on the 3D view orbits the camera and changes the image.
+    let eye = h.state().graph().unwrap().camera.eye;
+    let c = h.state().view3d_rect().center();
+    h.hover_at(c);
+    h.step();
+    h.drag_at(c);
+    h.step();
+    for k in 1..=6 {
+        h.hover_at(c + egui::vec2(12.0 * k as f32, 4.0 * k as f32));
+        h.step();
+    }
+    let moving = h.state().render_size();
+    assert!(moving[0] < still_size[0] && moving[1] < still_size[1], "reduced resolution while dragging: {moving:?} < {still_size:?}");
+    h.drop_at(c + egui::vec2(72.0, 24.0));
+    h.step();
+    assert_ne!(h.state().graph().unwrap().camera.eye, eye, "the drag moved the camera");
+    settle(&mut h);
+    assert_eq!(h.state().render_size(), still_size, "refined when still");
+    let orbited = view3d(&mut h);
+    common::keep(&orbited, "viewer_3d_orbited.png");
+    let n = differing(&before, &orbited);
+    assert!(n > 500, "the orbit changed the drawn image ({n} pixels)");
+    assert_eq!(h.state().pipeline_builds(), builds, "camera edits build no pipeline");
+
+    // A slider (the T1's opacity) changes the image and builds no pipeline.
+    let op0 = h.state().graph().unwrap().node(2).unwrap().params.get("opacity").cloned();
+    let r = h.get_all_by_label("opacity").next().expect("an opacity slider").rect();
+    let p = egui::pos2(r.left() + r.width() * 0.95, r.center().y);
+    h.hover_at(p);
+    h.step();
+    h.drag_at(p);
+    h.step();
+    h.drop_at(p);
+    h.step();
+    let op1 = h.state().graph().unwrap().node(2).unwrap().params.get("opacity").cloned();
+    assert_ne!(op0, op1, "the slider changed node 2's opacity");
+    settle(&mut h);
+    let opaque = view3d(&mut h);
+    common::keep(&opaque, "viewer_3d_opacity.png");
+    let n = differing(&orbited, &opaque);
+    assert!(n > 300, "the opacity change altered the image ({n} pixels)");
+    assert_eq!(h.state().pipeline_builds(), builds, "a slider builds no pipeline");
+
+    // Slice views: right-drag is window/level, the wheel steps through
+    // slices, a double-click on the 3D view picks the first visible surface.
+    let w0 = h.state().graph().unwrap().node(2).unwrap().params.get("window_width").cloned();
+    let a = h.state().slice_rect(Axis::Axial).center();
+    let press = |h: &mut Harness<'static, Viewer>, pos, button, pressed| {
+        h.event(egui::Event::PointerButton { pos, button, pressed, modifiers: egui::Modifiers::NONE });
+    };
+    h.hover_at(a);
+    h.step();
+    press(&mut h, a, egui::PointerButton::Secondary, true);
+    h.step();
+    for k in 1..=4 {
+        h.hover_at(a + egui::vec2(10.0 * k as f32, 0.0));
+        h.step();
+    }
+    press(&mut h, a + egui::vec2(40.0, 0.0), egui::PointerButton::Secondary, false);
+    h.step();
+    let w1 = h.state().graph().unwrap().node(2).unwrap().params.get("window_width").cloned();
+    assert_ne!(w0, w1, "right-drag in a slice view changed the window");
+    let z0 = h.state().crosshair().z;
+    h.hover_at(a);
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Line,
+        delta: egui::vec2(0.0, 1.0),
+        modifiers: egui::Modifiers::NONE,
+        phase: egui::TouchPhase::Move,
+    });
+    h.step();
+    assert!(h.state().crosshair().z > z0, "the wheel moved the axial slice up");
+    let before_pick = h.state().crosshair();
+    let c = h.state().view3d_rect().center();
+    h.hover_at(c);
+    h.step();
+    // Two clicks a step apart: a double-click.
+    for _ in 0..2 {
+        press(&mut h, c, egui::PointerButton::Primary, true);
+        press(&mut h, c, egui::PointerButton::Primary, false);
+        h.step();
+    }
+    let picked = h.state().crosshair();
+    assert!(picked.distance(before_pick) > 5.0, "double-click picked a surface point: {picked:?} ({})", h.state().status());
+    h.get_by_label("A").click();
+    h.step();
+    let cam = &h.state().graph().unwrap().camera;
+    assert!(cam.eye[1] > cam.target[1] + 50.0 && (cam.eye[0] - cam.target[0]).abs() < 1e-3, "A looks from anterior: {cam:?}");
+    settle(&mut h);
+    assert_eq!(h.state().pipeline_builds(), builds, "view and slice interaction build no pipeline");
+    let opaque = view3d(&mut h);
+
+    // Node editor model: a clip plane without its master plane is an error
+    // shown on that node, and the last good pipeline keeps drawing.
+    let hash0 = h.state().structure_hash().unwrap();
+    let good = h.state().render_image([48, 48]).expect("render");
+    let mut clip = 0;
+    h.state_mut().edit(|g, reg| {
+        clip = node_editor::add_node(g, "clip.plane");
+        node_editor::insert_after(g, reg, 1, clip);
+    });
+    settle(&mut h);
+    assert!(h.state().node_errors().contains_key(&clip), "error on the clip node: {:?}", h.state().node_errors());
+    assert_eq!(h.state().structure_hash().unwrap(), hash0, "the broken graph never replaced the drawn one");
+    // (The error text above the views moves them, so compare the drawn graph offscreen.)
+    let still = view3d(&mut h);
+    assert!(distinct(&still) > 200, "the view is not blank while the graph is broken");
+    assert_eq!(common::max_diff(&good, &h.state().render_image([48, 48]).expect("render")), 0, "the last good pipeline keeps drawing");
+
+    // Wiring the master plane fixes it: new structure, one new pipeline, a cut image.
+    h.state_mut().edit(|g, reg| {
+        let plane = node_editor::add_node(g, "control.plane");
+        node_editor::connect(g, reg, plane, clip, "plane");
+    });
+    settle(&mut h);
+    assert!(h.state().node_errors().is_empty(), "{:?}", h.state().node_errors());
+    assert_ne!(h.state().structure_hash().unwrap(), hash0, "the structure hash changed");
+    assert_eq!(h.state().pipeline_builds(), builds + 1, "one pipeline for the new structure");
+    let cut = view3d(&mut h);
+    common::keep(&cut, "viewer_3d_clipped.png");
+    let n = differing(&opaque, &cut);
+    assert!(n > 300, "the clip plane changed what is drawn ({n} pixels)");
+}
+
+#[test]
+fn viewer_case_save_load_renders_identically() {
+    let Some(mut h) = harness() else { return };
+    // Edit camera and a parameter the way the UI does, then save the case.
+    h.state_mut().edit(|g, _| {
+        volgraph::viewer::camera::orbit(&mut g.camera, 30.0, -10.0);
+        volgraph::viewer::scene::set_param(g, 5, "window_width", volgraph::value::Value::Float(90.0));
+    });
+    settle(&mut h);
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("sub/case.toml");
+    std::fs::create_dir_all(case.parent().unwrap()).unwrap();
+    h.state_mut().save_case(&case).expect("save");
+    let original = h.state().render_image([64, 64]).expect("render");
+    let g = volgraph::graph::file::load(&case).unwrap_or_else(|d| panic!("{}", d.render(&[])));
+    assert_eq!(&g.camera, &h.state().graph().unwrap().camera, "camera saved");
+    let reg = common::registry();
+    let mut r = common::renderer().expect("renderer");
+    let p = r.prepare(&g, &reg).expect("prepare reloaded");
+    let reloaded = r.render_image(&p, &g, [64, 64]).expect("render reloaded");
+    common::keep(&original, "viewer_case_original.png");
+    assert_eq!(common::max_diff(&original, &reloaded), 0, "save → load → render gives the identical image");
+}
+
+#[test]
+fn viewer_opens_a_broken_graph_and_recovers_when_it_is_fixed() {
+    // The demo with its compositor unplugged: loads, fails the check.
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(common::root().join("graphs/demo.toml")).unwrap();
+    let text = text.replace("inputs = { in = 7 }", "inputs = { }").replace("../data/", &format!("{}/data/", common::root().display()));
+    let path = dir.path().join("broken.toml");
+    std::fs::write(&path, text).unwrap();
+    let Some(mut h) = harness_on(Source::Graph(path)) else { return };
+    assert!(h.state().graph().is_some(), "a graph that fails the check still opens");
+    assert!(h.state().node_errors().get(&8).is_some_and(|e| e.contains("E006")), "the error is on node 8: {:?}", h.state().node_errors());
+    assert!(h.state().structure_hash().is_none(), "nothing drawable yet");
+    let _ = h.render().expect("the UI renders without a pipeline");
+    h.state_mut().edit(|g, reg| node_editor::connect(g, reg, 7, 8, "in"));
+    settle(&mut h);
+    assert!(h.state().node_errors().is_empty() && h.state().error().is_none(), "{:?}", h.state().error());
+    let img = view3d(&mut h);
+    assert!(distinct(&img) > 200, "the fixed graph draws ({} colours)", distinct(&img));
+
+    // Another file for node 4 (a parameter): it loads, no pipeline is built.
+    let builds = h.state().pipeline_builds();
+    let t1 = common::root().join("data/mni_icbm152_t1.nii.gz").display().to_string();
+    h.state_mut().edit(|g, _| {
+        volgraph::viewer::scene::set_param(g, 4, "file", volgraph::value::Value::Str(t1));
+    });
+    settle(&mut h);
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    assert_eq!(h.state().pipeline_builds(), builds, "a new file is data, not structure");
+    assert_ne!(
+        common::max_diff(&h.state().render_image([48, 48]).unwrap(), &{
+            let mut r = common::renderer().unwrap();
+            let g = h.state().graph().unwrap().clone();
+            let mut g0 = g.clone();
+            volgraph::viewer::scene::set_param(
+                &mut g0,
+                4,
+                "file",
+                volgraph::value::Value::Str(common::root().join("data/mni_icbm152_gm.nii.gz").display().to_string()),
+            );
+            let p = r.prepare(&g0, &common::registry()).unwrap();
+            r.render_image(&p, &g0, [48, 48]).unwrap()
+        }),
+        0,
+        "the new file is what is drawn"
+    );
+}
