@@ -270,3 +270,29 @@ fn viewer_opens_a_broken_graph_and_recovers_when_it_is_fixed() {
         "the new file is what is drawn"
     );
 }
+
+/// Issue 6 in the viewer: with Shift held, moving the pointer over the 3D
+/// view moves the probe's centre to the visible surface under it (2D → 3D
+/// picking), as a uniform edit (no pipeline).
+#[test]
+fn viewer_probe_follows_the_pointer_with_shift() {
+    let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/probe.toml"))) else { return };
+    let builds = h.state().pipeline_builds();
+    let centre = |h: &Harness<'static, Viewer>| h.state().graph().unwrap().node(3).unwrap().params.get("center").cloned();
+    let before = centre(&h);
+    let c = h.state().view3d_rect().center();
+    h.hover_at(c);
+    h.step();
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::SHIFT));
+    for k in 1..=3 {
+        h.event(egui::Event::PointerMoved(c + egui::vec2(4.0 * k as f32, 2.0 * k as f32)));
+        h.step();
+    }
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
+    h.step();
+    let after = centre(&h);
+    assert_ne!(before, after, "the probe followed the pointer ({})", h.state().status());
+    assert!(h.state().status().starts_with("picked"), "{}", h.state().status());
+    settle(&mut h);
+    assert_eq!(h.state().pipeline_builds(), builds, "moving the probe builds no pipeline");
+}

@@ -806,6 +806,14 @@ impl Viewer {
         {
             self.pick(pos, rect);
         }
+        // Shift + move: the probe, the lens and the focus follow the pointer
+        // over the visible surface (Query tools §III-C: 2D → 3D mapping).
+        if resp.hovered()
+            && ui.input(|i| i.modifiers.shift && i.pointer.delta() != egui::Vec2::ZERO)
+            && let Some(pos) = resp.hover_pos()
+        {
+            self.pick(pos, rect);
+        }
         let interacting = now - self.last_interaction < 0.3 || resp.dragged();
         // Target size: the view's pixels, capped, reduced while interacting.
         let ppp = ui.ctx().pixels_per_point();
@@ -854,7 +862,8 @@ impl Viewer {
 
     /// Double-click on the 3D view: the first sample along the pixel's ray
     /// whose classified opacity (the chain's lut1d table over its window,
-    /// times its opacity) exceeds 0.1, marched on the CPU through the
+    /// times its opacity) exceeds 0.1, or where the opacity accumulated front
+    /// to back reaches ½, marched on the CPU through the
     /// volumes' file affines at half the smallest voxel spacing (clip and
     /// registration nodes are not applied). The focus point
     /// (`control.point`) and the crosshair move there.
@@ -899,6 +908,9 @@ impl Viewer {
         }
         let step = vols.iter().flat_map(|v| v.spacing).fold(f32::INFINITY, f32::min).max(0.1) as f64 * 0.5;
         let mut t = t0;
+        // Faint context still hides what is behind it once enough of it piles
+        // up: the pick is also taken where the accumulated opacity reaches ½.
+        let mut accumulated = 0.0f32;
         while t < t1 {
             let pt = o + d * t;
             for (v, w2v, (c, w), tf, op) in &layers {
@@ -909,7 +921,9 @@ impl Viewer {
                 }
                 let val = v.value(i as usize, j as usize, k as usize, 0) as f64;
                 let x = ((val - c) / w + 0.5).clamp(0.0, 1.0) as f32;
-                if crate::registry::presets::eval_tf(tf, x)[3] * op > 0.1 {
+                let alpha = crate::registry::presets::eval_tf(tf, x)[3] * op;
+                accumulated += (1.0 - accumulated) * alpha.clamp(0.0, 1.0);
+                if alpha > 0.1 || accumulated >= 0.5 {
                     self.set_focus(pt);
                     self.status = format!("picked [{:.1}, {:.1}, {:.1}] mm", pt.x, pt.y, pt.z);
                     return;
@@ -920,14 +934,16 @@ impl Viewer {
         self.status = "nothing visible under the pointer".into();
     }
 
-    /// Moves the crosshair and the focus point (if the graph has one).
+    /// Moves the crosshair, the focus point and the probe's and lens's
+    /// centres (each if the graph has one) to a picked point.
     fn set_focus(&mut self, p: DVec3) {
         self.crosshair = p;
-        if let Some(g) = self.graph.as_mut()
-            && let Some(id) = scene::first_of_kind(g, "control.point")
-        {
-            scene::set_param(g, id, "pos", scene::vec3_value(p.as_vec3().to_array()));
-            self.edited = true;
+        let Some(g) = self.graph.as_mut() else { return };
+        for (kind, param) in [("control.point", "pos"), ("modulate.probe", "center"), ("ray.lens", "center")] {
+            if let Some(id) = scene::first_of_kind(g, kind) {
+                scene::set_param(g, id, param, scene::vec3_value(p.as_vec3().to_array()));
+                self.edited = true;
+            }
         }
     }
 
