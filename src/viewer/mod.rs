@@ -7,17 +7,18 @@
 //! thread while the last good pipeline keeps drawing, and errors are shown on
 //! the offending node.
 //!
-//! Modules: [`app`] (state, panels, files), [`view3d`] (paint callback),
-//! [`slices`] (CPU MPR), [`tf_editor`], [`node_editor`] (egui-snarl),
-//! [`camera`] (orbit/pan/zoom/standard views), [`scene`] (graph queries).
+//! Modules: `app` (state, panels, files), `view3d` (the paint callback),
+//! [`slices`] (CPU MPR), `tf_editor`, [`node_editor`] (egui-snarl; its model
+//! edits are public for tests), [`camera`] (orbit/pan/zoom/standard views),
+//! [`scene`] (graph queries and parameter edits).
 
-pub mod app;
+mod app;
 pub mod camera;
 pub mod node_editor;
 pub mod scene;
 pub mod slices;
-pub mod tf_editor;
-pub mod view3d;
+mod tf_editor;
+mod view3d;
 
 pub use app::{Source, Viewer, ViewerOptions, default_quicklook};
 

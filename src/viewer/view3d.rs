@@ -12,7 +12,8 @@ use crate::render::{Prepared, Renderer, TARGET_FORMAT};
 use std::sync::{Arc, Mutex};
 
 pub struct Target {
-    pub texture: wgpu::Texture,
+    /// Owned here so the texture lives as long as the view egui samples.
+    _texture: wgpu::Texture,
     pub view: wgpu::TextureView,
     pub size: [u32; 2],
 }
@@ -52,7 +53,7 @@ impl Core {
             view_formats: &[],
         });
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        self.target = Some(Target { texture, view, size });
+        self.target = Some(Target { _texture: texture, view, size });
         self.dirty = true;
         true
     }
