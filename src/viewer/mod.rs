@@ -10,7 +10,8 @@
 //! Modules: `app` (state, panels, files), `view3d` (the paint callback),
 //! [`slices`] (CPU MPR), `tf_editor`, [`node_editor`] (egui-snarl; its model
 //! edits are public for tests), [`camera`] (orbit/pan/zoom/standard views),
-//! [`scene`] (graph queries and parameter edits).
+//! [`scene`] (graph queries and parameter edits), `widgets` (parameter
+//! widgets from the registry's types).
 
 mod app;
 pub mod camera;
@@ -19,6 +20,7 @@ pub mod scene;
 pub mod slices;
 mod tf_editor;
 mod view3d;
+mod widgets;
 
 pub use app::{Source, Viewer, ViewerOptions, default_quicklook};
 

@@ -1,0 +1,136 @@
+//! Widgets generated from the registry: one per parameter, by its
+//! `ParamSpec` type (f32/i32/u32 sliders where a range is given, drag values
+//! otherwise, bool checkbox, enum combo, vector drag values, text for paths
+//! and strings). Values go into the graph's params, never into WGSL.
+
+use super::scene;
+use crate::graph::SceneGraph;
+use crate::registry::{ParamSpec, ParamType, Registry};
+use crate::value::Value;
+
+/// Mouse-wheel movement this frame (lines count as 50 points): read from
+/// the raw events so slice stepping is not smoothed away.
+pub(crate) fn wheel(ui: &egui::Ui) -> f32 {
+    ui.input(|i| {
+        i.raw
+            .events
+            .iter()
+            .map(|e| match e {
+                egui::Event::MouseWheel { unit: egui::MouseWheelUnit::Point, delta, .. } => delta.y,
+                egui::Event::MouseWheel { delta, .. } => delta.y * 50.0,
+                _ => 0.0,
+            })
+            .sum()
+    })
+}
+
+/// Widgets for every parameter of node `id`, generated from its kind's
+/// `ParamSpec`s; returns whether one changed.
+pub(crate) fn node_params(ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry, id: u32) -> bool {
+    let Some(kind) = g.node(id).and_then(|n| reg.kind(&n.kind)).cloned() else { return false };
+    let specs: Vec<&ParamSpec> = kind.params.iter().filter(|p| !matches!(p.ty, ParamType::Tf | ParamType::Tf2d)).collect();
+    let mut changed = false;
+    ui.label(egui::RichText::new(format!("{id} {}", kind.name)).strong());
+    for p in specs {
+        if let Some(v) = param_widget(ui, p, scene::param(g, reg, id, &p.name)) {
+            changed |= scene::set_param(g, id, &p.name, v);
+        }
+    }
+    changed
+}
+
+fn param_widget(ui: &mut egui::Ui, p: &ParamSpec, v: Option<Value>) -> Option<Value> {
+    let range = p.range.filter(|(a, b)| a.is_finite() && b.is_finite() && b - a <= 1e5);
+    let mut out = None;
+    ui.horizontal(|ui| match &p.ty {
+        ParamType::F32 => {
+            let mut x = v.as_ref().and_then(|v| v.as_f64()).unwrap_or(0.0);
+            let r = match range {
+                Some((a, b)) => ui.add(egui::Slider::new(&mut x, a..=b).text(&p.name)),
+                None => {
+                    let speed = (x.abs() * 0.01).max(0.01);
+                    let r = ui.add(egui::DragValue::new(&mut x).speed(speed));
+                    ui.label(&p.name);
+                    r
+                }
+            };
+            if r.on_hover_text(&p.doc).changed() {
+                out = Some(Value::Float(x));
+            }
+        }
+        ParamType::I32 | ParamType::U32 => {
+            let mut x = v.as_ref().and_then(|v| v.as_f64()).unwrap_or(0.0) as i64;
+            let lo = if p.ty == ParamType::U32 { 0 } else { i32::MIN as i64 };
+            let r = match range {
+                Some((a, b)) => ui.add(egui::Slider::new(&mut x, a as i64..=b as i64).text(&p.name)),
+                None => {
+                    let r = ui.add(egui::DragValue::new(&mut x).range(lo..=u32::MAX as i64));
+                    ui.label(&p.name);
+                    r
+                }
+            };
+            if r.on_hover_text(&p.doc).changed() {
+                out = Some(Value::Int(x));
+            }
+        }
+        ParamType::Bool => {
+            let mut b = matches!(v, Some(Value::Bool(true)));
+            if ui.checkbox(&mut b, &p.name).on_hover_text(&p.doc).changed() {
+                out = Some(Value::Bool(b));
+            }
+        }
+        ParamType::Enum(choices) => {
+            let cur = match &v {
+                Some(Value::Str(s)) => s.clone(),
+                _ => choices[0].clone(),
+            };
+            egui::ComboBox::from_label(&p.name).selected_text(&cur).show_ui(ui, |ui| {
+                for c in choices {
+                    if ui.selectable_label(*c == cur, c).clicked() && *c != cur {
+                        out = Some(Value::Str(c.clone()));
+                    }
+                }
+            });
+        }
+        ParamType::Vec2 | ParamType::Vec3 | ParamType::Vec4 => {
+            let n = match p.ty {
+                ParamType::Vec2 => 2,
+                ParamType::Vec3 => 3,
+                _ => 4,
+            };
+            let mut xs = v.as_ref().and_then(|v| v.as_f64_list()).unwrap_or_default();
+            xs.resize(n, 0.0);
+            let mut any = false;
+            for x in xs.iter_mut() {
+                any |= ui.add(egui::DragValue::new(x).speed(0.5).max_decimals(2)).changed();
+            }
+            ui.label(&p.name).on_hover_text(&p.doc);
+            if any {
+                out = Some(Value::List(xs.into_iter().map(Value::Float).collect()));
+            }
+        }
+        ParamType::Path | ParamType::Str => {
+            // Committed on Enter or when the field loses focus (a new file loads then).
+            let id = ui.id().with(("param text", &p.name));
+            let cur = match &v {
+                Some(Value::Str(s)) => s.clone(),
+                _ => String::new(),
+            };
+            let mut text = ui.data_mut(|d| d.get_temp::<String>(id)).unwrap_or_else(|| cur.clone());
+            let r = ui.add(egui::TextEdit::singleline(&mut text).desired_width(150.0)).on_hover_text(&p.doc);
+            ui.label(&p.name);
+            if r.lost_focus() {
+                ui.data_mut(|d| d.remove::<String>(id));
+                if text != cur {
+                    out = Some(Value::Str(text));
+                }
+            } else if r.has_focus() {
+                ui.data_mut(|d| d.insert_temp(id, text));
+            }
+        }
+        _ => {
+            ui.label(format!("{}: {}", p.name, v.map(|v| v.to_string()).unwrap_or_default()));
+        }
+    });
+    out
+}
