@@ -270,3 +270,34 @@ fn viewer_opens_a_broken_graph_and_recovers_when_it_is_fixed() {
         "the new file is what is drawn"
     );
 }
+
+#[test]
+fn node_editor_adds_a_kind_from_its_menu() {
+    let Some(mut h) = harness() else { return };
+    let n0 = h.state().graph().unwrap().nodes().count();
+    // Right-click the editor's background (below the graph), then Add node › clip › clip.plane.
+    let r = h.state().view3d_rect();
+    let p = egui::pos2(r.left() + 20.0, 590.0);
+    h.hover_at(p);
+    h.step();
+    h.event(egui::Event::PointerButton { pos: p, button: egui::PointerButton::Secondary, pressed: true, modifiers: egui::Modifiers::NONE });
+    h.step();
+    h.event(egui::Event::PointerButton {
+        pos: p,
+        button: egui::PointerButton::Secondary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.run_steps(2);
+    assert!(h.query_by_label("Add node").is_some(), "the graph menu opened");
+    h.get_by_label("clip ⏵").click();
+    h.run_steps(2);
+    h.get_by_label("clip.plane").click();
+    h.run_steps(2);
+    let g = h.state().graph().unwrap();
+    assert_eq!(g.nodes().count(), n0 + 1, "a node was added");
+    let id = g.nodes().find(|n| n.kind == "clip.plane").expect("the new clip.plane").id;
+    settle(&mut h);
+    // Unwired, it is an error on that node (E006 missing input), and nothing crashed.
+    assert!(h.state().node_errors().contains_key(&id), "{:?}", h.state().node_errors());
+}
