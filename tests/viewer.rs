@@ -295,6 +295,7 @@ fn viewer_probe_follows_the_pointer_with_shift() {
     assert!(h.state().status().starts_with("picked"), "{}", h.state().status());
     settle(&mut h);
     assert_eq!(h.state().pipeline_builds(), builds, "moving the probe builds no pipeline");
+}
 
 #[test]
 fn node_editor_adds_a_kind_from_its_menu() {
