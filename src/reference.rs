@@ -10,12 +10,12 @@
 mod cutting;
 
 use crate::compile::plan::{ExtraSource, Plan};
-use cutting::{FieldRef, FrameCtx, IntervalArg, Ivs, Ray};
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::render::data::{self, FrameData};
 use crate::value::Typed;
 use crate::volume::Volume;
+use cutting::{FieldRef, FrameCtx, IntervalArg, Ivs, Ray};
 use glam::{Mat3, Mat4, Vec2, Vec3, Vec4};
 use std::collections::BTreeMap;
 
@@ -454,43 +454,43 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
     let composite_step = |comp: &mut Composite, c: Vec4, inside: u32| -> bool {
         let premul = (c.truncate() * c.w).extend(c.w);
         match comp {
-                        Composite::FrontToBack { acc, ert } => {
-                            let mut al = c.w.clamp(0.0, 1.0);
-                            if al < 1.0 {
-                                al = 1.0 - (1.0 - al).powf(frame.step_mm / frame.opacity_unit);
-                            }
-                            *acc += (1.0 - acc.w) * (c.truncate() * al).extend(al);
-                            acc.w < *ert
-                        }
-                        Composite::Mip(best) => {
-                            if inside > 0 {
-                                *best = best.max(premul);
-                            }
-                            true
-                        }
-                        Composite::Minip(low, seen) => {
-                            if inside > 0 {
-                                *low = low.min(premul);
-                                *seen = true;
-                            }
-                            true
-                        }
-                        Composite::Average(sum, n) => {
-                            if inside > 0 {
-                                *sum += premul;
-                                *n += 1.0;
-                            }
-                            true
-                        }
-                        Composite::FirstHit { hit, threshold } => {
-                            if c.w >= *threshold && c.w > 0.0 {
-                                *hit = c.truncate().extend(1.0);
-                                false
-                            } else {
-                                true
-                            }
-                        }
-                    }
+            Composite::FrontToBack { acc, ert } => {
+                let mut al = c.w.clamp(0.0, 1.0);
+                if al < 1.0 {
+                    al = 1.0 - (1.0 - al).powf(frame.step_mm / frame.opacity_unit);
+                }
+                *acc += (1.0 - acc.w) * (c.truncate() * al).extend(al);
+                acc.w < *ert
+            }
+            Composite::Mip(best) => {
+                if inside > 0 {
+                    *best = best.max(premul);
+                }
+                true
+            }
+            Composite::Minip(low, seen) => {
+                if inside > 0 {
+                    *low = low.min(premul);
+                    *seen = true;
+                }
+                true
+            }
+            Composite::Average(sum, n) => {
+                if inside > 0 {
+                    *sum += premul;
+                    *n += 1.0;
+                }
+                true
+            }
+            Composite::FirstHit { hit, threshold } => {
+                if c.w >= *threshold && c.w > 0.0 {
+                    *hit = c.truncate().extend(1.0);
+                    false
+                } else {
+                    true
+                }
+            }
+        }
     };
     let sample_dyn = |slot: usize, v: Vec3, nearest: bool| sample(slot, v, if nearest { 1 } else { 0 });
     let fctx = FrameCtx { step: frame.step_mm, max_samples: frame.max_samples, forward: frame.forward };
@@ -567,21 +567,21 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             for use_ in &plan.intervals {
                 for &c in &use_.chains {
                     cut[c] = true;
-                    let px = PixelPasses { pixel: (px as i32, py as i32), size, passes: &pass_images };
-                    ivs_c[c] = eval_interval(use_.node, &per_ray, &ray, &ivs_c[c], &fctx, &sample_dyn, &px, 0)?;
+                    let px = PixelPasses { fr: &fctx, sample: &sample_dyn, pixel: (px as i32, py as i32), size, passes: &pass_images };
+                    ivs_c[c] = eval_interval(use_.node, &per_ray, &ray, &ivs_c[c], &px, 0)?;
                 }
             }
             let union = ivs_c.iter().skip(1).fold(ivs_c[0].clone(), |acc, x| acc.union(x));
             let _ = tmax;
             let step = frame.step_mm;
-            if ray.focal {
-                if let Some((_, p, args)) = plan.ray.and_then(|r| per_ray.get(&r)) {
-                    let Some(PerRayArg::Field(fr)) = args.first() else { return Err("ray.lens needs its volume".into()) };
-                    let row = &luts[lut_row(plan.ray.unwrap_or_default()).unwrap_or(0)];
-                    let c = cutting::lens_focal(p, &ray, &union, fr, row, &fctx, &sample_dyn);
-                    out.push(c + (1.0 - c.w) * (bg.truncate() * bg.w).extend(bg.w));
-                    continue;
-                }
+            if ray.focal
+                && let Some((_, p, args)) = plan.ray.and_then(|r| per_ray.get(&r))
+            {
+                let Some(PerRayArg::Field(fr)) = args.first() else { return Err("ray.lens needs its volume".into()) };
+                let row = &luts[lut_row(plan.ray.unwrap_or_default()).unwrap_or(0)];
+                let c = cutting::lens_focal(p, &ray, &union, fr, row, &fctx, &sample_dyn);
+                out.push(c + (1.0 - c.w) * (bg.truncate() * bg.w).extend(bg.w));
+                continue;
             }
             // Sections: (t, straight colour), composited once each, in depth order among the samples.
             let mut sections: Vec<(f32, Vec4, bool)> = Vec::new();
@@ -589,7 +589,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 let (_, p, args) = &per_ray[sec];
                 let Some(PerRayArg::Field(fr)) = args.first() else { return Err("section.plane needs its volume".into()) };
                 let st = cutting::section_t(p, &ray);
-                let sc = if st >= 0.0 { cutting::section(p, &ray, st, fr, &luts[lut_row(*sec).unwrap_or(0)], &sample_dyn) } else { Vec4::ZERO };
+                let sc =
+                    if st >= 0.0 { cutting::section(p, &ray, st, fr, &luts[lut_row(*sec).unwrap_or(0)], &sample_dyn) } else { Vec4::ZERO };
                 sections.push((st, sc, st < 0.0 || sc.w <= 0.0));
             }
             let mut comp = match composite_kind.as_str() {
@@ -759,22 +760,17 @@ enum PerRayArg {
 type PerRayModels = BTreeMap<u32, (String, Params, Vec<PerRayArg>)>;
 
 /// Evaluates interval node `node` (its interval inputs first) on `ivs`.
+/// What interval nodes read besides the ray: the frame, the volumes, and
+/// the pixel with the pre-pass images.
 struct PixelPasses<'a> {
+    fr: &'a FrameCtx,
+    sample: cutting::Sampler<'a>,
     pixel: (i32, i32),
     size: [u32; 2],
     passes: &'a BTreeMap<u32, Vec<Vec4>>,
 }
 
-fn eval_interval(
-    node: u32,
-    models: &PerRayModels,
-    ray: &Ray,
-    ivs: &Ivs,
-    fr: &FrameCtx,
-    sample: cutting::Sampler,
-    px: &PixelPasses,
-    depth: usize,
-) -> Result<Ivs, String> {
+fn eval_interval(node: u32, models: &PerRayModels, ray: &Ray, ivs: &Ivs, px: &PixelPasses, depth: usize) -> Result<Ivs, String> {
     let Some((kind, p, args)) = models.get(&node) else { return Err(format!("interval node {node} is not planned")) };
     if kind == "interval.idvr_frustum" {
         let pass = px.passes.get(&node).ok_or("the idvr pre-pass did not run")?;
@@ -787,10 +783,10 @@ fn eval_interval(
     for a in args {
         resolved.push(match a {
             PerRayArg::Field(f) => IntervalArg::Field(*f),
-            PerRayArg::Intervals(dep) => IntervalArg::Intervals(eval_interval(*dep, models, ray, ivs, fr, sample, px, depth + 1)?),
+            PerRayArg::Intervals(dep) => IntervalArg::Intervals(eval_interval(*dep, models, ray, ivs, px, depth + 1)?),
         });
     }
-    Ok(cutting::interval(kind, p, ray, ivs, &resolved, fr, sample))
+    Ok(cutting::interval(kind, p, ray, ivs, &resolved, px.fr, px.sample))
 }
 
 /// `modulate.probe`: the focal table inside the sphere, the context colour outside.

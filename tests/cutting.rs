@@ -98,10 +98,15 @@ fn two_volumes(cut: &[(u32, &str, &str, &str)], intervals: &str, sections: &str)
 fn every_interval_kind_matches_the_reference() {
     let dir = tempfile::tempdir().unwrap();
     phantoms(dir.path());
-    let cases: Vec<(&str, Vec<(u32, &str, &str, &str)>, &str)> = vec![
+    type Case<'a> = (&'a str, Vec<(u32, &'a str, &'a str, &'a str)>, &'a str);
+    let cases: Vec<Case> = vec![
         ("plane_front", vec![(40, "interval.plane", "", "point = [0.0, 0.0, 2.0], normal = [0.3, -0.4, 1.0], mode = \"front\"")], "40"),
         ("plane_back", vec![(40, "interval.plane", "", "point = [2.0, 0.0, 0.0], normal = [1.0, -1.0, 0.2], mode = \"back\"")], "40"),
-        ("plane_both", vec![(40, "interval.plane", "", "point = [0.0, 0.0, 4.0], normal = [0.0, 0.0, 1.0], mode = \"both\", thickness = 7.0")], "40"),
+        (
+            "plane_both",
+            vec![(40, "interval.plane", "", "point = [0.0, 0.0, 4.0], normal = [0.0, 0.0, 1.0], mode = \"both\", thickness = 7.0")],
+            "40",
+        ),
         ("box_in", vec![(40, "interval.box", "", "center = [2.0, 0.0, 1.0], size = [14.0, 20.0, 16.0], rotate = [0.0, 20.0, 30.0]")], "40"),
         ("box_out", vec![(40, "interval.box", "", "center = [4.0, -4.0, 4.0], size = [12.0, 12.0, 12.0], mode = \"exclusion\"")], "40"),
         ("sphere_in", vec![(40, "interval.sphere", "", "center = [1.0, 2.0, 0.0], radius = 9.0")], "40"),
@@ -286,7 +291,12 @@ fn section_probe_and_lens_match_the_reference() {
     phantoms(dir.path());
     // Overview design: semi-transparent blob with an opaque section of the tube's volume.
     let g = two_volumes(
-        &[(40, "section.plane", "volume = 1", "point = [0.0, 0.0, -2.0], normal = [0.2, 0.1, 1.0], window_center = 0.5, window_width = 1.0")],
+        &[(
+            40,
+            "section.plane",
+            "volume = 1",
+            "point = [0.0, 0.0, -2.0], normal = [0.2, 0.1, 1.0], window_center = 0.5, window_width = 1.0",
+        )],
         "",
         "40",
     );
@@ -297,7 +307,12 @@ fn section_probe_and_lens_match_the_reference() {
         .node(1, "volume", "", "file = \"blob.nii\"")
         .node(2, "volume", "", "file = \"tube.nii\"")
         .node(3, "classify.lut1d", "in = 1", "tf = \"gray\", window_center = 0.4, window_width = 0.8, opacity = 0.5")
-        .node(4, "modulate.probe", "in = 3", "center = [2.0, -3.0, 2.0], radius = 7.0, tf = \"hot\", window_center = 0.5, window_width = 0.6, context_opacity = 0.4")
+        .node(
+            4,
+            "modulate.probe",
+            "in = 3",
+            "center = [2.0, -3.0, 2.0], radius = 7.0, tf = \"hot\", window_center = 0.5, window_width = 0.6, context_opacity = 0.4",
+        )
         .node(5, "shade.phong", "in = 4", "")
         .node(20, "control.plane", "", "normal = [0.0, 0.0, 1.0], point = [0.0, 0.0, 3.0]")
         .node(6, "clip.plane", "in = 2, plane = 20", "")
@@ -308,7 +323,12 @@ fn section_probe_and_lens_match_the_reference() {
     compare("probe_and_clip", &graph_in(dir.path(), "probe.toml", &text));
     // The lens over the blob.
     let g = two_volumes(
-        &[(40, "ray.lens", "volume = 1", "center = [0.0, 0.0, 0.0], radius = 8.0, magnification = 2.5, focal_distance = 40.0, tf = \"hot\", window_center = 0.5, window_width = 0.6, threshold = 0.2")],
+        &[(
+            40,
+            "ray.lens",
+            "volume = 1",
+            "center = [0.0, 0.0, 0.0], radius = 8.0, magnification = 2.5, focal_distance = 40.0, tf = \"hot\", window_center = 0.5, window_width = 0.6, threshold = 0.2",
+        )],
         "",
         "",
     );
@@ -330,7 +350,14 @@ fn moving_a_cutting_object_or_the_probe_builds_no_pipeline() {
     let mut p = r.prepare(&g, &reg).unwrap();
     let before = r.render_image(&p, &g, [32, 32]).unwrap();
     let builds = r.pipeline_builds();
-    g.node_mut(40).unwrap().params.insert("center".into(), volgraph::value::Value::List(vec![volgraph::value::Value::Float(-3.0), volgraph::value::Value::Float(2.0), volgraph::value::Value::Float(0.0)]));
+    g.node_mut(40).unwrap().params.insert(
+        "center".into(),
+        volgraph::value::Value::List(vec![
+            volgraph::value::Value::Float(-3.0),
+            volgraph::value::Value::Float(2.0),
+            volgraph::value::Value::Float(0.0),
+        ]),
+    );
     g.node_mut(40).unwrap().params.insert("mode".into(), volgraph::value::Value::Str("inclusion".into()));
     r.update(&mut p, &g, &reg).unwrap();
     let after = r.render_image(&p, &g, [32, 32]).unwrap();
@@ -355,7 +382,11 @@ fn idvr_frustum_opens_a_view_onto_the_voi_and_matches_the_reference() {
             .node(4, "classify.lut1d", "in = 3", "tf = [[0.0, 0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0, 0.0], [0.51, 0.1, 0.4, 1.0, 1.0], [1.0, 0.1, 0.4, 1.0, 1.0]], window_center = 0.5, window_width = 1.0")
             .node(5, "combine.linear", "in = [2, 4]", "")
             .node(6, "interval.idvr_frustum", "voi = 3, apply_to = [1]", &format!("d = 8, r2 = 5.0, stride = {stride}"));
-        if cut { g.node(7, "composite.front_to_back", "in = 5, intervals = [6]", "") } else { g.node(7, "composite.front_to_back", "in = 5", "") }
+        if cut {
+            g.node(7, "composite.front_to_back", "in = 5, intervals = [6]", "")
+        } else {
+            g.node(7, "composite.front_to_back", "in = 5", "")
+        }
     };
     let Some(mut r) = renderer() else { return };
     let reg = registry();

@@ -169,10 +169,8 @@ fn per_ray_call(plan: &Plan, node: u32, suffix: &str, base: &str, reg: &Registry
 
 /// A control node's prelude struct, built from its parameters.
 fn control_value(node: u32, ty: &str, reg: &Registry) -> String {
-    let fields = reg
-        .kinds()
-        .find_map(|k| k.output.and_then(|t| t.control_struct()).filter(|(name, _)| *name == ty).map(|(_, f)| f))
-        .unwrap_or(&[]);
+    let fields =
+        reg.kinds().find_map(|k| k.output.and_then(|t| t.control_struct()).filter(|(name, _)| *name == ty).map(|(_, f)| f)).unwrap_or(&[]);
     let args: Vec<String> = fields.iter().map(|(f, _)| format!("params.n{node}.{f}")).collect();
     format!("{ty}({})", args.join(", "))
 }
@@ -228,7 +226,11 @@ fn emit_pre_pass(o: &mut Out, plan: &Plan, node: u32) {
 fn emit_section_composite(o: &mut Out, sec: u32, comp: u32, when: &str, indent: usize) {
     o.line(indent, &format!("if (!sdone{sec} && !done && {when}) {{"), Some(sec));
     o.line(indent + 1, &format!("sdone{sec} = true;"), Some(sec));
-    o.line(indent + 1, &format!("let sctx{sec} = SampleCtx(st{sec}, step, ray.origin + st{sec} * ray.dir, -ray.dir, index, 1u);"), Some(sec));
+    o.line(
+        indent + 1,
+        &format!("let sctx{sec} = SampleCtx(st{sec}, step, ray.origin + st{sec} * ray.dir, -ray.dir, index, 1u);"),
+        Some(sec),
+    );
     o.line(indent + 1, &format!("if (!n{comp}_composite(&st, sc{sec}, sctx{sec}, params.n{comp})) {{ done = true; }}"), Some(sec));
     o.line(indent, "}", Some(sec));
 }

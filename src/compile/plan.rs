@@ -262,7 +262,11 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         for src in g.inputs(node, "apply_to") {
             let volume = field_volume(g, reg, src);
             if kind_of(volume).stage != Stage::Volume {
-                d.push(err(node, "P003", format!("`apply_to` must name volumes (through transforms only); node {volume} is `{}`", kind_of(volume).name)));
+                d.push(err(
+                    node,
+                    "P003",
+                    format!("`apply_to` must name volumes (through transforms only); node {volume} is `{}`", kind_of(volume).name),
+                ));
                 continue;
             }
             let hits: Vec<usize> = chains.iter().enumerate().filter(|(_, c)| c.volume == volume).map(|(i, _)| i).collect();
@@ -298,10 +302,14 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         })
         .chain([combine, composite])
         .chain(per_ray.iter().map(|r| r.node))
-        .chain(chains.iter().flat_map(|c| c.extras.iter()).chain(per_ray.iter().flat_map(|r| r.extras.iter())).flat_map(|e| match &e.source {
-            ExtraSource::Field { volume, transforms, .. } => [*volume].into_iter().chain(transforms.iter().copied()).collect::<Vec<_>>(),
-            ExtraSource::Control { node, .. } | ExtraSource::Intervals { node } => vec![*node],
-        }))
+        .chain(chains.iter().flat_map(|c| c.extras.iter()).chain(per_ray.iter().flat_map(|r| r.extras.iter())).flat_map(
+            |e| match &e.source {
+                ExtraSource::Field { volume, transforms, .. } => {
+                    [*volume].into_iter().chain(transforms.iter().copied()).collect::<Vec<_>>()
+                }
+                ExtraSource::Control { node, .. } | ExtraSource::Intervals { node } => vec![*node],
+            },
+        ))
         .collect();
     used.sort();
     used.dedup();
@@ -484,7 +492,15 @@ fn extra_inputs(g: &SceneGraph, reg: &Registry, id: u32, volumes: &mut Vec<Volum
 }
 
 /// Adds per-ray node `id` after the interval nodes it reads (once).
-fn add_per_ray(g: &SceneGraph, reg: &Registry, id: u32, out: &mut Vec<PerRay>, volumes: &mut Vec<VolumeSlot>, d: &mut Diagnostics, depth: usize) {
+fn add_per_ray(
+    g: &SceneGraph,
+    reg: &Registry,
+    id: u32,
+    out: &mut Vec<PerRay>,
+    volumes: &mut Vec<VolumeSlot>,
+    d: &mut Diagnostics,
+    depth: usize,
+) {
     // `check` refuses cycles; the depth bound keeps a bug from recursing forever.
     if out.iter().any(|r| r.node == id) || depth > 64 {
         return;

@@ -268,7 +268,8 @@ fn contract_call_for(kind: &NodeKind) -> String {
     }
     let mut params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
     let mut args: String = extras.iter().map(|i| format!(", x_{}", i.name)).collect();
-    let pass_call = format!("\nfn vg_contract_pass(r: Ray, ivs: Intervals, p: Params{params}) -> vec4f {{ return pre_pass(r, ivs, p{args}); }}");
+    let pass_call =
+        format!("\nfn vg_contract_pass(r: Ray, ivs: Intervals, p: Params{params}) -> vec4f {{ return pre_pass(r, ivs, p{args}); }}");
     if kind.has_pass {
         params.push_str(", vg_pass: texture_2d<f32>");
         args.push_str(", vg_pass");
@@ -321,7 +322,8 @@ pub fn check_body(kind: &NodeKind) -> Result<(), Diagnostics> {
                 None,
             ));
         }
-        let params: String = kind.extra_inputs().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
+        let params: String =
+            kind.extra_inputs().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
         let args: String = kind.extra_inputs().map(|i| format!(", x_{}", i.name)).collect();
         calls.push_str(&format!("\nfn vg_contract_range(r: Ray, p: Params{params}) -> vec2f {{ return clip_range(r, p{args}); }}"));
     }

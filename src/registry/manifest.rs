@@ -519,7 +519,8 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
                 continue;
             }
         };
-        if !matches!(stage, Stage::Clip | Stage::Classify | Stage::Shade | Stage::Modulate | Stage::Interval | Stage::Ray | Stage::Section) {
+        if !matches!(stage, Stage::Clip | Stage::Classify | Stage::Shade | Stage::Modulate | Stage::Interval | Stage::Ray | Stage::Section)
+        {
             diags.push(Diagnostic::new(
                 "N012",
                 path,

@@ -822,7 +822,10 @@ fn build_pipeline(device: &wgpu::Device, c: &Compiled) -> Result<CachedPipeline,
     let mut prepasses = Vec::new();
     for node in c.plan.passes.iter().filter_map(|p| p.node) {
         let label = format!("volgraph pre-pass {node}");
-        prepasses.push((node, fullscreen_pipeline(device, &layouts[..layouts.len().min(3)], &c.wgsl, &label, &format!("fs_pass{node}"), PASS_FORMAT)?));
+        prepasses.push((
+            node,
+            fullscreen_pipeline(device, &layouts[..layouts.len().min(3)], &c.wgsl, &label, &format!("fs_pass{node}"), PASS_FORMAT)?,
+        ));
     }
     Ok(CachedPipeline { pipeline, layouts, prepasses })
 }
