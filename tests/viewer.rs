@@ -301,3 +301,38 @@ fn node_editor_adds_a_kind_from_its_menu() {
     // Unwired, it is an error on that node (E006 missing input), and nothing crashed.
     assert!(h.state().node_errors().contains_key(&id), "{:?}", h.state().node_errors());
 }
+
+#[test]
+fn slice_views_set_the_master_plane_and_the_focus_point() {
+    let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/avm_case.toml"))) else { return };
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let builds = h.state().pipeline_builds();
+    let vec3 = |h: &Harness<'static, Viewer>, id: u32, name: &str| {
+        let g = h.state().graph().unwrap();
+        volgraph::viewer::scene::vec3(volgraph::viewer::scene::param(g, h.state().registry(), id, name)).unwrap()
+    };
+    // "clip here" on the coronal view: the plane takes its normal (+y) through the crosshair.
+    h.get_all_by_label("clip here").nth(1).expect("three clip buttons").click();
+    h.run_steps(2);
+    assert_eq!(vec3(&h, 5, "normal"), [0.0, 1.0, 0.0]);
+    let x = h.state().crosshair().as_vec3().to_array();
+    assert_eq!(vec3(&h, 5, "point"), x);
+    // Shift-click in the axial view places the focus point there (same height as the crosshair).
+    let r = h.state().slice_rect(Axis::Axial);
+    let p = r.center() + egui::vec2(10.0, -8.0);
+    h.hover_at(p);
+    h.step();
+    h.event_modifiers(
+        egui::Event::PointerButton { pos: p, button: egui::PointerButton::Primary, pressed: true, modifiers: egui::Modifiers::SHIFT },
+        egui::Modifiers::SHIFT,
+    );
+    h.event_modifiers(
+        egui::Event::PointerButton { pos: p, button: egui::PointerButton::Primary, pressed: false, modifiers: egui::Modifiers::SHIFT },
+        egui::Modifiers::SHIFT,
+    );
+    h.run_steps(2);
+    let f = vec3(&h, 6, "pos");
+    assert!((f[2] - x[2]).abs() < 1e-3 && (f[0] - x[0]).abs() > 1.0, "focus placed in the axial plane: {f:?} vs crosshair {x:?}");
+    settle(&mut h);
+    assert_eq!(h.state().pipeline_builds(), builds, "plane and focus are parameters: no pipeline");
+}
