@@ -36,6 +36,11 @@ pub fn run(dirs: &[PathBuf], args: ViewArgs) -> Result<(), String> {
         // A broken graph is reported on stderr too, not only in the window.
         super::load_graph(&args.inputs[0])?;
         crate::viewer::Source::Graph(args.inputs[0].clone())
+    } else if let Some(p) = &args.quick.emit_graph {
+        // As for render: write the quick-look graph, then open it as a case.
+        let mut cache = crate::render::VolumeCache::default();
+        super::input_graph(&args.inputs, &args.quick, None, &reg, &mut cache)?;
+        crate::viewer::Source::Graph(p.clone())
     } else {
         let q = &args.quick;
         crate::viewer::Source::Files(

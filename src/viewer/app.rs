@@ -499,6 +499,10 @@ impl Viewer {
         let dt = ui.ctx().input(|i| i.unstable_dt) * 1000.0;
         self.frame_ms = if self.frame_ms == 0.0 { dt } else { self.frame_ms * 0.8 + dt * 0.2 };
         self.poll_background();
+        // GPU errors the renderer's sink caught while drawing (instead of a panic).
+        if let Some(Err(e)) = self.core.lock().ok().map(|c| c.renderer.gpu.take_errors()) {
+            self.error = Some(e.to_string());
+        }
         self.handle_screenshot_events(ui.ctx());
         let now = ui.ctx().input(|i| i.time);
 
