@@ -8,6 +8,7 @@
 //! is an error, never a silent difference.
 
 mod cutting;
+mod peeling;
 
 use crate::compile::plan::{ExtraSource, Plan};
 use crate::graph::SceneGraph;
@@ -263,6 +264,8 @@ fn combine(kind: &str, p: &Params, cs: &[Vec4]) -> Vec4 {
 }
 
 enum Composite {
+    OpacityPeeling(peeling::OpacityPeeling),
+    SkullPeeling(peeling::SkullPeeling),
     FrontToBack { acc: Vec4, ert: f32 },
     Mip(Vec4),
     Minip(Vec4, bool),
@@ -289,6 +292,8 @@ const MODELLED: &[&str] = &[
     "composite.minip",
     "composite.average",
     "composite.first_hit",
+    "composite.opacity_peeling",
+    "composite.skull_peeling",
     "control.plane",
     "control.point",
     "modulate.probe",
@@ -451,9 +456,35 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
     let sample =
         |slot: usize, v: Vec3, interpolation: u32| if interpolation == 1 { grids[slot].nearest(v) } else { grids[slot].trilinear(v) };
 
-    let composite_step = |comp: &mut Composite, c: Vec4, inside: u32| -> bool {
+    let sample_dyn = |slot: usize, v: Vec3, nearest: bool| sample(slot, v, if nearest { 1 } else { 0 });
+    // The composite's field inputs (the skull-peeling CT), sampled at a world point.
+    let composite_fields: Vec<FieldRef> = plan
+        .per_ray
+        .iter()
+        .filter(|r| r.node == plan.composite)
+        .flat_map(|r| r.extras.iter())
+        .filter_map(|e| match &e.source {
+            ExtraSource::Field { volume_slot, volume, transforms } => Some((volume_slot, volume, transforms)),
+            _ => None,
+        })
+        .map(|(slot, volume, transforms)| -> Result<FieldRef, String> {
+            let d = frame.volumes[*slot].dims;
+            Ok(FieldRef {
+                slot: *slot,
+                m: frame.volumes[*slot].voxel_from_world * registration(transforms)?.inverse(),
+                dims: Vec3::new(d[0] as f32, d[1] as f32, d[2] as f32),
+                nearest: u(&params(*volume)?, "interpolation") == 1,
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let composite_step = |comp: &mut Composite, c: Vec4, inside: u32, t: f32, pos: Vec3| -> bool {
         let premul = (c.truncate() * c.w).extend(c.w);
         match comp {
+            Composite::OpacityPeeling(op) => op.step(c, frame.step_mm, frame.opacity_unit),
+            Composite::SkullPeeling(sp) => {
+                let bone = composite_fields.first().map_or(0.0, |fr| cutting::field_value(fr, pos, &sample_dyn));
+                sp.step(c, t, bone, frame.step_mm, frame.opacity_unit)
+            }
             Composite::FrontToBack { acc, ert } => {
                 let mut al = c.w.clamp(0.0, 1.0);
                 if al < 1.0 {
@@ -492,7 +523,6 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             }
         }
     };
-    let sample_dyn = |slot: usize, v: Vec3, nearest: bool| sample(slot, v, if nearest { 1 } else { 0 });
     let fctx = FrameCtx { step: frame.step_mm, max_samples: frame.max_samples, forward: frame.forward };
     let (w, h) = (size[0] as usize, size[1] as usize);
     let camera_ray = |px: usize, py: usize| -> Ray {
@@ -598,6 +628,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 "composite.mip" => Composite::Mip(Vec4::ZERO),
                 "composite.minip" => Composite::Minip(Vec4::ONE, false),
                 "composite.average" => Composite::Average(Vec4::ZERO, 0.0),
+                "composite.opacity_peeling" => Composite::OpacityPeeling(peeling::OpacityPeeling::new(&composite_p)),
+                "composite.skull_peeling" => Composite::SkullPeeling(peeling::SkullPeeling::new(&composite_p)),
                 _ => Composite::FirstHit { hit: Vec4::ZERO, threshold: f(&composite_p, "threshold") },
             };
             let mut index = 0u32;
@@ -612,7 +644,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                     for sec in sections.iter_mut() {
                         if !sec.2 && !done && t >= sec.0 {
                             sec.2 = true;
-                            done = !composite_step(&mut comp, sec.1, 1);
+                            done = !composite_step(&mut comp, sec.1, 1, sec.0, ray.origin + sec.0 * ray.dir);
                         }
                     }
                     if done {
@@ -709,7 +741,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                         cols.push(col);
                     }
                     let c = combine(&combine_kind, &combine_p, &cols);
-                    let go = composite_step(&mut comp, c, inside);
+                    let go = composite_step(&mut comp, c, inside, t, pos);
                     if !go {
                         done = true;
                         break;
@@ -723,11 +755,13 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             for sec in sections.iter_mut() {
                 if !sec.2 && !done {
                     sec.2 = true;
-                    done = !composite_step(&mut comp, sec.1, 1);
+                    done = !composite_step(&mut comp, sec.1, 1, sec.0, ray.origin + sec.0 * ray.dir);
                 }
             }
             let result = match comp {
                 Composite::FrontToBack { acc, .. } => acc,
+                Composite::OpacityPeeling(op) => op.finish(),
+                Composite::SkullPeeling(sp) => sp.finish(),
                 Composite::Mip(b) => b,
                 Composite::Minip(l, seen) => {
                     if seen {
@@ -791,11 +825,18 @@ fn eval_interval(node: u32, models: &PerRayModels, ray: &Ray, ivs: &Ivs, px: &Pi
 
 /// `modulate.probe`: the focal table inside the sphere, the context colour outside.
 fn probe(c: Vec4, s: &Sample, p: &Params, lut: &[[f32; 4]]) -> Vec4 {
-    if s.pos.distance(v3(p, "center")) <= f(p, "radius") {
-        let fc = lut_lookup(lut, window01(s.value, f(p, "window_center"), f(p, "window_width")));
-        return fc.truncate().extend(fc.w * f(p, "opacity"));
+    let d = s.pos.distance(v3(p, "center"));
+    let (radius, edge) = (f(p, "radius"), f(p, "edge"));
+    let context = c.truncate().extend(c.w * f(p, "context_opacity"));
+    let mut w = if d <= radius { 1.0 } else { 0.0 };
+    if edge > 0.0 {
+        w = 1.0 - smoothstep(radius - 0.5 * edge, radius + 0.5 * edge, d);
     }
-    c.truncate().extend(c.w * f(p, "context_opacity"))
+    if w <= 0.0 {
+        return context;
+    }
+    let fc = lut_lookup(lut, window01(s.value, f(p, "window_center"), f(p, "window_width")));
+    context.lerp(fc.truncate().extend(fc.w * f(p, "opacity")), w)
 }
 
 /// The 8-bit image the GPU's unorm target would hold for these colours.

@@ -222,8 +222,23 @@ fn emit_pre_pass(o: &mut Out, plan: &Plan, node: u32) {
     o.line(0, "}", Some(node));
 }
 
+/// The composite's extra arguments at world point `pos`: each field input
+/// sampled there (0 outside its grid), as a `Sample`.
+fn composite_extras(plan: &Plan, comp: u32, pos: &str) -> String {
+    let Some(r) = plan.per_ray.iter().find(|r| r.node == comp) else { return String::new() };
+    let mut s = String::new();
+    for (j, e) in r.extras.iter().enumerate() {
+        if let ExtraSource::Field { volume_slot, .. } = &e.source {
+            s.push_str(&format!(
+                ", Sample(field_value(f{comp}_{j}, {pos}), vec3f(0.0), vec3f(0.0), {pos}, vec3f(0.0), {volume_slot}u, 0u)"
+            ));
+        }
+    }
+    s
+}
+
 /// Composites section `sec` once, when `when` first holds.
-fn emit_section_composite(o: &mut Out, sec: u32, comp: u32, when: &str, indent: usize) {
+fn emit_section_composite(o: &mut Out, plan: &Plan, sec: u32, comp: u32, when: &str, indent: usize) {
     o.line(indent, &format!("if (!sdone{sec} && !done && {when}) {{"), Some(sec));
     o.line(indent + 1, &format!("sdone{sec} = true;"), Some(sec));
     o.line(
@@ -231,7 +246,8 @@ fn emit_section_composite(o: &mut Out, sec: u32, comp: u32, when: &str, indent: 
         &format!("let sctx{sec} = SampleCtx(st{sec}, step, ray.origin + st{sec} * ray.dir, -ray.dir, index, 1u);"),
         Some(sec),
     );
-    o.line(indent + 1, &format!("if (!n{comp}_composite(&st, sc{sec}, sctx{sec}, params.n{comp})) {{ done = true; }}"), Some(sec));
+    let cx = composite_extras(plan, comp, &format!("sctx{sec}.pos"));
+    o.line(indent + 1, &format!("if (!n{comp}_composite(&st, sc{sec}, sctx{sec}, params.n{comp}{cx})) {{ done = true; }}"), Some(sec));
     o.line(indent, "}", Some(sec));
 }
 
@@ -462,7 +478,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(3, "if (t > t_end || index >= max_samples) { break; }", None);
     o.line(3, "let pos = ray.origin + t * ray.dir;", None);
     for sec in &plan.sections {
-        emit_section_composite(o, *sec, comp, &format!("t >= st{sec}"), 3);
+        emit_section_composite(o, plan, *sec, comp, &format!("t >= st{sec}"), 3);
     }
     o.line(3, "var inside = 0u;", None);
     for c in 0..n {
@@ -480,14 +496,15 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     let ss = (0..n).map(|c| format!("s{c}")).collect::<Vec<_>>().join(", ");
     o.line(3, &format!("let c = n{comb}_combine(array<vec4f, {n}>({cs}), array<Sample, {n}>({ss}), params.n{comb});"), Some(comb));
     o.line(3, "let ctx = SampleCtx(t, step, pos, -ray.dir, index, inside);", None);
-    o.line(3, &format!("if (!n{comp}_composite(&st, c, ctx, params.n{comp})) {{ done = true; break; }}"), Some(comp));
+    let cx = composite_extras(plan, comp, "pos");
+    o.line(3, &format!("if (!n{comp}_composite(&st, c, ctx, params.n{comp}{cx})) {{ done = true; break; }}"), Some(comp));
     o.line(3, "k += 1u;", None);
     o.line(3, "index += 1u;", None);
     o.line(2, "}", None);
     o.line(1, "}", None);
     // Sections behind every sample still show (unless the ray is already opaque).
     for sec in &plan.sections {
-        emit_section_composite(o, *sec, comp, "true", 1);
+        emit_section_composite(o, plan, *sec, comp, "true", 1);
     }
     o.line(1, &format!("let result = n{comp}_composite_finish(st, params.n{comp});"), Some(comp));
     o.line(1, "let bg = frame.background;", None);

@@ -283,7 +283,9 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         add_per_ray(g, reg, node, &mut per_ray, &mut volumes, &mut d, 0);
         intervals.push(IntervalUse { node, chains: targets });
     }
-    for node in ray.iter().chain(&sections) {
+    // The composite's extra inputs (a CT deciding bone for skull peeling) are
+    // read at every sample, through the same field handles as per-ray nodes.
+    for node in ray.iter().chain(&sections).chain([&composite]) {
         add_per_ray(g, reg, *node, &mut per_ray, &mut volumes, &mut d, 0);
     }
     if !d.is_empty() {

@@ -519,12 +519,23 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
                 continue;
             }
         };
-        if !matches!(stage, Stage::Clip | Stage::Classify | Stage::Shade | Stage::Modulate | Stage::Interval | Stage::Ray | Stage::Section)
-        {
+        if !matches!(
+            stage,
+            Stage::Clip
+                | Stage::Classify
+                | Stage::Shade
+                | Stage::Modulate
+                | Stage::Interval
+                | Stage::Ray
+                | Stage::Section
+                | Stage::Composite
+        ) {
             diags.push(Diagnostic::new(
                 "N012",
                 path,
-                format!("input `{name}`: only clip, classify, shade, modulate, interval, ray and section kinds take extra inputs"),
+                format!(
+                    "input `{name}`: only clip, classify, shade, modulate, composite, interval, ray and section kinds take extra inputs"
+                ),
             ));
             continue;
         }

@@ -1,0 +1,62 @@
+// phase: 0 before the skin, 1 between skin and bone (accumulating, may be
+// peeled), 2 inside bone, 3 behind bone (accumulating the brain), 4 no bone
+// in front of the brain (T1): plain front-to-back from the skin on.
+struct State {
+    acc: vec4f,       // premultiplied
+    phase: u32,
+    skin_t: f32,      // t of the first skin sample
+    exit_t: f32,      // t where the ray last left bone
+    exit_acc: vec4f,  // the accumulation at that point (T2 drops what follows)
+}
+
+fn composite_init(p: Params) -> State {
+    return State(vec4f(0.0), 0u, 0.0, 0.0, vec4f(0.0));
+}
+
+fn accumulate(st: ptr<function, State>, c: vec4f, ctx: SampleCtx) {
+    var a = clamp(c.a, 0.0, 1.0);
+    if (a < 1.0) {
+        a = 1.0 - pow(1.0 - a, ctx.step / frame.step.y);
+    }
+    (*st).acc += (1.0 - (*st).acc.a) * vec4f(c.rgb * a, a);
+}
+
+fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params, bone: Sample) -> bool {
+    let is_bone = bone.value > p.bone_threshold;
+    if ((*st).phase == 0u) {
+        if (bone.value <= p.skin_threshold && !is_bone) {
+            accumulate(st, c, ctx); // in front of the skin: nothing dense, but keep what is there
+            return (*st).acc.a < p.ert;
+        }
+        (*st).phase = 1u;
+        (*st).skin_t = ctx.t;
+    }
+    if ((*st).phase == 1u) {
+        if (p.t1 > 0.0 && ctx.t - (*st).skin_t > p.t1) {
+            (*st).phase = 4u; // no bone near the skin: none in front of the brain
+        } else if (is_bone) {
+            (*st).acc = vec4f(0.0);
+            (*st).phase = 2u;
+            return true;
+        }
+    }
+    if ((*st).phase == 2u) {
+        if (is_bone) { return true; }
+        (*st).phase = 3u;
+        (*st).exit_t = ctx.t;
+        (*st).exit_acc = (*st).acc;
+    }
+    if ((*st).phase == 3u && is_bone) {
+        if (p.t2 > 0.0 && ctx.t - (*st).exit_t <= p.t2) {
+            (*st).acc = (*st).exit_acc; // the same bone: drop the tissue in between
+            (*st).phase = 2u;
+            return true;
+        }
+    }
+    accumulate(st, c, ctx);
+    return (*st).acc.a < p.ert;
+}
+
+fn composite_finish(st: State, p: Params) -> vec4f {
+    return st.acc;
+}
