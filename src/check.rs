@@ -219,7 +219,8 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
             }
         }
     }
-    // Every volume's subtree must reach a combine node.
+    // Every volume's subtree must reach a combine node — or the composite,
+    // for a volume read only as an input (the CT that decides bone).
     for n in g.nodes() {
         if reg.kind(&n.kind).map(|k| k.stage) != Some(Stage::Volume) {
             continue;
@@ -232,7 +233,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
                 continue;
             }
             for (c, _) in g.consumers(id) {
-                if g.node(c).and_then(|cn| reg.kind(&cn.kind)).map(|k| k.stage) == Some(Stage::Combine) {
+                if matches!(g.node(c).and_then(|cn| reg.kind(&cn.kind)).map(|k| k.stage), Some(Stage::Combine | Stage::Composite)) {
                     reaches = true;
                 }
                 stack.push(c);

@@ -63,6 +63,14 @@ impl Phantom {
         enc.finish()?.sync_all()
     }
 
+    /// Writes a gzip-compressed NIfTI-1 (`.nii.gz`), float32: for values a
+    /// uint8 scale cannot hold (a CT in Hounsfield units, negative in air).
+    pub fn write_nifti_gz(&self, path: &Path) -> std::io::Result<()> {
+        let mut enc = flate2::write::GzEncoder::new(std::fs::File::create(path)?, flate2::Compression::best());
+        enc.write_all(&self.nifti_bytes(false))?;
+        enc.finish()?.sync_all()
+    }
+
     /// Writes `frames` (same grid; the first one's affine) as one 4D NIfTI-1
     /// file, float32, frame after frame: a time series for tests.
     ///
@@ -171,4 +179,57 @@ pub fn layered_cube(n: usize) -> Phantom {
         if m < h { (0.3 + 0.6 * (1.0 - m / h)) as f32 } else { 0.0 }
     });
     p
+}
+
+/// Which special cases a head phantom carries (each breaks plain skull
+/// peeling in the way Beyer §5.2's extensions repair).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct HeadFeatures {
+    /// Skin and bone removed in a 30° cone around +x: no bone in front of
+    /// the brain there (the T₁ case).
+    pub craniotomy: bool,
+    /// Below the brain (in a cone around −z), a second thin bone plate
+    /// 3 voxels inside the skull with bright soft tissue between them (the
+    /// skull base, the T₂ case).
+    pub skull_base: bool,
+}
+
+/// A head phantom as a registered CT (Hounsfield units) and MR (0…1) pair
+/// on one grid of `n`³ voxels of `spacing` mm, centred on the origin.
+/// Radii as fractions of R = 0.45 n·spacing: brain (CT 40, MR 0.6 with
+/// ±0.05 "gyri") inside 0.76 R, CSF (CT 10, MR 0.3) to 0.8 R, bone (CT
+/// 1500, MR 0.1) to 0.9 R, scalp (CT 30, MR 0.9: fat is bright in T1) to R,
+/// air (CT −1000, MR 0) outside.
+pub fn head(n: usize, spacing: f64, features: HeadFeatures) -> (Phantom, Phantom) {
+    let mut ct = Phantom::centred([n; 3], [spacing; 3]);
+    let mut mr = ct.clone();
+    let r = 0.45 * n as f64 * spacing;
+    // (CT, MR) at a world point.
+    let tissue = |w: glam::DVec3| -> (f32, f32) {
+        let d = w.length() / r;
+        let in_hole = features.craniotomy && w.x > 0.0 && (w.y * w.y + w.z * w.z).sqrt() < w.x * (30f64.to_radians()).tan();
+        if d < 0.76 {
+            if features.skull_base && w.z < -0.6 * w.length() && d > 0.76 - 3.0 * spacing / r - 0.08 {
+                // The inner bone plate of the skull base, then bright tissue out to the skull.
+                return if d < 0.76 - 3.0 * spacing / r { (1500.0, 0.1) } else { (60.0, 0.9) };
+            }
+            let gyri = 0.05 * ((w.x * 0.4).sin() * (w.y * 0.4).sin() * (w.z * 0.4).sin());
+            return (40.0, (0.6 + gyri) as f32);
+        }
+        if in_hole && d >= 0.76 {
+            return (-1000.0, 0.0);
+        }
+        if d < 0.8 {
+            (10.0, 0.3)
+        } else if d < 0.9 {
+            (1500.0, 0.1)
+        } else if d < 1.0 {
+            (30.0, 0.9)
+        } else {
+            (-1000.0, 0.0)
+        }
+    };
+    ct.fill(|w, _| tissue(w).0);
+    mr.fill(|w, _| tissue(w).1);
+    (ct, mr)
 }

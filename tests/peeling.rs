@@ -1,0 +1,164 @@
+//! Peeling composites (issue 7, Beyer §5.2 and opacity peeling): against the
+//! CPU oracle, and on a head phantom (CT + MR of one head) whose brain must
+//! show with no bone or skin in front of it from six directions; the T₁ and
+//! T₂ extensions each have a phantom that fails without them.
+
+mod common;
+use common::*;
+use volgraph::phantom::{HeadFeatures, head};
+
+/// MR table: brain (0.55–0.65) red, scalp (0.9) green, the rest clear.
+const MR_TF: &str = "tf = [[0.0, 0.0, 0.0, 0.0, 0.0], [0.47, 0.0, 0.0, 0.0, 0.0], [0.5, 1.0, 0.2, 0.2, 0.5], [0.7, 1.0, 0.2, 0.2, 0.5], [0.73, 0.0, 0.0, 0.0, 0.0], [0.82, 0.0, 0.0, 0.0, 0.0], [0.85, 0.2, 1.0, 0.2, 0.6], [1.0, 0.2, 1.0, 0.2, 0.6]], window_center = 0.5, window_width = 1.0";
+
+fn write_head(dir: &std::path::Path, name: &str, features: HeadFeatures) {
+    let (ct, mr) = head(48, 1.0, features);
+    ct.write_nifti(&dir.join(format!("{name}_ct.nii"))).unwrap();
+    mr.write_nifti(&dir.join(format!("{name}_mr.nii"))).unwrap();
+}
+
+/// Faint brain, clear scalp: rays cross the whole head, so the far bone matters.
+const FAINT_TF: &str = "tf = [[0.0, 0.0, 0.0, 0.0, 0.0], [0.47, 0.0, 0.0, 0.0, 0.0], [0.5, 1.0, 0.2, 0.2, 0.03], [0.7, 1.0, 0.2, 0.2, 0.03], [0.73, 0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0, 0.0]], window_center = 0.5, window_width = 1.0";
+
+fn graph(name: &str, eye: [f32; 3], up: [f32; 3], composite: &str, params: &str) -> String {
+    graph_tf(name, eye, up, composite, params, MR_TF)
+}
+
+fn graph_tf(name: &str, eye: [f32; 3], up: [f32; 3], composite: &str, params: &str, tf: &str) -> String {
+    let peel = composite == "composite.skull_peeling";
+    let inputs = if peel { "in = 3, bone = 2" } else { "in = 3" };
+    let ct = if peel { format!("[[node]]\nid = 2\nkind = \"volume\"\nparams = {{ file = \"{name}_ct.nii\" }}\n") } else { String::new() };
+    format!(
+        "[scene]\nsize = [40, 40]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\n\
+         [camera]\nprojection = \"orthographic\"\neye = {eye:?}\ntarget = [0.0, 0.0, 0.0]\nup = {up:?}\northo_height = 48.0\n\
+         [[node]]\nid = 1\nkind = \"volume\"\nparams = {{ file = \"{name}_mr.nii\" }}\n\
+         {ct}\
+         [[node]]\nid = 4\nkind = \"classify.lut1d\"\ninputs = {{ in = 1 }}\nparams = {{ {tf} }}\n\
+         [[node]]\nid = 3\nkind = \"combine.linear\"\ninputs = {{ in = [4] }}\n\
+         [[node]]\nid = 9\nkind = \"{composite}\"\ninputs = {{ {inputs} }}\nparams = {{ {params} }}\n"
+    )
+}
+
+/// Red minus green at a pixel: > 0 where the brain shows, < 0 where skin does.
+fn redness(img: &image::RgbaImage, x: u32, y: u32) -> i32 {
+    let p = img.get_pixel(x, y).0;
+    p[0] as i32 - p[1] as i32
+}
+
+const VIEWS: [([f32; 3], [f32; 3]); 6] = [
+    ([80.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+    ([-80.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+    ([0.0, 80.0, 0.0], [0.0, 0.0, 1.0]),
+    ([0.0, -80.0, 0.0], [0.0, 0.0, 1.0]),
+    ([0.0, 0.0, 80.0], [0.0, 1.0, 0.0]),
+    ([0.0, 0.0, -80.0], [0.0, 1.0, 0.0]),
+];
+
+#[test]
+fn skull_peeling_shows_the_brain_from_six_directions_and_matches_the_reference() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    write_head(dir.path(), "head", HeadFeatures::default());
+    for (i, (eye, up)) in VIEWS.iter().enumerate() {
+        let peeled = graph_in(dir.path(), "p.toml", &graph("head", *eye, *up, "composite.skull_peeling", ""));
+        let (gpu, cpu) = gpu_and_reference(&mut r, &peeled, &reg);
+        keep(&gpu, &format!("peel_skull_view{i}.png"));
+        assert!(max_diff(&gpu, &cpu) <= 2, "view {i}: GPU and reference differ by {}/255", max_diff(&gpu, &cpu));
+        let plain = graph_in(dir.path(), "f.toml", &graph("head", *eye, *up, "composite.front_to_back", ""));
+        let p = r.prepare(&plain, &reg).unwrap();
+        let dvr = r.render_image(&p, &plain, [40, 40]).unwrap();
+        keep(&dvr, &format!("peel_plain_view{i}.png"));
+        // 40 px over 48 mm: pixel centres within 12 mm of the axis look at the brain (radius 16.4 mm).
+        let mut brain_pixels = 0;
+        for y in 0..40 {
+            for x in 0..40 {
+                let (u, v) = ((x as f32 + 0.5) * 1.2 - 24.0, (y as f32 + 0.5) * 1.2 - 24.0);
+                if (u * u + v * v).sqrt() < 12.0 {
+                    assert!(redness(&gpu, x, y) > 60, "view {i}: pixel ({x}, {y}) is not brain: {:?}", gpu.get_pixel(x, y));
+                    assert!(
+                        dvr.get_pixel(x, y).0[1] > 100,
+                        "view {i}: without peeling the skin shows at ({x}, {y}): {:?}",
+                        dvr.get_pixel(x, y)
+                    );
+                    brain_pixels += 1;
+                }
+            }
+        }
+        assert!(brain_pixels > 250);
+    }
+}
+
+#[test]
+fn t1_keeps_the_brain_where_no_bone_covers_it() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    write_head(dir.path(), "crani", HeadFeatures { craniotomy: true, ..Default::default() });
+    let eye = [80.0, 0.0, 0.0];
+    let up = [0.0, 0.0, 1.0];
+    let with = graph_in(dir.path(), "with.toml", &graph_tf("crani", eye, up, "composite.skull_peeling", "t1 = 20.0", FAINT_TF));
+    let (gpu, cpu) = gpu_and_reference(&mut r, &with, &reg);
+    keep(&gpu, "peel_t1_on.png");
+    assert!(max_diff(&gpu, &cpu) <= 2);
+    let without = graph_in(dir.path(), "without.toml", &graph_tf("crani", eye, up, "composite.skull_peeling", "t1 = 0.0", FAINT_TF));
+    let (off, off_cpu) = gpu_and_reference(&mut r, &without, &reg);
+    keep(&off, "peel_t1_off.png");
+    assert!(max_diff(&off, &off_cpu) <= 2);
+    // The hole is a 30° cone around +x: seen from +x, the centre pixels look through it.
+    for (x, y) in [(19, 19), (20, 20), (19, 21), (21, 19)] {
+        assert!(gpu.get_pixel(x, y).0[0] > 80, "T1 on: the brain shows through the craniotomy at ({x}, {y}): {:?}", gpu.get_pixel(x, y));
+        assert!(off.get_pixel(x, y).0[0] < 30, "T1 off: the far bone resets the brain away at ({x}, {y}): {:?}", off.get_pixel(x, y));
+    }
+}
+
+#[test]
+fn t2_merges_the_skull_base_pieces() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    write_head(dir.path(), "base", HeadFeatures { skull_base: true, ..Default::default() });
+    let eye = [0.0, 0.0, -80.0];
+    let up = [0.0, 1.0, 0.0];
+    let with = graph_in(dir.path(), "with.toml", &graph("base", eye, up, "composite.skull_peeling", "t2 = 8.0"));
+    let (gpu, cpu) = gpu_and_reference(&mut r, &with, &reg);
+    keep(&gpu, "peel_t2_on.png");
+    assert!(max_diff(&gpu, &cpu) <= 2);
+    let without = graph_in(dir.path(), "without.toml", &graph("base", eye, up, "composite.skull_peeling", "t2 = 0.0"));
+    let (off, off_cpu) = gpu_and_reference(&mut r, &without, &reg);
+    keep(&off, "peel_t2_off.png");
+    assert!(max_diff(&off, &off_cpu) <= 2);
+    for (x, y) in [(20, 20), (18, 22), (22, 18)] {
+        assert!(redness(&gpu, x, y) > 60, "T2 on: brain under the skull base at ({x}, {y}): {:?}", gpu.get_pixel(x, y));
+        assert!(redness(&off, x, y) < 0, "T2 off: the tissue between the bone pieces hides it at ({x}, {y}): {:?}", off.get_pixel(x, y));
+    }
+}
+
+#[test]
+fn opacity_peeling_layers_match_the_reference() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    write_head(dir.path(), "head", HeadFeatures::default());
+    let mut images = Vec::new();
+    for layer in 0..3 {
+        let g = graph_in(
+            dir.path(),
+            "op.toml",
+            &graph(
+                "head",
+                [50.0, -60.0, 40.0],
+                [0.0, 0.0, 1.0],
+                "composite.opacity_peeling",
+                &format!("layer = {layer}, high = 0.5, low = 0.05"),
+            ),
+        );
+        let (gpu, cpu) = gpu_and_reference(&mut r, &g, &reg);
+        keep(&gpu, &format!("peel_opacity_layer{layer}.png"));
+        assert!(max_diff(&gpu, &cpu) <= 2, "layer {layer}: GPU and reference differ by {}/255", max_diff(&gpu, &cpu));
+        images.push(gpu);
+    }
+    // Layer 0 is the skin (green); layer 1 peels it and shows the brain (red).
+    assert!(redness(&images[0], 20, 20) < 0, "layer 0 is skin: {:?}", images[0].get_pixel(20, 20));
+    assert!(redness(&images[1], 20, 20) > 60, "layer 1 is brain: {:?}", images[1].get_pixel(20, 20));
+    assert!(max_diff(&images[1], &images[2]) > 30, "layer 2 differs from layer 1");
+}
