@@ -7,6 +7,7 @@
 //!   angiography ships with the sample data): tubes along the main cerebral
 //!   arteries and dural sinuses in MNI space, with an AVM nidus in the right
 //!   parietal lobe fed by the right MCA and drained to the sagittal sinus.
+//! - `head_ct.nii.gz`, `head_mr.nii.gz`, `head_vessels.nii.gz`: a synthetic head as a registered CT (HU) and MR pair, 2 mm grid, with skull-base pieces, and two vessels, for skull peeling.
 //! - `deep_voi.nii.gz`: an ellipsoid label around the left thalamus (the IDVR cutaway's VOI), 2 mm grid.
 //! - `pet.nii.gz`: a PET stand-in on a 2 mm grid: smoothed grey matter uptake,
 //!   a hypometabolic left temporal lobe and a hot right frontal lesion.
@@ -136,6 +137,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if q.length() <= 1.0 { 1.0 } else { 0.0 }
     });
     voi.write_nifti_u8_gz(&out.join("deep_voi.nii.gz"))?;
+
+    // A registered CT (Hounsfield units, float) and MR of one synthetic head
+    // for skull peeling, 2 mm voxels, with the skull-base pieces (T2 case);
+    // and vessels on the same grid, to intermix with the peeled MR.
+    let (ct, mr) = volgraph::phantom::head(96, 2.0, volgraph::phantom::HeadFeatures { skull_base: true, ..Default::default() });
+    ct.write_nifti_gz(&out.join("head_ct.nii.gz"))?;
+    mr.write_nifti_u8_gz(&out.join("head_mr.nii.gz"))?;
+    let head_vessels = phantom::tubes(
+        &ct,
+        &[
+            (&[[-30.0, -40.0, -30.0], [-20.0, 0.0, 0.0], [-25.0, 30.0, 25.0]], 2.5),
+            (&[[20.0, -35.0, -20.0], [25.0, 5.0, 10.0], [10.0, 35.0, 30.0]], 2.0),
+        ],
+    );
+    head_vessels.write_nifti_u8_gz(&out.join("head_vessels.nii.gz"))?;
 
     phantom::layered_sphere(100).write_nifti_u8_gz(&out.join("manssour_sphere.nii.gz"))?;
     phantom::layered_cube(100).write_nifti_u8_gz(&out.join("manssour_cube.nii.gz"))?;

@@ -477,13 +477,13 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             })
         })
         .collect::<Result<_, _>>()?;
-    let composite_step = |comp: &mut Composite, c: Vec4, inside: u32, t: f32, pos: Vec3| -> bool {
+    let composite_step = |comp: &mut Composite, c: Vec4, inside: u32, index: u32, pos: Vec3| -> bool {
         let premul = (c.truncate() * c.w).extend(c.w);
         match comp {
             Composite::OpacityPeeling(op) => op.step(c, frame.step_mm, frame.opacity_unit),
             Composite::SkullPeeling(sp) => {
                 let bone = composite_fields.first().map_or(0.0, |fr| cutting::field_value(fr, pos, &sample_dyn));
-                sp.step(c, t, bone, frame.step_mm, frame.opacity_unit)
+                sp.step(c, index, bone, frame.step_mm, frame.opacity_unit)
             }
             Composite::FrontToBack { acc, ert } => {
                 let mut al = c.w.clamp(0.0, 1.0);
@@ -644,7 +644,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                     for sec in sections.iter_mut() {
                         if !sec.2 && !done && t >= sec.0 {
                             sec.2 = true;
-                            done = !composite_step(&mut comp, sec.1, 1, sec.0, ray.origin + sec.0 * ray.dir);
+                            done = !composite_step(&mut comp, sec.1, 1, index, ray.origin + sec.0 * ray.dir);
                         }
                     }
                     if done {
@@ -741,7 +741,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                         cols.push(col);
                     }
                     let c = combine(&combine_kind, &combine_p, &cols);
-                    let go = composite_step(&mut comp, c, inside, t, pos);
+                    let go = composite_step(&mut comp, c, inside, index, pos);
                     if !go {
                         done = true;
                         break;
@@ -755,7 +755,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             for sec in sections.iter_mut() {
                 if !sec.2 && !done {
                     sec.2 = true;
-                    done = !composite_step(&mut comp, sec.1, 1, sec.0, ray.origin + sec.0 * ray.dir);
+                    done = !composite_step(&mut comp, sec.1, 1, index, ray.origin + sec.0 * ray.dir);
                 }
             }
             let result = match comp {

@@ -4,13 +4,15 @@
 struct State {
     acc: vec4f,       // premultiplied
     phase: u32,
-    skin_t: f32,      // t of the first skin sample
-    exit_t: f32,      // t where the ray last left bone
+    // Distances count samples (index differences times the step), so a
+    // threshold that falls on the sample grid decides the same way everywhere.
+    skin_index: u32,  // sample number of the first skin sample
+    exit_index: u32,  // sample number where the ray last left bone
     exit_acc: vec4f,  // the accumulation at that point (T2 drops what follows)
 }
 
 fn composite_init(p: Params) -> State {
-    return State(vec4f(0.0), 0u, 0.0, 0.0, vec4f(0.0));
+    return State(vec4f(0.0), 0u, 0u, 0u, vec4f(0.0));
 }
 
 fn accumulate(st: ptr<function, State>, c: vec4f, ctx: SampleCtx) {
@@ -26,13 +28,13 @@ fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params, bone
     if ((*st).phase == 0u) {
         if (bone.value <= p.skin_threshold && !is_bone) {
             accumulate(st, c, ctx); // in front of the skin: nothing dense, but keep what is there
-            return (*st).acc.a < p.ert;
+            return true;
         }
         (*st).phase = 1u;
-        (*st).skin_t = ctx.t;
+        (*st).skin_index = ctx.index;
     }
     if ((*st).phase == 1u) {
-        if (p.t1 > 0.0 && ctx.t - (*st).skin_t > p.t1) {
+        if (p.t1 > 0.0 && f32(ctx.index - (*st).skin_index) * ctx.step > p.t1) {
             (*st).phase = 4u; // no bone near the skin: none in front of the brain
         } else if (is_bone) {
             (*st).acc = vec4f(0.0);
@@ -43,18 +45,20 @@ fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params, bone
     if ((*st).phase == 2u) {
         if (is_bone) { return true; }
         (*st).phase = 3u;
-        (*st).exit_t = ctx.t;
+        (*st).exit_index = ctx.index;
         (*st).exit_acc = (*st).acc;
     }
     if ((*st).phase == 3u && is_bone) {
-        if (p.t2 > 0.0 && ctx.t - (*st).exit_t <= p.t2) {
+        if (p.t2 > 0.0 && f32(ctx.index - (*st).exit_index) * ctx.step <= p.t2) {
             (*st).acc = (*st).exit_acc; // the same bone: drop the tissue in between
             (*st).phase = 2u;
             return true;
         }
     }
     accumulate(st, c, ctx);
-    return (*st).acc.a < p.ert;
+    // No early termination before the bone: opaque skin must not end the ray
+    // before the skull resets it.
+    return (*st).phase < 3u || (*st).acc.a < p.ert;
 }
 
 fn composite_finish(st: State, p: Params) -> vec4f {

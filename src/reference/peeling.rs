@@ -47,8 +47,8 @@ impl OpacityPeeling {
 pub struct SkullPeeling {
     acc: Vec4,
     phase: u32,
-    skin_t: f32,
-    exit_t: f32,
+    skin_index: u32,
+    exit_index: u32,
     exit_acc: Vec4,
     bone_threshold: f32,
     skin_threshold: f32,
@@ -62,8 +62,8 @@ impl SkullPeeling {
         SkullPeeling {
             acc: Vec4::ZERO,
             phase: 0,
-            skin_t: 0.0,
-            exit_t: 0.0,
+            skin_index: 0,
+            exit_index: 0,
             exit_acc: Vec4::ZERO,
             bone_threshold: f(p, "bone_threshold"),
             skin_threshold: f(p, "skin_threshold"),
@@ -72,19 +72,19 @@ impl SkullPeeling {
             ert: f(p, "ert"),
         }
     }
-    /// One sample: colour `c` at ray parameter `t`, the CT value `bone` there.
-    pub fn step(&mut self, c: Vec4, t: f32, bone: f32, step: f32, unit: f32) -> bool {
+    /// One sample: colour `c` of sample number `index`, the CT value `bone` there.
+    pub fn step(&mut self, c: Vec4, index: u32, bone: f32, step: f32, unit: f32) -> bool {
         let is_bone = bone > self.bone_threshold;
         if self.phase == 0 {
             if bone <= self.skin_threshold && !is_bone {
                 accumulate(&mut self.acc, c, corrected(c.w, step, unit));
-                return self.acc.w < self.ert;
+                return true;
             }
             self.phase = 1;
-            self.skin_t = t;
+            self.skin_index = index;
         }
         if self.phase == 1 {
-            if self.t1 > 0.0 && t - self.skin_t > self.t1 {
+            if self.t1 > 0.0 && (index - self.skin_index) as f32 * step > self.t1 {
                 self.phase = 4;
             } else if is_bone {
                 self.acc = Vec4::ZERO;
@@ -97,16 +97,16 @@ impl SkullPeeling {
                 return true;
             }
             self.phase = 3;
-            self.exit_t = t;
+            self.exit_index = index;
             self.exit_acc = self.acc;
         }
-        if self.phase == 3 && is_bone && self.t2 > 0.0 && t - self.exit_t <= self.t2 {
+        if self.phase == 3 && is_bone && self.t2 > 0.0 && (index - self.exit_index) as f32 * step <= self.t2 {
             self.acc = self.exit_acc;
             self.phase = 2;
             return true;
         }
         accumulate(&mut self.acc, c, corrected(c.w, step, unit));
-        self.acc.w < self.ert
+        self.phase < 3 || self.acc.w < self.ert
     }
     pub fn finish(&self) -> Vec4 {
         self.acc
