@@ -26,6 +26,7 @@ pub mod bench;
 pub mod check;
 pub mod cli;
 pub mod compile;
+pub mod crop;
 pub mod diag;
 pub mod graph;
 pub mod phantom;

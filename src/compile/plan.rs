@@ -55,6 +55,12 @@ pub struct VolumeSlot {
     pub node: u32,
     /// The `file` parameter as written (relative to the graph file).
     pub file: String,
+    /// A derived volume: computed on the CPU from volume `node` by this
+    /// node's kind (today only `interval.curvilinear_crop`'s depth-from-surface
+    /// volume, see [`crate::crop`]) and bound like any volume; `None` for a
+    /// volume read from its file.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub derived: Option<u32>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -376,7 +382,10 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
             group: 1,
             binding: k as u32,
             name: format!("vol{k}"),
-            what: format!("texture_3d<f32> of node {}", v.node),
+            what: match v.derived {
+                Some(d) => format!("texture_3d<f32> derived from node {} by node {d}", v.node),
+                None => format!("texture_3d<f32> of node {}", v.node),
+            },
         });
     }
     for k in gradient_slots(&chains) {
@@ -483,7 +492,9 @@ fn extra_inputs(g: &SceneGraph, reg: &Registry, id: u32, volumes: &mut Vec<Volum
                     cur = g.inputs(cur, "in")[0];
                 }
                 transforms.reverse();
-                ExtraSource::Field { volume_slot: slot_of(volumes, g, volume), volume, transforms }
+                // A port whose volume the node derives (curvilinear crop) gets its own slot.
+                let derived = crate::crop::derives(&kind.name, &port.name).then_some(id);
+                ExtraSource::Field { volume_slot: derived_slot_of(volumes, g, volume, derived), volume, transforms }
             }
         };
         out.push(ExtraInput { node: id, port: port.name.clone(), source });
@@ -516,14 +527,20 @@ fn add_per_ray(
 
 /// The slot of volume node `node`, added after the others on first use.
 fn slot_of(volumes: &mut Vec<VolumeSlot>, g: &SceneGraph, node: u32) -> usize {
-    if let Some(i) = volumes.iter().position(|v| v.node == node) {
+    derived_slot_of(volumes, g, node, None)
+}
+
+/// The slot of volume node `node` as read from its file (`derived` None) or
+/// as derived by node `derived`, added after the others on first use.
+fn derived_slot_of(volumes: &mut Vec<VolumeSlot>, g: &SceneGraph, node: u32, derived: Option<u32>) -> usize {
+    if let Some(i) = volumes.iter().position(|v| v.node == node && v.derived == derived) {
         return i;
     }
     let file = match g.node(node).and_then(|n| n.params.get("file")) {
         Some(crate::value::Value::Str(f)) => f.clone(),
         _ => String::new(),
     };
-    volumes.push(VolumeSlot { node, file });
+    volumes.push(VolumeSlot { node, file, derived });
     volumes.len() - 1
 }
 

@@ -158,8 +158,16 @@ pub enum IntervalArg {
 }
 
 /// The interval kinds the oracle models.
-pub const INTERVAL_KINDS: &[&str] =
-    &["interval.plane", "interval.box", "interval.sphere", "interval.convex", "interval.union", "interval.cvr", "interval.idvr_frustum"];
+pub const INTERVAL_KINDS: &[&str] = &[
+    "interval.plane",
+    "interval.box",
+    "interval.sphere",
+    "interval.convex",
+    "interval.union",
+    "interval.cvr",
+    "interval.idvr_frustum",
+    "interval.curvilinear_crop",
+];
 
 /// Scene-wide numbers per-ray bodies read from the frame uniform.
 pub struct FrameCtx {
@@ -242,6 +250,40 @@ pub fn interval(kind: &str, p: &Params, ray: &Ray, ivs: &Ivs, args: &[IntervalAr
                 }
             }
             Ivs::default()
+        }
+        // `depth` is the derived depth-from-surface volume (crate::crop), the
+        // same one the renderer uploads.
+        "interval.curvilinear_crop" => {
+            let Some(IntervalArg::Field(depth)) = args.first() else { return Ivs::default() };
+            let crop = f(p, "crop_depth");
+            if crop <= 0.0 {
+                return ivs.clone();
+            }
+            let mut budget = fr.max_samples;
+            let mut out = Ivs::default();
+            for &(a, b) in &ivs.0 {
+                let (mut open, mut start, mut k) = (false, 0.0f32, 0u32);
+                loop {
+                    let t = a + (k as f32 + 0.5) * fr.step;
+                    if t > b || budget == 0 {
+                        break;
+                    }
+                    budget -= 1;
+                    let keep = field_value(depth, ray.origin + t * ray.dir, sample) > crop;
+                    if keep && !open {
+                        open = true;
+                        start = (t - 0.5 * fr.step).max(a);
+                    } else if !keep && open {
+                        open = false;
+                        out.push(start, t - 0.5 * fr.step);
+                    }
+                    k += 1;
+                }
+                if open {
+                    out.push(start, b);
+                }
+            }
+            out
         }
         _ => ivs.clone(),
     }

@@ -178,6 +178,11 @@ pub struct Prepared {
     /// stand-in while no node asks for precomputed gradients).
     grad_views: Vec<wgpu::TextureView>,
     grad_on: Vec<bool>,
+    /// Per volume slot: what a derived slot's volume was computed from
+    /// (`None` for a volume read from its file).
+    derived_keys: Vec<Option<crate::crop::Key>>,
+    /// How many times a derived volume was recomputed after `prepare`.
+    derived_updates: u64,
     bind_groups: Vec<wgpu::BindGroup>,
     /// The size the frame uniform was last written for.
     size: [u32; 2],
@@ -200,6 +205,11 @@ impl Prepared {
     /// for a 4D volume; `None` for a 3D volume (always its only frame).
     pub fn volume_times(&self) -> &[Option<f32>] {
         &self.vol_times
+    }
+    /// How many times `update` recomputed a derived volume (a curvilinear
+    /// crop's depth volume) and rewrote its texture.
+    pub fn derived_updates(&self) -> u64 {
+        self.derived_updates
     }
     /// The 3D texture bound for volume slot `k` (a time change rewrites it in
     /// place, so it stays the same texture).
@@ -260,10 +270,32 @@ impl Renderer {
             volumes.push(self.volumes.get(&g.resolve_path(&slot.file))?);
         }
         let times = data::volume_times(&compiled.plan, g, reg).map_err(RenderError::Graph)?;
+        // Derived slots (a curvilinear crop's depth volume): computed here, on
+        // the CPU, from the slot's source volume.
+        let mut derived_keys = vec![None; volumes.len()];
+        for (k, slot) in compiled.plan.volumes.iter().enumerate() {
+            if let Some(node) = slot.derived {
+                let vols: Vec<&Volume> = volumes.iter().map(|v| v.as_ref()).collect();
+                let key = crate::crop::key_for(&compiled.plan, g, reg, &vols, node, times[k])
+                    .map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
+                volumes[k] = Arc::new(crate::crop::depth_volume(&volumes[k], &key));
+                derived_keys[k] = Some(key);
+            }
+        }
         let mut vol_textures = Vec::new();
         let mut vol_times = Vec::new();
-        for (v, t) in volumes.iter().zip(&times) {
-            if v.frames > 1 {
+        for (k, (v, t)) in volumes.iter().zip(&times).enumerate() {
+            if derived_keys[k].is_some() {
+                // A derived volume: this slot's own texture, rewritten when its key changes.
+                self.check_3d_limit(v)?;
+                vol_textures.push(Arc::new(self.texture_3d(
+                    "derived volume",
+                    v.dims,
+                    wgpu::TextureFormat::R32Float,
+                    bytemuck::cast_slice(&v.frame_f32(0)),
+                )));
+                vol_times.push(None);
+            } else if v.frames > 1 {
                 // A 4D volume: this slot's own texture, holding the frame at `time`.
                 self.check_3d_limit(v)?;
                 let t = v.clamp_time(*t);
@@ -329,6 +361,8 @@ impl Renderer {
             grad_textures: (0..n).map(|_| None).collect(),
             grad_views: vec![stand_in; n],
             grad_on: vec![false; n],
+            derived_keys,
+            derived_updates: 0,
             bind_groups: Vec::new(),
             size: [0, 0],
             pass_targets: std::sync::Mutex::new(None),
@@ -514,6 +548,21 @@ impl Renderer {
     /// when its `time` changed (no pipeline, no compile, no new texture).
     pub fn update(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry) -> Result<(), RenderError> {
         let times = data::volume_times(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
+        let slots = p.compiled.plan.volumes.clone();
+        for (k, slot) in slots.iter().enumerate() {
+            let Some(node) = slot.derived else { continue };
+            let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
+            let key = crate::crop::key_for(&p.compiled.plan, g, reg, &vols, node, times[k])
+                .map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
+            if p.derived_keys[k].as_ref() != Some(&key) {
+                let source = self.volumes.get(&g.resolve_path(&slot.file))?;
+                let v = Arc::new(crate::crop::depth_volume(&source, &key));
+                self.write_3d(&p.vol_textures[k], bytemuck::cast_slice(&v.frame_f32(0)));
+                p.volumes[k] = v;
+                p.derived_keys[k] = Some(key);
+                p.derived_updates += 1;
+            }
+        }
         for (k, held) in p.vol_times.iter_mut().enumerate() {
             if let Some(held) = held {
                 let t = p.volumes[k].clamp_time(times[k]);
