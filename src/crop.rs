@@ -99,13 +99,20 @@ pub fn key_for(
     Ok(Key::new(&p, &frame, time))
 }
 
-/// The depth volume of `source` (at `key.time`) as a Volume on the same grid:
-/// f32 mm, [`FAR`] where nothing is hidden.
-pub fn depth_volume(source: &Volume, key: &Key) -> Volume {
+/// The `source` a derived volume carries: its source's path with
+/// `#curvilinear_crop.{node}` appended, so that caches keyed by path (the
+/// renderer's textures, the viewer's slice volumes) never take it for the anatomy.
+pub fn derived_source(source: &std::path::Path, node: u32) -> std::path::PathBuf {
+    format!("{}#{KIND}.{node}", source.display()).into()
+}
+
+/// The depth volume crop node `node` derives from `source` (at `key.time`),
+/// on the same grid: f32 mm, 0 outside the head, [`FAR`] where nothing is hidden.
+pub fn depth_volume(source: &Volume, node: u32, key: &Key) -> Volume {
     let values = source.time_f32(key.time);
     let depth = surface_depth(source, &values, key);
     Volume {
-        source: source.source.clone(),
+        source: derived_source(&source.source, node),
         dims: source.dims,
         frames: 1,
         spacing: source.spacing,

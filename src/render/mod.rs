@@ -258,7 +258,10 @@ impl Renderer {
 
     fn volumes_match(&self, p: &Prepared, g: &SceneGraph) -> bool {
         p.compiled.plan.volumes.iter().zip(&p.volumes).all(|(slot, v)| {
-            matches!(g.node(slot.node).and_then(|n| n.params.get("file")), Some(crate::value::Value::Str(f)) if g.resolve_path(f) == v.source)
+            matches!(g.node(slot.node).and_then(|n| n.params.get("file")), Some(crate::value::Value::Str(f)) if match slot.derived {
+                Some(node) => crate::crop::derived_source(&g.resolve_path(f), node) == v.source,
+                None => g.resolve_path(f) == v.source,
+            })
         })
     }
 
@@ -278,7 +281,7 @@ impl Renderer {
                 let vols: Vec<&Volume> = volumes.iter().map(|v| v.as_ref()).collect();
                 let key = crate::crop::key_for(&compiled.plan, g, reg, &vols, node, times[k])
                     .map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
-                volumes[k] = Arc::new(crate::crop::depth_volume(&volumes[k], &key));
+                volumes[k] = Arc::new(crate::crop::depth_volume(&volumes[k], node, &key));
                 derived_keys[k] = Some(key);
             }
         }
@@ -556,7 +559,7 @@ impl Renderer {
                 .map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
             if p.derived_keys[k].as_ref() != Some(&key) {
                 let source = self.volumes.get(&g.resolve_path(&slot.file))?;
-                let v = Arc::new(crate::crop::depth_volume(&source, &key));
+                let v = Arc::new(crate::crop::depth_volume(&source, node, &key));
                 self.write_3d(&p.vol_textures[k], bytemuck::cast_slice(&v.frame_f32(0)));
                 p.volumes[k] = v;
                 p.derived_keys[k] = Some(key);
