@@ -104,6 +104,44 @@ fn cropping_a_ball_leaves_the_inner_ball() {
     }
 }
 
+/// A screen rectangle over the left half of the image crops only there:
+/// from the top, the ball's left half changes (its visible surface is
+/// peeled 6 mm deep: what shows is the solid below it), its right half —
+/// past the rim's rounding, `crop_depth` wide — is the uncropped image.
+/// (The ball's lower surface is not in the region, so nothing is peeled
+/// from below: the peel follows the visible surface only.)
+#[test]
+fn a_rect_region_crops_only_under_it() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    phantoms(dir.path());
+    let mut imgs = Vec::new();
+    for c in [0.0f32, 6.0] {
+        let crop = format!("threshold = 0.5, crop_depth = {c:?}, region = \"rect\", rect = [0.0, 0.0, 0.5, 1.0]");
+        let g = graph_in(dir.path(), "g.toml", &graph("ball.nii", TOP, UPY, 32, SOLID, &crop));
+        let p = r.prepare(&g, &reg).unwrap();
+        let img = r.render_image(&p, &g, [32, 32]).unwrap();
+        keep(&img, &format!("crop_rect_ball_{c}.png"));
+        imgs.push(img);
+    }
+    let drawn = |img: &image::RgbaImage, x: u32, y: u32| img.get_pixel(x, y).0[..3].iter().any(|v| *v > 0);
+    let mut left_changed = 0;
+    for y in 0..32 {
+        for x in 0..32 {
+            let d = imgs[0].get_pixel(x, y).0.iter().zip(imgs[1].get_pixel(x, y).0).map(|(a, b)| a.abs_diff(b)).max().unwrap();
+            if x < 16 && drawn(&imgs[0], x, y) && d > 10 {
+                left_changed += 1;
+            }
+            if x >= 16 + 6 + 2 {
+                assert!(d <= 2, "pixel ({x}, {y}) right of the region changed by {d}/255");
+            }
+        }
+    }
+    // The left half of the disc holds about π·12²/2 ≈ 226 pixels.
+    assert!(left_changed > 150, "only {left_changed} pixels under the region changed");
+}
+
 /// GPU against the CPU oracle on the layered phantom, whole surface and a
 /// screen rectangle, at several depths. The depths are not integers: on a
 /// 1 mm grid many voxel-centre distances are (√16 = 4), and a sample at
