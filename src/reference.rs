@@ -691,7 +691,9 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                                     let gw = Mat3::from_mat4(c.m).transpose() * gv;
                                     let len = gw.length();
                                     s.gradient = gw;
-                                    s.normal = if len > 1e-12 { -gw / len } else { Vec3::ZERO };
+                                    let (lo, hi) = frame.volumes[c.slot].range;
+                                    let floor = 1e-5 * lo.abs().max(hi.abs()).max(1e-12);
+                                    s.normal = if len > floor { -gw / len } else { Vec3::ZERO };
                                     if let Some(n) = cut {
                                         s.normal = n;
                                     }

@@ -328,7 +328,14 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, r
         };
         o.line(indent, &format!("s{c}.gradient = transpose(mat3x3f(m{c}[0].xyz, m{c}[1].xyz, m{c}[2].xyz)) * {voxel_grad};"), Some(v));
         o.line(indent, &format!("let glen{c} = length(s{c}.gradient);"), Some(v));
-        o.line(indent, &format!("s{c}.normal = select(vec3f(0.0), -s{c}.gradient / glen{c}, glen{c} > 1e-12);"), Some(v));
+        // A gradient at the level of float rounding (flat, piecewise-constant
+        // data) has no direction: below 1e-5 of the volume's magnitude per mm
+        // the normal is zero, so GPU and CPU rounding cannot pick different ones.
+        o.line(
+            indent,
+            &format!("s{c}.normal = select(vec3f(0.0), -s{c}.gradient / glen{c}, glen{c} > normal_floor(frame.volumes[{k}].range));"),
+            Some(v),
+        );
         o.line(indent, &format!("if (cut) {{ s{c}.normal = cut_normal; s{c}.on_cut = 1u; }}"), Some(v));
     };
     if classify_needs {

@@ -216,6 +216,12 @@ fn cut_object(ivs: Intervals, c: vec2f, mode: u32) -> Intervals {
     return intervals_subtract(ivs, c.x, c.y);
 }
 
+// The smallest gradient (value units per mm) that has a direction, for a
+// volume whose values span `range` (x: min, y: max): below it, rounding.
+fn normal_floor(range: vec4f) -> f32 {
+    return 1e-5 * max(max(abs(range.x), abs(range.y)), 1e-12);
+}
+
 // Rotation about x, then y, then z, by angles in degrees (the transform node's convention).
 fn rotation_xyz(deg: vec3f) -> mat3x3f {
     let r = radians(deg);
