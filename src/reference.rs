@@ -458,25 +458,10 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
 
     let sample_dyn = |slot: usize, v: Vec3, nearest: bool| sample(slot, v, if nearest { 1 } else { 0 });
     // The composite's field inputs (the skull-peeling CT), sampled at a world point.
-    let composite_fields: Vec<FieldRef> = plan
-        .per_ray
-        .iter()
-        .filter(|r| r.node == plan.composite)
-        .flat_map(|r| r.extras.iter())
-        .filter_map(|e| match &e.source {
-            ExtraSource::Field { volume_slot, volume, transforms } => Some((volume_slot, volume, transforms)),
-            _ => None,
-        })
-        .map(|(slot, volume, transforms)| -> Result<FieldRef, String> {
-            let d = frame.volumes[*slot].dims;
-            Ok(FieldRef {
-                slot: *slot,
-                m: frame.volumes[*slot].voxel_from_world * registration(transforms)?.inverse(),
-                dims: Vec3::new(d[0] as f32, d[1] as f32, d[2] as f32),
-                nearest: u(&params(*volume)?, "interpolation") == 1,
-            })
-        })
-        .collect::<Result<_, _>>()?;
+    let composite_fields: Vec<FieldRef> = per_ray
+        .get(&plan.composite)
+        .map(|(_, _, args)| args.iter().filter_map(|a| if let PerRayArg::Field(f) = a { Some(*f) } else { None }).collect())
+        .unwrap_or_default();
     let composite_step = |comp: &mut Composite, c: Vec4, inside: u32, index: u32, pos: Vec3| -> bool {
         let premul = (c.truncate() * c.w).extend(c.w);
         match comp {
@@ -486,11 +471,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 sp.step(c, index, bone, frame.step_mm, frame.opacity_unit)
             }
             Composite::FrontToBack { acc, ert } => {
-                let mut al = c.w.clamp(0.0, 1.0);
-                if al < 1.0 {
-                    al = 1.0 - (1.0 - al).powf(frame.step_mm / frame.opacity_unit);
-                }
-                *acc += (1.0 - acc.w) * (c.truncate() * al).extend(al);
+                peeling::accumulate(acc, c, peeling::corrected(c.w, frame.step_mm, frame.opacity_unit));
                 acc.w < *ert
             }
             Composite::Mip(best) => {
@@ -560,25 +541,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 _ => camera,
             };
             let (origin, dir) = (ray.origin, ray.dir);
-            let mut tmin = f32::MAX;
-            let mut tmax = f32::MIN;
             let ray_in = |m: &Mat4| ((*m * origin.extend(1.0)).truncate(), (*m * dir.extend(0.0)).truncate());
-            let rays: Vec<(Vec3, Vec3)> = chains
-                .iter()
-                .map(|c| {
-                    let (o, d) = ray_in(&c.m);
-                    let inv = Vec3::ONE / d;
-                    let ta = (Vec3::splat(-0.5) - o) * inv;
-                    let tb = (dims_of(c.slot) - Vec3::splat(0.5) - o) * inv;
-                    let (lo, hi) = (ta.min(tb), ta.max(tb));
-                    let (t0, t1) = (lo.x.max(lo.y).max(lo.z), hi.x.min(hi.y).min(hi.z));
-                    if t0 <= t1 {
-                        tmin = tmin.min(t0);
-                        tmax = tmax.max(t1);
-                    }
-                    (o, d)
-                })
-                .collect();
+            let rays: Vec<(Vec3, Vec3)> = chains.iter().map(|c| ray_in(&c.m)).collect();
             let extra_rays: Vec<Vec<Option<(Vec3, Vec3)>>> = chains
                 .iter()
                 .map(|c| c.extras.iter().map(|e| if let ExtraModel::Field { m, .. } = e { Some(ray_in(m)) } else { None }).collect())
@@ -602,7 +566,6 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 }
             }
             let union = ivs_c.iter().skip(1).fold(ivs_c[0].clone(), |acc, x| acc.union(x));
-            let _ = tmax;
             let step = frame.step_mm;
             if ray.focal
                 && let Some((_, p, args)) = plan.ray.and_then(|r| per_ray.get(&r))

@@ -8,10 +8,7 @@ fn composite_init(p: Params) -> State {
 }
 
 fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params) -> bool {
-    var a = clamp(c.a, 0.0, 1.0);
-    if (a < 1.0) {
-        a = 1.0 - pow(1.0 - a, ctx.step / frame.step.y);
-    }
+    let a = step_opacity(c.a, ctx.step);
     if ((*st).acc.a > p.high && a < p.low) {
         if ((*st).layer == p.layer) {
             return false; // the shown layer is complete
@@ -19,7 +16,7 @@ fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params) -> b
         (*st).layer += 1u;
         (*st).acc = vec4f(0.0);
     }
-    (*st).acc += (1.0 - (*st).acc.a) * vec4f(c.rgb * a, a);
+    (*st).acc = composite_over((*st).acc, c, a);
     return true;
 }
 

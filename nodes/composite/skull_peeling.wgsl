@@ -16,11 +16,7 @@ fn composite_init(p: Params) -> State {
 }
 
 fn accumulate(st: ptr<function, State>, c: vec4f, ctx: SampleCtx) {
-    var a = clamp(c.a, 0.0, 1.0);
-    if (a < 1.0) {
-        a = 1.0 - pow(1.0 - a, ctx.step / frame.step.y);
-    }
-    (*st).acc += (1.0 - (*st).acc.a) * vec4f(c.rgb * a, a);
+    (*st).acc = composite_over((*st).acc, c, step_opacity(c.a, ctx.step));
 }
 
 fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params, bone: Sample) -> bool {

@@ -5,13 +5,14 @@
 use super::{Params, f, u};
 use glam::Vec4;
 
-/// Opacity correction for the sample distance, as every composite body does it.
-fn corrected(alpha: f32, step: f32, unit: f32) -> f32 {
+/// Opacity correction for the sample distance (the prelude's `step_opacity`).
+pub fn corrected(alpha: f32, step: f32, unit: f32) -> f32 {
     let a = alpha.clamp(0.0, 1.0);
     if a < 1.0 { 1.0 - (1.0 - a).powf(step / unit) } else { a }
 }
 
-fn accumulate(acc: &mut Vec4, c: Vec4, a: f32) {
+/// Front-to-back "over" (the prelude's `composite_over`).
+pub fn accumulate(acc: &mut Vec4, c: Vec4, a: f32) {
     *acc += (1.0 - acc.w) * (c.truncate() * a).extend(a);
 }
 

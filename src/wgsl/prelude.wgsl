@@ -216,6 +216,21 @@ fn cut_object(ivs: Intervals, c: vec2f, mode: u32) -> Intervals {
     return intervals_subtract(ivs, c.x, c.y);
 }
 
+// A sample's opacity for a sample distance `step` (mm), corrected against the
+// scene's opacity reference length so the result does not depend on the step.
+fn step_opacity(alpha: f32, step: f32) -> f32 {
+    let a = clamp(alpha, 0.0, 1.0);
+    if (a < 1.0) {
+        return 1.0 - pow(1.0 - a, step / frame.step.y);
+    }
+    return a;
+}
+
+// Front-to-back "over": colour `c` with (corrected) opacity `a` behind `acc` (premultiplied).
+fn composite_over(acc: vec4f, c: vec4f, a: f32) -> vec4f {
+    return acc + (1.0 - acc.a) * vec4f(c.rgb * a, a);
+}
+
 // The smallest gradient (value units per mm) that has a direction, for a
 // volume whose values span `range` (x: min, y: max): below it, rounding.
 fn normal_floor(range: vec4f) -> f32 {
