@@ -177,13 +177,18 @@ fn control_value(node: u32, ty: &str, reg: &Registry) -> String {
 
 /// A `FieldRef` for a per-ray node's field input.
 fn emit_field_ref(o: &mut Out, name: &str, k: usize, volume: u32, transforms: &[u32], node: u32) {
-    let m = if transforms.is_empty() {
-        format!("frame.volumes[{k}].voxel_from_world")
-    } else {
-        let reg_expr = transforms.iter().rev().map(|t| format!("n{t}_transform(params.n{t})")).collect::<Vec<_>>().join(" * ");
-        format!("frame.volumes[{k}].voxel_from_world * inverse4({reg_expr})")
-    };
+    let m = voxel_from_world(k, transforms);
     o.line(1, &format!("let {name} = FieldRef({m}, frame.volumes[{k}].dims.xyz, {k}u, params.n{volume}.interpolation);"), Some(node));
+}
+
+/// The voxel ← world matrix of volume slot `k` seen through `transforms`
+/// (registration matrices, from the volume outwards).
+fn voxel_from_world(k: usize, transforms: &[u32]) -> String {
+    if transforms.is_empty() {
+        return format!("frame.volumes[{k}].voxel_from_world");
+    }
+    let reg_expr = transforms.iter().rev().map(|t| format!("n{t}_transform(params.n{t})")).collect::<Vec<_>>().join(" * ");
+    format!("frame.volumes[{k}].voxel_from_world * inverse4({reg_expr})")
 }
 
 /// The entry point of node `node`'s pre-pass: the camera ray through the
@@ -253,12 +258,8 @@ fn emit_section_composite(o: &mut Out, plan: &Plan, sec: u32, comp: u32, when: &
 
 /// Per-ray matrices for a field reached through `transforms` from volume slot `k`.
 fn emit_ray_setup(o: &mut Out, name: &str, k: usize, transforms: &[u32], node: u32) {
-    if transforms.is_empty() {
-        o.line(1, &format!("let m{name} = frame.volumes[{k}].voxel_from_world;"), Some(node));
-    } else {
-        let reg_expr = transforms.iter().rev().map(|t| format!("n{t}_transform(params.n{t})")).collect::<Vec<_>>().join(" * ");
-        o.line(1, &format!("let m{name} = frame.volumes[{k}].voxel_from_world * inverse4({reg_expr});"), transforms.first().copied());
-    }
+    let origin = if transforms.is_empty() { Some(node) } else { transforms.first().copied() };
+    o.line(1, &format!("let m{name} = {};", voxel_from_world(k, transforms)), origin);
     o.line(1, &format!("let o{name} = (m{name} * vec4f(ray.origin, 1.0)).xyz;"), Some(node));
     o.line(1, &format!("let d{name} = (m{name} * vec4f(ray.dir, 0.0)).xyz;"), Some(node));
 }
