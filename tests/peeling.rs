@@ -162,3 +162,51 @@ fn opacity_peeling_layers_match_the_reference() {
     assert!(redness(&images[1], 20, 20) > 60, "layer 1 is brain: {:?}", images[1].get_pixel(20, 20));
     assert!(max_diff(&images[1], &images[2]) > 30, "layer 2 differs from layer 1");
 }
+
+/// Whitish (bone) pixels: green close to red, and bright. Tissue is red.
+fn bone_pixels(img: &image::RgbaImage) -> usize {
+    img.pixels().filter(|p| p.0[0] > 60 && p.0[1] as u32 * 10 > p.0[0] as u32 * 8).count()
+}
+
+/// Red (soft tissue) pixels.
+fn tissue_pixels(img: &image::RgbaImage) -> usize {
+    img.pixels().filter(|p| p.0[0] > 60 && (p.0[1] as u32 * 10) < p.0[0] as u32 * 7).count()
+}
+
+#[test]
+fn real_ct_skull_peeling_removes_the_skull_in_front_of_the_brain() {
+    // The real CT is fetched on demand into the git-ignored data-extra/.
+    let ct = root().join("data-extra/invesalius/cranium.nhdr");
+    if !ct.exists() {
+        eprintln!("skipped: {} is absent (scripts/fetch-real-ct.sh fetches it)", ct.display());
+        return;
+    }
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let text = std::fs::read_to_string(root().join("graphs/skull_peeling_ct.toml")).unwrap();
+    let text = text.replace("../data-extra/invesalius/cranium.nhdr", &ct.display().to_string()).replace("size = [320, 320]", "size = [48, 48]");
+    let plain_text = text.replace("composite.skull_peeling", "composite.front_to_back").replace(", bone = 1", "").replace(
+        "params = { bone_threshold = 400.0, skin_threshold = -400.0, t1 = 20.0, t2 = 8.0 }",
+        "",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let peeled = graph_in(dir.path(), "peeled.toml", &text);
+    let (gpu, cpu) = gpu_and_reference(&mut r, &peeled, &reg);
+    keep(&gpu, "peel_real_ct.png");
+    keep(&cpu, "peel_real_ct_cpu.png");
+    let plain = graph_in(dir.path(), "plain.toml", &plain_text);
+    let (dvr, dvr_cpu) = gpu_and_reference(&mut r, &plain, &reg);
+    keep(&dvr, "peel_real_ct_plain.png");
+    let o2 = dvr.as_raw().chunks(4).zip(dvr_cpu.as_raw().chunks(4)).filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 2)).count();
+    eprintln!("PLAIN outliers {o2} max {}", max_diff(&dvr, &dvr_cpu));
+    // Real int16 data: as in graphs_render, a few rounding outliers are allowed.
+    let outliers = gpu.as_raw().chunks(4).zip(cpu.as_raw().chunks(4)).filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 2)).count();
+    assert!(max_diff(&gpu, &cpu) <= 8 && outliers * 200 <= 48 * 48, "GPU vs reference: {outliers} pixels over 2/255, max {}", max_diff(&gpu, &cpu));
+    let (bone_plain, bone_peeled) = (bone_pixels(&dvr), bone_pixels(&gpu));
+    let (tissue_plain, tissue_peeled) = (tissue_pixels(&dvr), tissue_pixels(&gpu));
+    eprintln!("bone pixels: plain {bone_plain}, peeled {bone_peeled}; tissue pixels: plain {tissue_plain}, peeled {tissue_peeled}");
+    // Plain DVR shows the skull over much of the head; peeled, the brain.
+    assert!(bone_plain > 300, "plain DVR should show the skull: {bone_plain} bone pixels");
+    assert!(bone_peeled * 4 < bone_plain, "peeling should remove most of the skull: {bone_peeled} of {bone_plain} bone pixels left");
+    assert!(tissue_peeled > tissue_plain + 200, "peeling should reveal tissue: {tissue_peeled} vs {tissue_plain}");
+}

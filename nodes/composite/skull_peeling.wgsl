@@ -52,9 +52,14 @@ fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params, bone
         }
     }
     accumulate(st, c, ctx);
-    // No early termination before the bone: opaque skin must not end the ray
-    // before the skull resets it.
-    return (*st).phase < 3u || (*st).acc.a < p.ert;
+    // Early termination only where nothing can reset the accumulation any
+    // more: not before the bone (opaque skin must not end the ray before the
+    // skull resets it), not within T2 of the bone's exit (a bone met there
+    // drops what was gathered since: the diploe between the skull's tables),
+    // but behind the bone once T2 has passed, or with no bone in front (T1).
+    let settled = (*st).phase == 4u
+        || ((*st).phase == 3u && (p.t2 <= 0.0 || f32(ctx.index - (*st).exit_index) * ctx.step > p.t2));
+    return !settled || (*st).acc.a < p.ert;
 }
 
 fn composite_finish(st: State, p: Params) -> vec4f {
