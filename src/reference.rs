@@ -266,6 +266,7 @@ fn combine(kind: &str, p: &Params, cs: &[Vec4]) -> Vec4 {
 enum Composite {
     OpacityPeeling(peeling::OpacityPeeling),
     SkullPeeling(peeling::SkullPeeling),
+    ClippedSkullPeeling(peeling::ClippedSkullPeeling),
     FrontToBack { acc: Vec4, ert: f32 },
     Mip(Vec4),
     Minip(Vec4, bool),
@@ -294,6 +295,7 @@ const MODELLED: &[&str] = &[
     "composite.first_hit",
     "composite.opacity_peeling",
     "composite.skull_peeling",
+    "composite.clipped_skull_peeling",
     "control.plane",
     "control.point",
     "modulate.probe",
@@ -376,6 +378,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                     nearest: u(&params(*volume)?, "interpolation") == 1,
                 }),
                 ExtraSource::Intervals { node } => PerRayArg::Intervals(*node),
+                ExtraSource::Chain { chain } => PerRayArg::Chain(*chain),
                 ExtraSource::Control { .. } => return Err(format!("the reference does not model control inputs of `{}`", kind(r.node))),
             });
         }
@@ -407,7 +410,9 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                         ExtraModel::Point(v3(&p, "pos"))
                     }
                 }
-                ExtraSource::Intervals { .. } => return Err("a chain node cannot take intervals".into()),
+                ExtraSource::Intervals { .. } | ExtraSource::Chain { .. } => {
+                    return Err("a chain node cannot take intervals or chain colours".into());
+                }
             });
         }
         let classify_gradient = needs_gradient(c.classify) || c.clips.iter().any(|id| needs_gradient(*id));
@@ -462,9 +467,21 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
         .get(&plan.composite)
         .map(|(_, _, args)| args.iter().filter_map(|a| if let PerRayArg::Field(f) = a { Some(*f) } else { None }).collect())
         .unwrap_or_default();
-    let composite_step = |comp: &mut Composite, c: Vec4, inside: u32, index: u32, pos: Vec3| -> bool {
+    // Its rgba inputs (in port-name order): the chains whose colours it receives.
+    let composite_chains: Vec<usize> = per_ray
+        .get(&plan.composite)
+        .map(|(_, _, args)| args.iter().filter_map(|a| if let PerRayArg::Chain(c) = a { Some(*c) } else { None }).collect())
+        .unwrap_or_default();
+    // `cols`: every chain's colour at the sample (empty for a section, which
+    // is no chain's sample: the rgba inputs are clear there, as on the GPU).
+    let composite_step = |comp: &mut Composite, c: Vec4, cols: &[Vec4], inside: u32, index: u32, pos: Vec3| -> bool {
         let premul = (c.truncate() * c.w).extend(c.w);
+        let chain_colour = |k: usize| composite_chains.get(k).and_then(|c| cols.get(*c)).copied().unwrap_or(Vec4::ZERO);
         match comp {
+            Composite::ClippedSkullPeeling(cp) => {
+                let bone = composite_fields.first().map_or(0.0, |fr| cutting::field_value(fr, pos, &sample_dyn));
+                cp.step(c, chain_colour(0), chain_colour(1), index, bone, frame.step_mm, frame.opacity_unit)
+            }
             Composite::OpacityPeeling(op) => op.step(c, frame.step_mm, frame.opacity_unit),
             Composite::SkullPeeling(sp) => {
                 let bone = composite_fields.first().map_or(0.0, |fr| cutting::field_value(fr, pos, &sample_dyn));
@@ -593,6 +610,11 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 "composite.average" => Composite::Average(Vec4::ZERO, 0.0),
                 "composite.opacity_peeling" => Composite::OpacityPeeling(peeling::OpacityPeeling::new(&composite_p)),
                 "composite.skull_peeling" => Composite::SkullPeeling(peeling::SkullPeeling::new(&composite_p)),
+                "composite.clipped_skull_peeling" => Composite::ClippedSkullPeeling(peeling::ClippedSkullPeeling::new(
+                    &composite_p,
+                    Vec2::new(px as f32 + 0.5, py as f32 + 0.5),
+                    Vec2::new(w as f32, h as f32),
+                )),
                 _ => Composite::FirstHit { hit: Vec4::ZERO, threshold: f(&composite_p, "threshold") },
             };
             let mut index = 0u32;
@@ -607,7 +629,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                     for sec in sections.iter_mut() {
                         if !sec.2 && !done && t >= sec.0 {
                             sec.2 = true;
-                            done = !composite_step(&mut comp, sec.1, 1, index, ray.origin + sec.0 * ray.dir);
+                            done = !composite_step(&mut comp, sec.1, &[], 1, index, ray.origin + sec.0 * ray.dir);
                         }
                     }
                     if done {
@@ -705,8 +727,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                         }
                         cols.push(col);
                     }
-                    let c = combine(&combine_kind, &combine_p, &cols);
-                    let go = composite_step(&mut comp, c, inside, index, pos);
+                    let c = combine(&combine_kind, &combine_p, &cols[..plan.combine_inputs]);
+                    let go = composite_step(&mut comp, c, &cols, inside, index, pos);
                     if !go {
                         done = true;
                         break;
@@ -720,13 +742,14 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             for sec in sections.iter_mut() {
                 if !sec.2 && !done {
                     sec.2 = true;
-                    done = !composite_step(&mut comp, sec.1, 1, index, ray.origin + sec.0 * ray.dir);
+                    done = !composite_step(&mut comp, sec.1, &[], 1, index, ray.origin + sec.0 * ray.dir);
                 }
             }
             let result = match comp {
                 Composite::FrontToBack { acc, .. } => acc,
                 Composite::OpacityPeeling(op) => op.finish(),
                 Composite::SkullPeeling(sp) => sp.finish(),
+                Composite::ClippedSkullPeeling(cp) => cp.finish(),
                 Composite::Mip(b) => b,
                 Composite::Minip(l, seen) => {
                     if seen {
@@ -754,6 +777,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
 enum PerRayArg {
     Field(FieldRef),
     Intervals(u32),
+    /// A composite's rgba input: the colour of this chain at the sample.
+    Chain(usize),
 }
 
 type PerRayModels = BTreeMap<u32, (String, Params, Vec<PerRayArg>)>;
@@ -783,6 +808,7 @@ fn eval_interval(node: u32, models: &PerRayModels, ray: &Ray, ivs: &Ivs, px: &Pi
         resolved.push(match a {
             PerRayArg::Field(f) => IntervalArg::Field(*f),
             PerRayArg::Intervals(dep) => IntervalArg::Intervals(eval_interval(*dep, models, ray, ivs, px, depth + 1)?),
+            PerRayArg::Chain(_) => return Err(format!("interval node {node} cannot take a chain colour")),
         });
     }
     Ok(cutting::interval(kind, p, ray, ivs, &resolved, px.fr, px.sample))

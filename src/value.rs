@@ -109,6 +109,8 @@ pub enum Typed {
     U32(u32),
     Tf(TfSource),
     Tf2d(Vec<TfBox>),
+    /// Polygon vertices in normalized image coordinates (empty: none).
+    Polygon(Vec<[f32; 2]>),
     Text(String),
 }
 
@@ -119,6 +121,29 @@ pub struct TfBox {
     pub x: [f32; 2],
     pub g: [f32; 2],
     pub rgba: [f32; 4],
+}
+
+/// Reads a polygon `[[x, y], ...]`: no vertices (the region is unused) or
+/// 3 to `max` of them, each two finite numbers.
+pub fn polygon(v: &Value, max: usize) -> Result<Vec<[f32; 2]>, String> {
+    let Value::List(items) = v else {
+        return Err(format!("expected a polygon (a list of [x, y] vertices), found {}", v.type_name()));
+    };
+    if items.len() > max {
+        return Err(format!("a polygon holds at most {max} vertices, found {}", items.len()));
+    }
+    if !items.is_empty() && items.len() < 3 {
+        return Err(format!("a polygon needs at least 3 vertices (or none, for an unused region), found {}", items.len()));
+    }
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, item)| match item.as_f64_list() {
+            Some(n) if n.len() == 2 && n.iter().all(|x| x.is_finite()) => Ok([n[0] as f32, n[1] as f32]),
+            Some(n) if n.len() == 2 => Err(format!("vertex {i} has a value that is not finite")),
+            _ => Err(format!("vertex {i} must be [x, y] (two numbers), found {}", item.type_name())),
+        })
+        .collect()
 }
 
 /// Reads 2D transfer-function boxes `[[x0, x1, g0, g1, r, g, b, a], ...]`.

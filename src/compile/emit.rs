@@ -98,7 +98,7 @@ pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) 
         );
         if kind.stage == Stage::Combine {
             o.push(
-                &format!("const {}: u32 = {}u;\n", instance_name(inst.node, "N"), plan.chains.len()),
+                &format!("const {}: u32 = {}u;\n", instance_name(inst.node, "N"), plan.combine_inputs),
                 Origin::Generated { node: Some(inst.node) },
             );
         }
@@ -121,7 +121,8 @@ fn extra_args(chain: &Chain, c: usize, id: u32, reg: &Registry) -> String {
         match &e.source {
             ExtraSource::Field { .. } => s.push_str(&format!(", x{c}_{j}")),
             ExtraSource::Control { node, ty } => s.push_str(&format!(", {}", control_value(*node, ty, reg))),
-            ExtraSource::Intervals { .. } => {}
+            // Only composites take chain colours (see `composite_extras`).
+            ExtraSource::Intervals { .. } | ExtraSource::Chain { .. } => {}
         }
     }
     s
@@ -159,6 +160,7 @@ fn per_ray_call(plan: &Plan, node: u32, suffix: &str, base: &str, reg: &Registry
             ExtraSource::Field { .. } => s.push_str(&format!(", f{node}_{j}")),
             ExtraSource::Intervals { node: dep } => s.push_str(&format!(", iv{dep}_{suffix}")),
             ExtraSource::Control { node: ctl, ty } => s.push_str(&format!(", {}", control_value(*ctl, ty, reg))),
+            ExtraSource::Chain { .. } => {}
         }
     }
     if plan.passes.iter().any(|p| p.node == Some(node)) {
@@ -228,15 +230,20 @@ fn emit_pre_pass(o: &mut Out, plan: &Plan, node: u32) {
 }
 
 /// The composite's extra arguments at world point `pos`: each field input
-/// sampled there (0 outside its grid), as a `Sample`.
-fn composite_extras(plan: &Plan, comp: u32, pos: &str) -> String {
+/// sampled there (0 outside its grid), as a `Sample`; each rgba input as its
+/// chain's colour at the sample (`in_loop`), or clear for a section, which
+/// is no sample of any chain.
+fn composite_extras(plan: &Plan, comp: u32, pos: &str, in_loop: bool) -> String {
     let Some(r) = plan.per_ray.iter().find(|r| r.node == comp) else { return String::new() };
     let mut s = String::new();
     for (j, e) in r.extras.iter().enumerate() {
-        if let ExtraSource::Field { volume_slot, .. } = &e.source {
-            s.push_str(&format!(
+        match &e.source {
+            ExtraSource::Field { volume_slot, .. } => s.push_str(&format!(
                 ", Sample(field_value(f{comp}_{j}, {pos}), vec3f(0.0), vec3f(0.0), {pos}, vec3f(0.0), {volume_slot}u, 0u)"
-            ));
+            )),
+            ExtraSource::Chain { chain } if in_loop => s.push_str(&format!(", c{chain}")),
+            ExtraSource::Chain { .. } => s.push_str(", vec4f(0.0)"),
+            ExtraSource::Control { .. } | ExtraSource::Intervals { .. } => {}
         }
     }
     s
@@ -251,7 +258,7 @@ fn emit_section_composite(o: &mut Out, plan: &Plan, sec: u32, comp: u32, when: &
         &format!("let sctx{sec} = SampleCtx(st{sec}, step, ray.origin + st{sec} * ray.dir, -ray.dir, index, 1u);"),
         Some(sec),
     );
-    let cx = composite_extras(plan, comp, &format!("sctx{sec}.pos"));
+    let cx = composite_extras(plan, comp, &format!("sctx{sec}.pos"), false);
     o.line(indent + 1, &format!("if (!n{comp}_composite(&st, sc{sec}, sctx{sec}, params.n{comp}{cx})) {{ done = true; }}"), Some(sec));
     o.line(indent, "}", Some(sec));
 }
@@ -500,11 +507,13 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
         emit_chain(o, c, chain, cut, g, reg);
     }
     o.line(3, "}", None);
-    let cs = (0..n).map(|c| format!("c{c}")).collect::<Vec<_>>().join(", ");
-    let ss = (0..n).map(|c| format!("s{c}")).collect::<Vec<_>>().join(", ");
-    o.line(3, &format!("let c = n{comb}_combine(array<vec4f, {n}>({cs}), array<Sample, {n}>({ss}), params.n{comb});"), Some(comb));
+    // The combine reads its own inputs only; the composite's rgba inputs' chains follow them.
+    let m = plan.combine_inputs;
+    let cs = (0..m).map(|c| format!("c{c}")).collect::<Vec<_>>().join(", ");
+    let ss = (0..m).map(|c| format!("s{c}")).collect::<Vec<_>>().join(", ");
+    o.line(3, &format!("let c = n{comb}_combine(array<vec4f, {m}>({cs}), array<Sample, {m}>({ss}), params.n{comb});"), Some(comb));
     o.line(3, "let ctx = SampleCtx(t, step, pos, -ray.dir, index, inside);", None);
-    let cx = composite_extras(plan, comp, "pos");
+    let cx = composite_extras(plan, comp, "pos", true);
     o.line(3, &format!("if (!n{comp}_composite(&st, c, ctx, params.n{comp}{cx})) {{ done = true; break; }}"), Some(comp));
     o.line(3, "k += 1u;", None);
     o.line(3, "index += 1u;", None);

@@ -18,8 +18,16 @@ pub struct Plan {
     pub passes: Vec<PassPlan>,
     /// Volume slot k ↔ texture binding `vol{k}` (group 1, binding k).
     pub volumes: Vec<VolumeSlot>,
-    /// One chain per input of the combine node, in input order.
+    /// One chain per input of the combine node, in input order, then the
+    /// chains of the composite's rgba inputs that the combine does not render.
     pub chains: Vec<Chain>,
+    /// How many of `chains` the combine node reads (its `cs` array).
+    #[serde(skip)]
+    pub combine_inputs: usize,
+    /// The composite's rgba inputs, in port-name order: the chain whose
+    /// per-sample colour each receives.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub colour_extras: Vec<ColourExtra>,
     pub combine: u32,
     pub composite: u32,
     pub ray: Option<u32>,
@@ -83,6 +91,15 @@ pub struct Chain {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ColourExtra {
+    pub port: String,
+    /// The chain's end (classify, shade or modulate node).
+    pub source: u32,
+    /// Index into `chains`.
+    pub chain: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct IntervalUse {
     pub node: u32,
     /// Indices into `chains`.
@@ -112,6 +129,8 @@ pub enum ExtraSource {
     Control { node: u32, ty: String },
     /// Another interval node's result on the same incoming intervals.
     Intervals { node: u32 },
+    /// The per-sample colour of chain `chain` (a composite's rgba input).
+    Chain { chain: usize },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -185,6 +204,8 @@ pub fn align_size(wgsl: &str) -> (u64, u64) {
         "vec3f" => (16, 12),
         "vec4f" => (16, 16),
         "mat4x4f" => (16, 64),
+        // The prelude's `struct Polygon { count: u32, pts: array<vec4f, MAX / 2> }`.
+        "Polygon" => (16, 16 + 8 * crate::registry::POLYGON_MAX as u64),
         other => unreachable!("no uniform parameter type {other}"),
     }
 }
@@ -214,50 +235,38 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
     let mut volumes: Vec<VolumeSlot> = Vec::new();
     let mut chains = Vec::new();
     for src in g.inputs(combine, "in") {
-        // Walk up the colour part: shade/modulate … back to classify.
-        let mut colour_ops = Vec::new();
-        let mut cur = src;
-        while matches!(kind_of(cur).stage, Stage::Shade | Stage::Modulate) {
-            colour_ops.push(cur);
-            cur = g.inputs(cur, "in")[0];
+        if let Some(c) = build_chain(g, reg, src, &mut volumes, &mut d) {
+            chains.push(c);
         }
-        if kind_of(cur).stage != Stage::Classify {
-            d.push(err(cur, "P002", format!("`{}` feeds a colour chain, which must start at a classify node", kind_of(cur).name)));
+    }
+    let combine_inputs = chains.len();
+    // The composite's rgba inputs: each names a chain's end, built like the
+    // combine's chains (after them) and handed to the composite per sample.
+    let mut colour_extras = Vec::new();
+    for port in kind_of(composite).extra_inputs().filter(|p| p.ty == crate::registry::PortType::Rgba) {
+        let src = g.inputs(composite, &port.name)[0];
+        if !matches!(kind_of(src).stage, Stage::Classify | Stage::Shade | Stage::Modulate) {
+            d.push(err(
+                composite,
+                "P005",
+                format!(
+                    "input `{}` must be the end of a colour chain (a classify, shade or modulate node); node {src} is `{}`",
+                    port.name,
+                    kind_of(src).name
+                ),
+            ));
             continue;
         }
-        colour_ops.reverse();
-        let classify = cur;
-        // Walk up the field part: clips and transforms back to the volume.
-        let mut transforms = Vec::new();
-        let mut clips = Vec::new();
-        cur = g.inputs(classify, "in")[0];
-        loop {
-            match kind_of(cur).stage {
-                Stage::Transform => transforms.push(cur),
-                Stage::Clip => clips.push(cur),
-                _ => break,
+        let Some(c) = build_chain(g, reg, src, &mut volumes, &mut d) else { continue };
+        // A chain the combine already renders is not sampled twice.
+        let chain = match chains.iter().position(|x| *x == c) {
+            Some(i) => i,
+            None => {
+                chains.push(c);
+                chains.len() - 1
             }
-            cur = g.inputs(cur, "in")[0];
-        }
-        transforms.reverse();
-        clips.reverse();
-        let volume = cur;
-        let volume_slot = slot_of(&mut volumes, g, volume);
-        let needs_gradient = clips.iter().chain(&colour_ops).chain([&classify]).any(|id| kind_of(*id).needs_gradient);
-        let mut extras = Vec::new();
-        let mut chain_nodes: Vec<u32> = clips.iter().chain([&classify]).chain(&colour_ops).copied().collect();
-        chain_nodes.sort();
-        for id in chain_nodes {
-            extras.extend(extra_inputs(g, reg, id, &mut volumes, &mut d));
-        }
-        let gradient_mode = if needs_gradient {
-            clips.iter().chain([&classify]).chain(&colour_ops).copied().find(|id| {
-                kind_of(*id).param("gradient").is_some_and(|p| p.ty == ParamType::Enum(vec!["central".into(), "precomputed".into()]))
-            })
-        } else {
-            None
         };
-        chains.push(Chain { volume_slot, volume, transforms, clips, classify, colour_ops, needs_gradient, gradient_mode, extras });
+        colour_extras.push(ColourExtra { port: port.name.clone(), source: src, chain });
     }
     // Interval nodes: which chains each cuts, and (depth first) the interval
     // nodes they read, so each is evaluated after its inputs.
@@ -291,9 +300,11 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
     }
     // The composite's extra inputs (a CT deciding bone for skull peeling) are
     // read at every sample, through the same field handles as per-ray nodes.
-    for node in ray.iter().chain(&sections).chain([&composite]) {
+    for node in ray.iter().chain(&sections) {
         add_per_ray(g, reg, *node, &mut per_ray, &mut volumes, &mut d, 0);
     }
+    let extras = extra_inputs(g, reg, composite, &mut volumes, &colour_extras, &mut d);
+    per_ray.push(PerRay { node: composite, extras });
     if !d.is_empty() {
         return Err(d);
     }
@@ -316,6 +327,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
                     [*volume].into_iter().chain(transforms.iter().copied()).collect::<Vec<_>>()
                 }
                 ExtraSource::Control { node, .. } | ExtraSource::Intervals { node } => vec![*node],
+                ExtraSource::Chain { .. } => vec![],
             },
         ))
         .collect();
@@ -429,12 +441,17 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         }
     }
     structure.push_str(&format!("{chains:?}|{combine}|{composite}|{ray:?}|{intervals:?}|{sections:?}|{per_ray:?}|{}\n", volumes.len()));
+    if !colour_extras.is_empty() {
+        structure.push_str(&format!("colour extras {colour_extras:?}\n"));
+    }
     let structure_hash = blake3::hash(structure.as_bytes()).to_hex()[..16].to_string();
 
     Ok(Plan {
         passes,
         volumes,
         chains,
+        combine_inputs,
+        colour_extras,
         combine,
         composite,
         ray,
@@ -449,6 +466,61 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
     })
 }
 
+/// The chain that ends at `src` (a classify, shade or modulate node): its
+/// colour operations back to the classify, its clips and transforms back to
+/// the volume.
+fn build_chain(g: &SceneGraph, reg: &Registry, src: u32, volumes: &mut Vec<VolumeSlot>, d: &mut Diagnostics) -> Option<Chain> {
+    let kind_of = |id: u32| -> &NodeKind { reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind") };
+    // Walk up the colour part: shade/modulate … back to classify.
+    let mut colour_ops = Vec::new();
+    let mut cur = src;
+    while matches!(kind_of(cur).stage, Stage::Shade | Stage::Modulate) {
+        colour_ops.push(cur);
+        cur = g.inputs(cur, "in")[0];
+    }
+    if kind_of(cur).stage != Stage::Classify {
+        d.push(
+            Diagnostic::new("P002", &g.path, format!("`{}` feeds a colour chain, which must start at a classify node", kind_of(cur).name))
+                .at(g.node(cur).and_then(|n| n.spans.node.clone()), "here")
+                .node(cur),
+        );
+        return None;
+    }
+    colour_ops.reverse();
+    let classify = cur;
+    // Walk up the field part: clips and transforms back to the volume.
+    let mut transforms = Vec::new();
+    let mut clips = Vec::new();
+    cur = g.inputs(classify, "in")[0];
+    loop {
+        match kind_of(cur).stage {
+            Stage::Transform => transforms.push(cur),
+            Stage::Clip => clips.push(cur),
+            _ => break,
+        }
+        cur = g.inputs(cur, "in")[0];
+    }
+    transforms.reverse();
+    clips.reverse();
+    let volume = cur;
+    let volume_slot = slot_of(volumes, g, volume);
+    let needs_gradient = clips.iter().chain(&colour_ops).chain([&classify]).any(|id| kind_of(*id).needs_gradient);
+    let mut extras = Vec::new();
+    let mut chain_nodes: Vec<u32> = clips.iter().chain([&classify]).chain(&colour_ops).copied().collect();
+    chain_nodes.sort();
+    for id in chain_nodes {
+        extras.extend(extra_inputs(g, reg, id, volumes, &[], d));
+    }
+    let gradient_mode = if needs_gradient {
+        clips.iter().chain([&classify]).chain(&colour_ops).copied().find(|id| {
+            kind_of(*id).param("gradient").is_some_and(|p| p.ty == ParamType::Enum(vec!["central".into(), "precomputed".into()]))
+        })
+    } else {
+        None
+    };
+    Some(Chain { volume_slot, volume, transforms, clips, classify, colour_ops, needs_gradient, gradient_mode, extras })
+}
+
 /// The volume a field edge reads, through any transforms (or the first node
 /// that is neither, for the caller to report).
 fn field_volume(g: &SceneGraph, reg: &Registry, mut cur: u32) -> u32 {
@@ -459,13 +531,28 @@ fn field_volume(g: &SceneGraph, reg: &Registry, mut cur: u32) -> u32 {
     cur
 }
 
-/// Where each extra input of node `id` comes from, in port-name order.
-fn extra_inputs(g: &SceneGraph, reg: &Registry, id: u32, volumes: &mut Vec<VolumeSlot>, d: &mut Diagnostics) -> Vec<ExtraInput> {
+/// Where each extra input of node `id` comes from, in port-name order;
+/// `colour` holds the chains planned for its rgba inputs (a composite's).
+fn extra_inputs(
+    g: &SceneGraph,
+    reg: &Registry,
+    id: u32,
+    volumes: &mut Vec<VolumeSlot>,
+    colour: &[ColourExtra],
+    d: &mut Diagnostics,
+) -> Vec<ExtraInput> {
     let kind_of = |id: u32| -> &NodeKind { reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind") };
     let kind = kind_of(id);
     let mut out = Vec::new();
     for port in kind.extra_inputs() {
         let src = g.inputs(id, &port.name)[0];
+        if port.ty == crate::registry::PortType::Rgba {
+            // Planned with the chains (or reported there when it is none).
+            if let Some(c) = colour.iter().find(|c| c.port == port.name) {
+                out.push(ExtraInput { node: id, port: port.name.clone(), source: ExtraSource::Chain { chain: c.chain } });
+            }
+            continue;
+        }
         let source = match kind_of(src).stage {
             Stage::Control => ExtraSource::Control { node: src, ty: port.ty.arg_type(Stage::Classify).unwrap_or_default().to_string() },
             Stage::Interval => ExtraSource::Intervals { node: src },
@@ -518,7 +605,7 @@ fn add_per_ray(
     if out.iter().any(|r| r.node == id) || depth > 64 {
         return;
     }
-    let extras = extra_inputs(g, reg, id, volumes, d);
+    let extras = extra_inputs(g, reg, id, volumes, &[], d);
     for e in &extras {
         if let ExtraSource::Intervals { node } = e.source {
             add_per_ray(g, reg, node, out, volumes, d, depth + 1);

@@ -1,9 +1,11 @@
 //! The oracle's model of the peeling composites (`nodes/composite/
-//! opacity_peeling.wgsl`, `skull_peeling.wgsl`): the same state machines,
-//! the same f32 arithmetic.
+//! opacity_peeling.wgsl`, `skull_peeling.wgsl`, `clipped_skull_peeling.wgsl`
+//! and the prelude's `skull_peel_step` and `polygon_contains`): the same
+//! state machines, the same f32 arithmetic.
 
 use super::{Params, f, u};
-use glam::Vec4;
+use crate::value::Typed;
+use glam::{Vec2, Vec4};
 
 /// Opacity correction for the sample distance (the prelude's `step_opacity`).
 pub fn corrected(alpha: f32, step: f32, unit: f32) -> f32 {
@@ -73,7 +75,8 @@ impl SkullPeeling {
             ert: f(p, "ert"),
         }
     }
-    /// One sample: colour `c` of sample number `index`, the CT value `bone` there.
+    /// One sample: colour `c` of sample number `index`, the CT value `bone` there
+    /// (the prelude's `skull_peel_step`).
     pub fn step(&mut self, c: Vec4, index: u32, bone: f32, step: f32, unit: f32) -> bool {
         let is_bone = bone > self.bone_threshold;
         if self.phase == 0 {
@@ -111,5 +114,105 @@ impl SkullPeeling {
     }
     pub fn finish(&self) -> Vec4 {
         self.acc
+    }
+}
+
+/// A `polygon` parameter's vertices (none when it is not one).
+fn polygon<'a>(p: &'a Params, name: &str) -> &'a [[f32; 2]] {
+    match p.get(name) {
+        Some(Typed::Polygon(v)) => v,
+        _ => &[],
+    }
+}
+
+/// The prelude's `polygon_contains`: the even-odd rule at `pixel` (pixel
+/// centres at +0.5) of an image of `size` pixels, in pixels, the crossing
+/// compared without a division.
+pub fn polygon_contains(poly: &[[f32; 2]], pixel: Vec2, size: Vec2) -> bool {
+    let n = poly.len().min(crate::registry::POLYGON_MAX);
+    if n < 3 {
+        return false;
+    }
+    let mut inside = false;
+    let mut j = n - 1;
+    for i in 0..n {
+        let a = Vec2::from(poly[i]) * size;
+        let b = Vec2::from(poly[j]) * size;
+        if (a.y > pixel.y) != (b.y > pixel.y) {
+            let lhs = (pixel.x - a.x) * (b.y - a.y);
+            let rhs = (b.x - a.x) * (pixel.y - a.y);
+            if (b.y > a.y && lhs < rhs) || (b.y < a.y && lhs > rhs) {
+                inside = !inside;
+            }
+        }
+        j = i;
+    }
+    inside
+}
+
+/// Which of `composite.clipped_skull_peeling`'s three regions a pixel is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Region {
+    /// Outside the incision: the `outside` colour, front to back.
+    Skin,
+    /// Inside the incision, outside the bone removal: `skull` from the first bone sample.
+    Skull,
+    /// Inside both: skull peeling of the combined colour.
+    Brain,
+}
+
+/// The region of `pixel`: the bone removal counts only inside the incision.
+pub fn region(p: &Params, pixel: Vec2, size: Vec2) -> Region {
+    if !polygon_contains(polygon(p, "incision"), pixel, size) {
+        Region::Skin
+    } else if polygon_contains(polygon(p, "bone_removal"), pixel, size) {
+        Region::Brain
+    } else {
+        Region::Skull
+    }
+}
+
+pub struct ClippedSkullPeeling {
+    region: Region,
+    peel: SkullPeeling,
+    acc: Vec4,
+    on_bone: bool,
+    bone_threshold: f32,
+    ert: f32,
+}
+
+impl ClippedSkullPeeling {
+    pub fn new(p: &Params, pixel: Vec2, size: Vec2) -> ClippedSkullPeeling {
+        ClippedSkullPeeling {
+            region: region(p, pixel, size),
+            peel: SkullPeeling::new(p),
+            acc: Vec4::ZERO,
+            on_bone: false,
+            bone_threshold: f(p, "bone_threshold"),
+            ert: f(p, "ert"),
+        }
+    }
+    /// One sample: the combined colour `c`, the `outside` and `skull` chain
+    /// colours, the CT value `bone`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(&mut self, c: Vec4, outside: Vec4, skull: Vec4, index: u32, bone: f32, step: f32, unit: f32) -> bool {
+        let col = match self.region {
+            Region::Brain => return self.peel.step(c, index, bone, step, unit),
+            Region::Skin => outside,
+            Region::Skull => {
+                if !self.on_bone {
+                    if bone <= self.bone_threshold {
+                        return true;
+                    }
+                    self.on_bone = true;
+                }
+                skull
+            }
+        };
+        accumulate(&mut self.acc, col, corrected(col.w, step, unit));
+        self.acc.w < self.ert
+    }
+    pub fn finish(&self) -> Vec4 {
+        if self.region == Region::Brain { self.peel.finish() } else { self.acc }
     }
 }

@@ -242,8 +242,10 @@ pub fn kind_signature(kind: &NodeKind) -> String {
     if extras.is_empty() {
         return base.to_string();
     }
-    match base.find("p: Params)") {
-        Some(at) => format!("{}p: Params, {}){}", &base[..at], extras.join(", "), &base[at + "p: Params)".len()..]),
+    // A composite's extras go to `composite`, after the sample context.
+    let anchor = if kind.stage == Stage::Composite { "ctx: SampleCtx, p: Params)" } else { "p: Params)" };
+    match base.find(anchor) {
+        Some(at) => format!("{}{}, {}){}", &base[..at], &anchor[..anchor.len() - 1], extras.join(", "), &base[at + anchor.len()..]),
         None => base.to_string(),
     }
 }

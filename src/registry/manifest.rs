@@ -8,7 +8,7 @@
 //! body = "lut1d.wgsl"                  # next to this file
 //! needs = ["gradient"]                 # optional: sample data the body reads
 //! [params.window_center]
-//! type = "f32"                         # f32 i32 u32 bool vec2f vec3f vec4f mat4x4f enum tf path string
+//! type = "f32"                         # f32 i32 u32 bool vec2f vec3f vec4f mat4x4f enum tf tf2d polygon path string
 //! default = 0.5
 //! range = [-1e6, 1e6]                  # optional, inclusive
 //! unit = "value"
@@ -78,6 +78,9 @@ impl NodeKind {
     }
 }
 
+/// The most vertices a `polygon` parameter holds (the uniform's fixed capacity).
+pub const POLYGON_MAX: usize = 32;
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParamSpec {
     pub name: String,
@@ -104,6 +107,10 @@ pub enum ParamType {
     /// A 2D transfer function over (value, gradient magnitude): boxes
     /// [x0, x1, g0, g1, r, g, b, a] in [0, 1]².
     Tf2d,
+    /// A screen-space polygon: up to [`POLYGON_MAX`] [x, y] vertices in
+    /// normalized image coordinates ([0, 1]², y down), or none (an empty
+    /// list: the region is unused). The body sees the prelude's `Polygon`.
+    Polygon,
     /// A file, relative to the graph file.
     Path,
     Str,
@@ -126,11 +133,12 @@ impl ParamType {
             },
             "tf" => ParamType::Tf,
             "tf2d" => ParamType::Tf2d,
+            "polygon" => ParamType::Polygon,
             "path" => ParamType::Path,
             "string" => ParamType::Str,
             other => {
                 return Err(format!(
-                    "unknown parameter type `{other}` (expected f32, i32, u32, bool, vec2f, vec3f, vec4f, mat4x4f, enum, tf, tf2d, path or string)"
+                    "unknown parameter type `{other}` (expected f32, i32, u32, bool, vec2f, vec3f, vec4f, mat4x4f, enum, tf, tf2d, polygon, path or string)"
                 ));
             }
         })
@@ -147,6 +155,7 @@ impl ParamType {
             ParamType::Vec3 => "vec3f",
             ParamType::Vec4 => "vec4f",
             ParamType::Mat4 => "mat4x4f",
+            ParamType::Polygon => "Polygon",
             ParamType::Tf | ParamType::Tf2d | ParamType::Path | ParamType::Str => return None,
         })
     }
@@ -164,6 +173,11 @@ impl ParamType {
             ParamType::Enum(c) => format!("one of {}", c.iter().map(|c| format!("\"{c}\"")).collect::<Vec<_>>().join(", ")),
             ParamType::Tf => "a colour-map or preset name, or a list of [x, r, g, b, a] points".into(),
             ParamType::Tf2d => "a list of [x0, x1, g0, g1, r, g, b, a] boxes".into(),
+            ParamType::Polygon => {
+                format!(
+                    "a polygon: a list of 3 to {POLYGON_MAX} [x, y] vertices in normalized image coordinates ([0, 1]², y down), or [] for none"
+                )
+            }
             ParamType::Path => "a file path (string)".into(),
             ParamType::Str => "a string".into(),
         }
@@ -220,6 +234,7 @@ impl ParamType {
                 _ => tf_points(v).map(|p| Typed::Tf(TfSource::Points(p))),
             },
             ParamType::Tf2d => crate::value::tf2d_boxes(v).map(Typed::Tf2d),
+            ParamType::Polygon => crate::value::polygon(v, POLYGON_MAX).map(Typed::Polygon),
             ParamType::Path | ParamType::Str => match v {
                 Value::Str(s) => Ok(Typed::Text(s.clone())),
                 _ => Err(wrong()),
@@ -324,10 +339,13 @@ impl PortType {
     /// The WGSL argument type an extra input of this type arrives as in a
     /// body of `stage`: a field is the chain's `Sample` at the current point
     /// for per-sample stages, and a `FieldRef` (a handle the body samples
-    /// itself along the ray) for per-ray stages (interval, ray, section).
+    /// itself along the ray) for per-ray stages (interval, ray, section); for
+    /// a composite, an rgba input is the per-sample colour of the chain that
+    /// ends at its source (a classify, shade or modulate node).
     pub fn arg_type(self, stage: Stage) -> Option<&'static str> {
         let per_ray = matches!(stage, Stage::Interval | Stage::Ray | Stage::Section);
         match self {
+            PortType::Rgba if stage == Stage::Composite => Some("vec4f"),
             PortType::Field if per_ray => Some("FieldRef"),
             PortType::Field => Some("Sample"),
             PortType::Intervals if stage == Stage::Interval => Some("Intervals"),
@@ -514,7 +532,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
                 diags.push(Diagnostic::new(
                     "N012",
                     path,
-                    format!("input `{name}`: type `{}` cannot be an extra input here (expected field, plane or point; intervals for interval kinds)", ri.ty),
+                    format!("input `{name}`: type `{}` cannot be an extra input here (expected field, plane or point; intervals for interval kinds; rgba for composite kinds)", ri.ty),
                 ));
                 continue;
             }

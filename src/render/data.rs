@@ -284,6 +284,7 @@ pub fn params_bytes(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<u
                     Some(Typed::Floats(xs)) => bytemuck::cast_slice(xs).to_vec(),
                     Some(Typed::I32(i)) => i.to_le_bytes().to_vec(),
                     Some(Typed::U32(u)) => u.to_le_bytes().to_vec(),
+                    Some(Typed::Polygon(pts)) => polygon_bytes(pts),
                     _ => vec![0; f.size as usize],
                 }
             }
@@ -293,6 +294,19 @@ pub fn params_bytes(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<u
         out[start..start + n].copy_from_slice(&bytes[..n]);
     }
     if d.is_empty() { Ok(out) } else { Err(d) }
+}
+
+/// The prelude's `struct Polygon { count: u32, pts: array<vec4f, MAX / 2> }`:
+/// the count, padding to 16 bytes, then the vertices two to a vec4f.
+fn polygon_bytes(pts: &[[f32; 2]]) -> Vec<u8> {
+    let max = crate::registry::POLYGON_MAX;
+    let mut out = vec![0u8; 16 + 8 * max];
+    let n = pts.len().min(max);
+    out[..4].copy_from_slice(&(n as u32).to_le_bytes());
+    for (i, p) in pts[..n].iter().enumerate() {
+        out[16 + 8 * i..24 + 8 * i].copy_from_slice(bytemuck::cast_slice(p));
+    }
+    out
 }
 
 /// Every atlas row of the plan's LUT slots, in row order (straight RGBA,

@@ -74,6 +74,14 @@ struct SampleCtx {
     inside: u32,     // number of chains whose box contains the sample and whose clips keep it
 }
 
+// A screen-space polygon from a `polygon` parameter: `count` vertices (0 or
+// 3..32) in normalized image coordinates ([0, 1]², y down); pts[i] holds
+// vertex 2i in xy and vertex 2i + 1 in zw.
+struct Polygon {
+    count: u32,
+    pts: array<vec4f, 16>,
+}
+
 struct VolumeInfo {
     voxel_from_world: mat4x4f, // inverse of the file affine (voxel index <- world mm)
     dims: vec4f,               // i, j, k extents; w: frames
@@ -229,6 +237,97 @@ fn step_opacity(alpha: f32, step: f32) -> f32 {
 // Front-to-back "over": colour `c` with (corrected) opacity `a` behind `acc` (premultiplied).
 fn composite_over(acc: vec4f, c: vec4f, a: f32) -> vec4f {
     return acc + (1.0 - acc.a) * vec4f(c.rgb * a, a);
+}
+
+// Vertex i of a polygon, in pixels of an image of `size` pixels.
+fn polygon_vertex(pts: ptr<function, array<vec4f, 16>>, i: u32, size: vec2f) -> vec2f {
+    let q = (*pts)[i / 2u];
+    return select(q.xy, q.zw, (i & 1u) == 1u) * size;
+}
+
+// Even-odd rule: does the polygon contain `pixel` (framebuffer coordinates,
+// centres at +0.5) of an image of `size` pixels? In pixels, and with the
+// edge crossing compared without a division, so a pixel centre that lies
+// off the edge by more than rounding is decided the same everywhere.
+// A polygon of fewer than 3 vertices contains nothing.
+fn polygon_contains(poly: Polygon, pixel: vec2f, size: vec2f) -> bool {
+    let n = min(poly.count, 32u);
+    if (n < 3u) { return false; }
+    var pts = poly.pts;
+    var inside = false;
+    var j = n - 1u;
+    for (var i = 0u; i < n; i++) {
+        let a = polygon_vertex(&pts, i, size);
+        let b = polygon_vertex(&pts, j, size);
+        if ((a.y > pixel.y) != (b.y > pixel.y)) {
+            // pixel.x < the edge's x at pixel.y, times (b.y - a.y).
+            let lhs = (pixel.x - a.x) * (b.y - a.y);
+            let rhs = (b.x - a.x) * (pixel.y - a.y);
+            if ((b.y > a.y && lhs < rhs) || (b.y < a.y && lhs > rhs)) { inside = !inside; }
+        }
+        j = i;
+    }
+    return inside;
+}
+
+// Skull peeling (Beyer et al. §5.2), shared by the composites that peel:
+// the CT value `bone` at each sample decides skin and bone while colour `c`
+// (premultiplied into `acc`) is accumulated. phase: 0 before the skin, 1
+// between skin and bone (accumulating, may be peeled), 2 inside bone, 3
+// behind bone (accumulating the brain), 4 no bone in front of the brain
+// (T1): plain front-to-back from the skin on.
+struct SkullPeel {
+    acc: vec4f,
+    phase: u32,
+    // Distances count samples (index differences times the step), so a
+    // threshold that falls on the sample grid decides the same way everywhere.
+    skin_index: u32,  // sample number of the first skin sample
+    exit_index: u32,  // sample number where the ray last left bone
+    exit_acc: vec4f,  // the accumulation at that point (T2 drops what follows)
+}
+
+fn skull_peel_init() -> SkullPeel {
+    return SkullPeel(vec4f(0.0), 0u, 0u, 0u, vec4f(0.0));
+}
+
+// Thresholds: bone and skin are CT values, T1 and T2 mm (0: off). False
+// ends the ray: early termination at `ert`, only behind the bone (or with
+// no bone in front, T1) — opaque skin must not end the ray before the skull
+// resets it.
+fn skull_peel_step(st: ptr<function, SkullPeel>, c: vec4f, ctx: SampleCtx, bone: f32, bone_threshold: f32, skin_threshold: f32, t1: f32, t2: f32, ert: f32) -> bool {
+    let is_bone = bone > bone_threshold;
+    if ((*st).phase == 0u) {
+        if (bone <= skin_threshold && !is_bone) {
+            (*st).acc = composite_over((*st).acc, c, step_opacity(c.a, ctx.step)); // in front of the skin: nothing dense, but keep what is there
+            return true;
+        }
+        (*st).phase = 1u;
+        (*st).skin_index = ctx.index;
+    }
+    if ((*st).phase == 1u) {
+        if (t1 > 0.0 && f32(ctx.index - (*st).skin_index) * ctx.step > t1) {
+            (*st).phase = 4u; // no bone near the skin: none in front of the brain
+        } else if (is_bone) {
+            (*st).acc = vec4f(0.0);
+            (*st).phase = 2u;
+            return true;
+        }
+    }
+    if ((*st).phase == 2u) {
+        if (is_bone) { return true; }
+        (*st).phase = 3u;
+        (*st).exit_index = ctx.index;
+        (*st).exit_acc = (*st).acc;
+    }
+    if ((*st).phase == 3u && is_bone) {
+        if (t2 > 0.0 && f32(ctx.index - (*st).exit_index) * ctx.step <= t2) {
+            (*st).acc = (*st).exit_acc; // the same bone: drop the tissue in between
+            (*st).phase = 2u;
+            return true;
+        }
+    }
+    (*st).acc = composite_over((*st).acc, c, step_opacity(c.a, ctx.step));
+    return (*st).phase < 3u || (*st).acc.a < ert;
 }
 
 // The smallest gradient (value units per mm) that has a direction, for a
