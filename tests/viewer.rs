@@ -362,3 +362,61 @@ fn slice_views_set_the_master_plane_and_the_focus_point() {
     settle(&mut h);
     assert_eq!(h.state().pipeline_builds(), builds, "plane and focus are parameters: no pipeline");
 }
+
+#[test]
+fn clicks_on_the_3d_view_draw_the_incision_live_without_a_pipeline() {
+    let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/clipped_skull_peeling.toml"))) else { return };
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let builds = h.state().pipeline_builds();
+    let incision =
+        |h: &Harness<'static, Viewer>| volgraph::viewer::scene::polygon(h.state().graph().unwrap(), h.state().registry(), 9, "incision");
+    assert_eq!(incision(&h).len(), 6);
+    let drawn = h.state().render_image([48, 48]).expect("render");
+    common::keep(&drawn, "viewer_clipped_case.png");
+    let press = |h: &mut Harness<'static, Viewer>, pos, button| {
+        h.hover_at(pos);
+        h.step();
+        for pressed in [true, false] {
+            h.event(egui::Event::PointerButton { pos, button, pressed, modifiers: egui::Modifiers::NONE });
+        }
+        // Well apart: no double-click.
+        h.run_steps(4);
+    };
+    // The side panel's tool selector: clicks now draw the incision.
+    h.get_by_label("incision").click_accesskit();
+    h.step();
+    assert_eq!(h.state().polygon_tool(), Some(&(9, "incision".to_string())));
+    let r = h.state().view3d_rect();
+    // A right click clears it: the unshaded MR everywhere.
+    press(&mut h, r.center(), egui::PointerButton::Secondary);
+    assert!(incision(&h).is_empty(), "right click cleared the incision: {:?} ({})", incision(&h), h.state().status());
+    settle(&mut h);
+    let cleared = h.state().render_image([48, 48]).expect("render");
+    common::keep(&cleared, "viewer_clipped_cleared.png");
+    assert!(differing(&drawn, &cleared) > 200, "clearing the incision changed the image");
+    // Three left clicks: a triangle over the head's centre, in image coordinates.
+    let at = |u: f32, v: f32| r.min + egui::vec2(u * r.width(), v * r.height());
+    let clicks = [(0.3, 0.3), (0.75, 0.4), (0.45, 0.75)];
+    for (k, (u, v)) in clicks.iter().enumerate() {
+        press(&mut h, at(*u, *v), egui::PointerButton::Primary);
+        // Two vertices are no polygon yet: the graph keeps the empty one.
+        assert_eq!(incision(&h).len(), if k < 2 { 0 } else { 3 }, "after click {k}");
+    }
+    for (p, (u, v)) in incision(&h).iter().zip(clicks) {
+        assert!((p[0] - u as f64).abs() < 0.01 && (p[1] - v as f64).abs() < 0.01, "vertex {p:?} where the click was ({u}, {v})");
+    }
+    settle(&mut h);
+    let triangle = h.state().render_image([48, 48]).expect("render");
+    common::keep(&triangle, "viewer_clipped_triangle.png");
+    common::keep(&view3d(&mut h), "viewer_clipped_triangle_ui.png");
+    assert!(differing(&cleared, &triangle) > 100, "the drawn incision shows the skull");
+    // A fourth vertex, then back to orbiting: clicks no longer draw.
+    press(&mut h, at(0.25, 0.6), egui::PointerButton::Primary);
+    assert_eq!(incision(&h).len(), 4);
+    h.get_by_label("none").click_accesskit();
+    h.step();
+    press(&mut h, at(0.6, 0.2), egui::PointerButton::Primary);
+    assert_eq!(incision(&h).len(), 4, "with no tool a click adds nothing");
+    settle(&mut h);
+    assert_eq!(h.state().pipeline_builds(), builds, "drawing polygons builds no pipeline");
+}

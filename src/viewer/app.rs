@@ -116,6 +116,9 @@ enum Shot {
     Waiting(PathBuf, bool),
 }
 
+/// A polygon being drawn, (node, parameter), and its vertices so far.
+type PolygonDraft = ((u32, String), Vec<[f64; 2]>);
+
 /// The viewer. [`Viewer::show`] draws it into any `Ui` (eframe's or a test
 /// harness's); it renders with the `egui_wgpu::RenderState` it was made with.
 pub struct Viewer {
@@ -159,6 +162,10 @@ pub struct Viewer {
     status: String,
     /// Edits this frame: parameters/camera (uniform writes) or slices only.
     edited: bool,
+    /// The polygon parameter clicks on the 3D view draw (see [`Viewer::draw_polygon`]).
+    polygon_tool: super::widgets::PolygonTool,
+    /// Its vertices so far: they reach the graph once there are three.
+    polygon_draft: Option<PolygonDraft>,
 }
 
 impl Viewer {
@@ -204,6 +211,8 @@ impl Viewer {
             hidden_opacity: BTreeMap::new(),
             status: String::new(),
             edited: false,
+            polygon_tool: None,
+            polygon_draft: None,
         };
         v.open(source);
         v
@@ -260,6 +269,14 @@ impl Viewer {
     }
     pub fn frames_drawn(&self) -> u64 {
         self.core.lock().map(|c| c.drawn).unwrap_or(0)
+    }
+    /// Selects the polygon parameter clicks on the 3D view draw (the side
+    /// panel's "draw:" selector), or none.
+    pub fn set_polygon_tool(&mut self, tool: Option<(u32, String)>) {
+        self.polygon_tool = tool;
+    }
+    pub fn polygon_tool(&self) -> Option<&(u32, String)> {
+        self.polygon_tool.as_ref()
     }
     pub fn view3d_rect(&self) -> egui::Rect {
         self.view3d_rect
@@ -721,7 +738,7 @@ impl Viewer {
                     }
                 }
                 for id in ch.nodes.iter().copied().chain([ch.volume]) {
-                    if node_params(ui, &mut g, &reg, id) {
+                    if node_params(ui, &mut g, &reg, id, &mut self.polygon_tool) {
                         self.edited = true;
                     }
                 }
@@ -731,7 +748,7 @@ impl Viewer {
         ui.heading("Global nodes");
         let globals: Vec<u32> = g.nodes().map(|n| n.id).filter(|id| !in_chain.contains(id)).collect();
         for id in globals {
-            if node_params(ui, &mut g, &reg, id) {
+            if node_params(ui, &mut g, &reg, id, &mut self.polygon_tool) {
                 self.edited = true;
             }
         }
@@ -806,7 +823,9 @@ impl Viewer {
                 }
             }
         }
-        if resp.double_clicked()
+        if self.polygon_tool.is_some() {
+            self.draw_polygon(&resp, rect);
+        } else if resp.double_clicked()
             && let Some(pos) = resp.interact_pointer_pos().or(resp.hover_pos())
         {
             self.pick(pos, rect);
@@ -860,8 +879,81 @@ impl Viewer {
         if let Some(id) = self.tex_id {
             ui.painter().image(id, rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
         }
+        self.polygon_outlines(ui, rect);
         if interacting {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(320));
+        }
+    }
+
+    /// With a polygon tool selected, a left click on the 3D view adds a
+    /// vertex where it lands (normalized image coordinates: the image fills
+    /// `rect`), a right click clears the polygon; drags still orbit. A
+    /// polygon reaches the graph — a uniform write — once it has three
+    /// vertices; it holds at most `POLYGON_MAX`.
+    fn draw_polygon(&mut self, resp: &egui::Response, rect: egui::Rect) {
+        let Some(tool) = self.polygon_tool.clone() else { return };
+        let Some(g) = self.graph.as_mut() else { return };
+        let current = scene::polygon(g, &self.reg, tool.0, &tool.1);
+        // The draft leads only while it is too short for the graph (1–2
+        // vertices); otherwise the graph's value (edited elsewhere, e.g. by
+        // Clear) is the start.
+        let draft = match &mut self.polygon_draft {
+            Some((key, pts)) if *key == tool && (1..3).contains(&pts.len()) => pts,
+            slot => &mut slot.insert((tool.clone(), current)).1,
+        };
+        let pos = resp.interact_pointer_pos().or(resp.hover_pos());
+        if resp.secondary_clicked() {
+            draft.clear();
+            self.status = format!("cleared {}", tool.1);
+        } else if resp.clicked()
+            && let Some(p) = pos
+        {
+            if draft.len() >= crate::registry::POLYGON_MAX {
+                self.status = format!("{} holds at most {} vertices", tool.1, crate::registry::POLYGON_MAX);
+                return;
+            }
+            let u = ((p.x - rect.left()) / rect.width().max(1.0)).clamp(0.0, 1.0) as f64;
+            let v = ((p.y - rect.top()) / rect.height().max(1.0)).clamp(0.0, 1.0) as f64;
+            // Rounded so a saved case reads cleanly.
+            draft.push([(u * 1e4).round() / 1e4, (v * 1e4).round() / 1e4]);
+            self.status = format!("{}: {} vertices", tool.1, draft.len());
+        } else {
+            return;
+        }
+        if draft.is_empty() || draft.len() >= 3 {
+            let v = scene::polygon_value(draft);
+            self.edited |= scene::set_param(g, tool.0, &tool.1, v);
+        }
+    }
+
+    /// Every polygon parameter's outline over the 3D view (the one being
+    /// drawn in yellow, with its vertices so far).
+    fn polygon_outlines(&self, ui: &egui::Ui, rect: egui::Rect) {
+        let Some(g) = self.graph.as_ref() else { return };
+        let to_screen = |p: &[f64; 2]| rect.min + egui::vec2(p[0] as f32 * rect.width(), p[1] as f32 * rect.height());
+        for n in g.nodes() {
+            let Some(kind) = self.reg.kind(&n.kind) else { continue };
+            for p in kind.params.iter().filter(|p| p.ty == crate::registry::ParamType::Polygon) {
+                let key = (n.id, p.name.clone());
+                let active = self.polygon_tool.as_ref() == Some(&key);
+                let pts = match &self.polygon_draft {
+                    Some((k, d)) if active && *k == key => d.clone(),
+                    _ => scene::polygon(g, &self.reg, n.id, &p.name),
+                };
+                let colour = if active { egui::Color32::YELLOW } else { egui::Color32::from_gray(160) };
+                let screen: Vec<egui::Pos2> = pts.iter().map(to_screen).collect();
+                let stroke = egui::Stroke::new(if active { 1.5 } else { 1.0 }, colour);
+                if screen.len() >= 3 {
+                    ui.painter().add(egui::Shape::closed_line(screen.clone(), stroke));
+                } else if screen.len() == 2 {
+                    ui.painter().line_segment([screen[0], screen[1]], stroke);
+                }
+                if active {
+                    for s in &screen {
+                        ui.painter().circle_filled(*s, 2.5, colour);
+                    }
+                }
+            }
         }
     }
 

@@ -115,3 +115,14 @@ pub fn tf_points(g: &SceneGraph, reg: &Registry, chain: &Chain) -> Option<Vec<cr
     };
     reg.resolve_tf(&src)
 }
+
+/// A polygon parameter's vertices (normalized image coordinates); none
+/// when it is unset or not a list of [x, y] pairs.
+pub fn polygon(g: &SceneGraph, reg: &Registry, id: u32, name: &str) -> Vec<[f64; 2]> {
+    let Some(Value::List(items)) = param(g, reg, id, name) else { return Vec::new() };
+    items.iter().filter_map(|v| v.as_f64_list().filter(|l| l.len() == 2).map(|l| [l[0], l[1]])).collect()
+}
+
+pub fn polygon_value(pts: &[[f64; 2]]) -> Value {
+    Value::List(pts.iter().map(|p| Value::List(vec![Value::Float(p[0]), Value::Float(p[1])])).collect())
+}

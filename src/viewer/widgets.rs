@@ -1,7 +1,8 @@
 //! Widgets generated from the registry: one per parameter, by its
 //! `ParamSpec` type (f32/i32/u32 sliders where a range is given, drag values
 //! otherwise, bool checkbox, enum combo, vector drag values, text for paths
-//! and strings). Values go into the graph's params, never into WGSL.
+//! and strings, a draw tool and Clear for polygons). Values go into the
+//! graph's params, never into WGSL.
 
 use super::scene;
 use crate::graph::SceneGraph;
@@ -24,13 +25,45 @@ pub(crate) fn wheel(ui: &egui::Ui) -> f32 {
     })
 }
 
+/// The polygon being drawn on the 3D view: (node, parameter).
+pub(crate) type PolygonTool = Option<(u32, String)>;
+
 /// Widgets for every parameter of node `id`, generated from its kind's
-/// `ParamSpec`s; returns whether one changed.
-pub(crate) fn node_params(ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry, id: u32) -> bool {
+/// `ParamSpec`s; returns whether one changed. A kind with polygon
+/// parameters gets a tool selector (none, or one polygon to draw with
+/// clicks on the 3D view) and a Clear button per polygon.
+pub(crate) fn node_params(ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry, id: u32, tool: &mut PolygonTool) -> bool {
     let Some(kind) = g.node(id).and_then(|n| reg.kind(&n.kind)).cloned() else { return false };
-    let specs: Vec<&ParamSpec> = kind.params.iter().filter(|p| !matches!(p.ty, ParamType::Tf | ParamType::Tf2d)).collect();
+    let specs: Vec<&ParamSpec> =
+        kind.params.iter().filter(|p| !matches!(p.ty, ParamType::Tf | ParamType::Tf2d | ParamType::Polygon)).collect();
     let mut changed = false;
     ui.label(egui::RichText::new(format!("{id} {}", kind.name)).strong());
+    let polygons: Vec<&ParamSpec> = kind.params.iter().filter(|p| p.ty == ParamType::Polygon).collect();
+    if !polygons.is_empty() {
+        ui.horizontal(|ui| {
+            ui.label("draw:");
+            let none = tool.as_ref().is_none_or(|(n, _)| *n != id);
+            if ui.selectable_label(none, "none").on_hover_text("clicks on the 3D view orbit and pick").clicked() && !none {
+                *tool = None;
+            }
+            for p in &polygons {
+                let on = tool.as_ref().is_some_and(|(n, name)| *n == id && *name == p.name);
+                let hint = format!("{}\nleft click on the 3D view adds a vertex, right click clears", p.doc);
+                if ui.selectable_label(on, p.name.replace('_', " ")).on_hover_text(hint).clicked() {
+                    *tool = if on { None } else { Some((id, p.name.clone())) };
+                }
+            }
+        });
+        for p in &polygons {
+            ui.horizontal(|ui| {
+                let n = scene::polygon(g, reg, id, &p.name).len();
+                ui.label(format!("{}: {n} vertices", p.name));
+                if ui.add_enabled(n > 0, egui::Button::new("Clear")).on_hover_text(format!("clear {}", p.name)).clicked() {
+                    changed |= scene::set_param(g, id, &p.name, scene::polygon_value(&[]));
+                }
+            });
+        }
+    }
     for p in specs {
         if let Some(v) = param_widget(ui, p, scene::param(g, reg, id, &p.name)) {
             changed |= scene::set_param(g, id, &p.name, v);
