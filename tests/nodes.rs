@@ -53,6 +53,8 @@ fn broken_node_files_name_the_file() {
     let bad_type = GOOD_MANIFEST.replace("type = \"f32\"", "type = \"f16\"");
     let bad_default = GOOD_MANIFEST.replace("default = 1.0", "default = 5.0\nrange = [0.0, 1.0]");
     let dup = GOOD_MANIFEST.replace("classify.ramp", "classify.lut1d");
+    // Only composites take a chain's colour as an extra input.
+    let rgba_input = format!("{GOOD_MANIFEST}\n[inputs.tint]\ntype = \"rgba\"\ndoc = \"a colour\"\n");
     type Case<'a> = (&'a str, Vec<(&'a str, &'a str)>, &'a str);
     let cases: Vec<Case> = vec![
         (
@@ -117,6 +119,14 @@ fn broken_node_files_name_the_file() {
             "preset naming a missing colour map",
             vec![("modalities/x.toml", "name = \"x\"\ndoc = \"X.\"\nunits = \"u\"\nwindow = [0.0, 1.0]\ntf = \"plasma9\"\n")],
             "plasma9",
+        ),
+        (
+            "rgba input on a classify kind",
+            vec![
+                ("classify/ramp.toml", &rgba_input),
+                ("classify/ramp.wgsl", "fn classify(s: Sample, p: Params, tint: vec4f) -> vec4f { return tint; }\n"),
+            ],
+            "rgba for composite kinds",
         ),
         (
             "duplicate kind",
