@@ -5,10 +5,15 @@
 //! node's `time`, blended from two frames as the renderer uploads it), 256-texel
 //! LUT rows, opacity correction, early ray termination — for the node kinds
 //! it models, in plain Rust with glam. A graph using a kind it does not model
-//! is an error, never a silent difference.
+//! is an error, never a silent difference. A volume pass's mask has its own
+//! oracle, [`volume_pass`]; [`render`] takes whatever volume the caller puts
+//! in the pass's slot.
 
 mod cutting;
+mod mask;
 mod peeling;
+
+pub use mask::volume_pass;
 
 use crate::compile::plan::{ExtraSource, Plan};
 use crate::graph::SceneGraph;
@@ -158,6 +163,10 @@ struct ClipResult {
 
 fn clip_eval(kind: &str, p: &Params, pos: Vec3, x: &[Extra]) -> ClipResult {
     match kind {
+        "clip.mask" => {
+            let inside = extra_field(x).value > f(p, "threshold");
+            ClipResult { keep: if u(p, "keep") == 1 { inside } else { !inside }, dist: 3.4e38, normal: Vec3::ZERO }
+        }
         "clip.plane" => {
             let Some(Extra::Plane { normal, point }) = x.first().copied() else {
                 return ClipResult { keep: true, dist: f32::MAX, normal: Vec3::ZERO };
@@ -278,6 +287,8 @@ const MODELLED: &[&str] = &[
     "transform",
     "clip.plane",
     "clip.box",
+    "clip.mask",
+    "pass.skull_mask",
     "classify.lut1d",
     "classify.masked",
     "classify.lut2d",
@@ -516,7 +527,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
     };
     // Pre-passes first, as on the GPU: one texel per pixel.
     let mut pass_images: BTreeMap<u32, Vec<Vec4>> = BTreeMap::new();
-    for node in plan.passes.iter().filter_map(|p| p.node) {
+    for node in plan.passes.iter().filter(|p| p.writes == "texture").filter_map(|p| p.node) {
         let (_, p, args) = &per_ray[&node];
         let Some(PerRayArg::Field(voi)) = args.first() else { return Err("the idvr pre-pass needs its VOI".into()) };
         let mut img = Vec::with_capacity(w * h);

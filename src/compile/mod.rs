@@ -2,7 +2,8 @@
 //! [`validate`] (naga). Never touches wgpu.
 //!
 //! Set `VOLGRAPH_DUMP_WGSL=dir` to write every compiled shader to
-//! `dir/<structure hash>.wgsl` for debugging.
+//! `dir/<structure hash>.wgsl` (and each volume pass's compute module to
+//! `dir/<structure hash>.pass<node>.wgsl`) for debugging.
 
 pub mod emit;
 pub mod plan;
@@ -22,6 +23,18 @@ pub struct Compiled {
     pub source_map: SourceMap,
     pub module: naga::Module,
     pub info: naga::valid::ModuleInfo,
+    /// One compute module per volume pass (`plan.volume_passes`), in order.
+    pub passes: Vec<CompiledPass>,
+}
+
+/// A volume pass's compute module (see [`emit::emit_volume_pass`]), validated.
+#[derive(Debug, Clone)]
+pub struct CompiledPass {
+    pub node: u32,
+    pub wgsl: String,
+    pub source_map: SourceMap,
+    pub module: naga::Module,
+    pub info: naga::valid::ModuleInfo,
 }
 
 /// Checks, plans, emits and validates.
@@ -34,5 +47,14 @@ pub fn compile(g: &SceneGraph, reg: &Registry) -> Result<Compiled, Diagnostics> 
         let _ = std::fs::write(std::path::Path::new(&dir).join(format!("{}.wgsl", plan.structure_hash)), &wgsl);
     }
     let (module, info) = validate::validate(&wgsl, &source_map, &plan, g)?;
-    Ok(Compiled { plan, wgsl, source_map, module, info })
+    let mut passes = Vec::new();
+    for vp in &plan.volume_passes {
+        let (wgsl, source_map) = emit::emit_volume_pass(&plan, g, reg, vp);
+        if let Ok(dir) = std::env::var("VOLGRAPH_DUMP_WGSL") {
+            let _ = std::fs::write(std::path::Path::new(&dir).join(format!("{}.pass{}.wgsl", plan.structure_hash, vp.node)), &wgsl);
+        }
+        let (module, info) = validate::validate(&wgsl, &source_map, &plan, g)?;
+        passes.push(CompiledPass { node: vp.node, wgsl, source_map, module, info });
+    }
+    Ok(Compiled { plan, wgsl, source_map, module, info, passes })
 }

@@ -12,9 +12,9 @@ use serde::Serialize;
 /// Everything the emitter and the renderer need to know about a graph's structure.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Plan {
-    /// Render passes in execution order. Today every graph has one ray-casting
-    /// pass; passes that write a texture (a depth map, a mask volume) for a
-    /// later pass to read slot in here.
+    /// Render passes in execution order: volume passes (`writes` "volume":
+    /// a `pass.*` node's mask, computed when its parameters change), pre-passes
+    /// (`writes` "texture": an interval node's per-pixel texture), then the ray caster.
     pub passes: Vec<PassPlan>,
     /// Volume slot k ↔ texture binding `vol{k}` (group 1, binding k).
     pub volumes: Vec<VolumeSlot>,
@@ -31,6 +31,10 @@ pub struct Plan {
     /// Every per-ray node (interval — nested ones first —, ray, section) and
     /// where its extra inputs come from, in evaluation order.
     pub per_ray: Vec<PerRay>,
+    /// `pass.*` nodes whose volume some node reads, in node order: each is
+    /// its own compute module (see [`crate::compile::emit::emit_volume_pass`]).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub volume_passes: Vec<VolumePass>,
     /// Every node instance that has code, in id order, with its kind.
     pub instances: Vec<Instance>,
     pub uniform: UniformLayout,
@@ -50,15 +54,31 @@ pub struct PassPlan {
     pub writes: String,
 }
 
+/// A `pass.*` node: a volume computed on the GPU from a capture view of its
+/// own, on the grid of its `grid` input, into volume slot `slot`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VolumePass {
+    pub node: u32,
+    /// The slot its volume fills (derived from `grid` by `node`).
+    pub slot: usize,
+    /// The volume whose grid the output takes, and that input's transforms
+    /// (from the volume outwards): the output sits where that volume sits.
+    pub grid: u32,
+    pub grid_transforms: Vec<u32>,
+    /// The pass's field inputs, in port-name order: the body's extra arguments.
+    pub extras: Vec<ExtraInput>,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct VolumeSlot {
     pub node: u32,
     /// The `file` parameter as written (relative to the graph file).
     pub file: String,
-    /// A derived volume: computed on the CPU from volume `node` by this
-    /// node's kind (today only `interval.curvilinear_crop`'s depth-from-surface
-    /// volume, see [`crate::crop`]) and bound like any volume; `None` for a
-    /// volume read from its file.
+    /// A derived volume: computed from volume `node` by this node's kind
+    /// (`interval.curvilinear_crop`'s depth-from-surface volume on the CPU, see
+    /// [`crate::crop`]; a `pass.*` node's mask on the GPU, on `node`'s grid,
+    /// see [`crate::mask`]) and bound like any volume; `None` for a volume
+    /// read from its file.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub derived: Option<u32>,
 }
@@ -242,6 +262,17 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         transforms.reverse();
         clips.reverse();
         let volume = cur;
+        if kind_of(volume).stage == Stage::Pass {
+            d.push(err(
+                classify,
+                "P005",
+                format!(
+                    "node {volume} (`{}`) computes a mask: read it through an extra input (`clip.mask`'s or `classify.masked`'s `mask`), not as a chain's volume",
+                    kind_of(volume).name
+                ),
+            ));
+            continue;
+        }
         let volume_slot = slot_of(&mut volumes, g, volume);
         let needs_gradient = clips.iter().chain(&colour_ops).chain([&classify]).any(|id| kind_of(*id).needs_gradient);
         let mut extras = Vec::new();
@@ -294,6 +325,21 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
     for node in ray.iter().chain(&sections).chain([&composite]) {
         add_per_ray(g, reg, *node, &mut per_ray, &mut volumes, &mut d, 0);
     }
+    // Volume passes: every slot a pass node derives (its readers made it),
+    // with the pass's own inputs (volumes, which may add slots).
+    let mut volume_passes: Vec<VolumePass> = Vec::new();
+    let mut k = 0;
+    while k < volumes.len() {
+        if let Some(node) = volumes[k].derived.filter(|n| kind_of(*n).stage == Stage::Pass) {
+            let grid = volumes[k].node;
+            let grid_port = kind_of(node).grid.clone().unwrap_or_default();
+            let grid_transforms = field_transforms(g, reg, g.inputs(node, &grid_port)[0]);
+            let extras = extra_inputs(g, reg, node, &mut volumes, &mut d);
+            volume_passes.push(VolumePass { node, slot: k, grid, grid_transforms, extras });
+        }
+        k += 1;
+    }
+    volume_passes.sort_by_key(|v| v.node);
     if !d.is_empty() {
         return Err(d);
     }
@@ -310,14 +356,20 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         })
         .chain([combine, composite])
         .chain(per_ray.iter().map(|r| r.node))
-        .chain(chains.iter().flat_map(|c| c.extras.iter()).chain(per_ray.iter().flat_map(|r| r.extras.iter())).flat_map(
-            |e| match &e.source {
-                ExtraSource::Field { volume, transforms, .. } => {
-                    [*volume].into_iter().chain(transforms.iter().copied()).collect::<Vec<_>>()
-                }
-                ExtraSource::Control { node, .. } | ExtraSource::Intervals { node } => vec![*node],
-            },
-        ))
+        .chain(volume_passes.iter().flat_map(|v| [v.node, v.grid].into_iter().chain(v.grid_transforms.iter().copied())))
+        .chain(
+            chains
+                .iter()
+                .flat_map(|c| c.extras.iter())
+                .chain(per_ray.iter().flat_map(|r| r.extras.iter()))
+                .chain(volume_passes.iter().flat_map(|v| v.extras.iter()))
+                .flat_map(|e| match &e.source {
+                    ExtraSource::Field { volume, transforms, .. } => {
+                        [*volume].into_iter().chain(transforms.iter().copied()).collect::<Vec<_>>()
+                    }
+                    ExtraSource::Control { node, .. } | ExtraSource::Intervals { node } => vec![*node],
+                }),
+        )
         .collect();
     used.sort();
     used.dedup();
@@ -401,16 +453,19 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
 
     // Passes: each interval node with a `pre_pass` writes a texture (group 3)
     // before the ray caster runs.
-    let mut passes: Vec<PassPlan> = Vec::new();
+    let mut passes: Vec<PassPlan> =
+        volume_passes.iter().map(|v| PassPlan { name: format!("mask{}", v.node), node: Some(v.node), writes: "volume".into() }).collect();
+    let mut prepasses = 0;
     for r in &per_ray {
         if kind_of(r.node).has_pass {
             bindings.push(Binding {
                 group: 3,
-                binding: passes.len() as u32,
+                binding: prepasses,
                 name: format!("pass{}", r.node),
                 what: format!("texture_2d<f32> written by the pre-pass of node {} (one texel per pixel)", r.node),
             });
             passes.push(PassPlan { name: format!("pass{}", r.node), node: Some(r.node), writes: "texture".into() });
+            prepasses += 1;
         }
     }
     passes.push(PassPlan { name: "raycast".into(), node: None, writes: "image".into() });
@@ -429,6 +484,9 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         }
     }
     structure.push_str(&format!("{chains:?}|{combine}|{composite}|{ray:?}|{intervals:?}|{sections:?}|{per_ray:?}|{}\n", volumes.len()));
+    if !volume_passes.is_empty() {
+        structure.push_str(&format!("{volume_passes:?}\n"));
+    }
     let structure_hash = blake3::hash(structure.as_bytes()).to_hex()[..16].to_string();
 
     Ok(Plan {
@@ -441,6 +499,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         intervals,
         sections,
         per_ray,
+        volume_passes,
         instances,
         uniform,
         luts,
@@ -459,6 +518,20 @@ fn field_volume(g: &SceneGraph, reg: &Registry, mut cur: u32) -> u32 {
     cur
 }
 
+/// The transform nodes between a field edge's source `src` and its volume,
+/// from the volume outwards.
+fn field_transforms(g: &SceneGraph, reg: &Registry, src: u32) -> Vec<u32> {
+    let volume = field_volume(g, reg, src);
+    let mut transforms = Vec::new();
+    let mut cur = src;
+    while cur != volume {
+        transforms.push(cur);
+        cur = g.inputs(cur, "in")[0];
+    }
+    transforms.reverse();
+    transforms
+}
+
 /// Where each extra input of node `id` comes from, in port-name order.
 fn extra_inputs(g: &SceneGraph, reg: &Registry, id: u32, volumes: &mut Vec<VolumeSlot>, d: &mut Diagnostics) -> Vec<ExtraInput> {
     let kind_of = |id: u32| -> &NodeKind { reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind") };
@@ -466,9 +539,36 @@ fn extra_inputs(g: &SceneGraph, reg: &Registry, id: u32, volumes: &mut Vec<Volum
     let mut out = Vec::new();
     for port in kind.extra_inputs() {
         let src = g.inputs(id, &port.name)[0];
+        let here = |code: &'static str, msg: String| {
+            Diagnostic::new(code, &g.path, msg).at(g.node(id).and_then(|n| n.spans.node.clone()), "here").node(id)
+        };
         let source = match kind_of(src).stage {
             Stage::Control => ExtraSource::Control { node: src, ty: port.ty.arg_type(Stage::Classify).unwrap_or_default().to_string() },
             Stage::Interval => ExtraSource::Intervals { node: src },
+            Stage::Pass if kind.stage == Stage::Pass => {
+                d.push(here("P005", format!("input `{}`: a pass reads volumes, not another pass's output (node {src})", port.name)));
+                continue;
+            }
+            Stage::Pass => {
+                // The pass's volume: a slot of its own on its grid volume's grid,
+                // placed where that volume is (through the grid input's transforms).
+                let grid_port = kind_of(src).grid.clone().unwrap_or_default();
+                let grid_src = g.inputs(src, &grid_port)[0];
+                let volume = field_volume(g, reg, grid_src);
+                if kind_of(volume).stage != Stage::Volume {
+                    d.push(here(
+                        "P003",
+                        format!(
+                            "input `{}` reads pass node {src}, whose `{grid_port}` must come from a volume (through transforms only); node {volume} is `{}`",
+                            port.name,
+                            kind_of(volume).name
+                        ),
+                    ));
+                    continue;
+                }
+                let transforms = field_transforms(g, reg, grid_src);
+                ExtraSource::Field { volume_slot: derived_slot_of(volumes, g, volume, Some(src)), volume, transforms }
+            }
             _ => {
                 let volume = field_volume(g, reg, src);
                 if kind_of(volume).stage != Stage::Volume {
@@ -487,13 +587,7 @@ fn extra_inputs(g: &SceneGraph, reg: &Registry, id: u32, volumes: &mut Vec<Volum
                     );
                     continue;
                 }
-                let mut transforms = Vec::new();
-                let mut cur = src;
-                while cur != volume {
-                    transforms.push(cur);
-                    cur = g.inputs(cur, "in")[0];
-                }
-                transforms.reverse();
+                let transforms = field_transforms(g, reg, src);
                 // A port whose volume the node derives (curvilinear crop) gets its own slot.
                 let derived = crate::crop::derives(&kind.name, &port.name).then_some(id);
                 ExtraSource::Field { volume_slot: derived_slot_of(volumes, g, volume, derived), volume, transforms }

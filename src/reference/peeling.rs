@@ -73,13 +73,20 @@ impl SkullPeeling {
             ert: f(p, "ert"),
         }
     }
-    /// One sample: colour `c` of sample number `index`, the CT value `bone` there.
+    /// One sample: colour `c` of sample number `index`, the CT value `bone`
+    /// there; false ends the ray (the composite's early termination).
     pub fn step(&mut self, c: Vec4, index: u32, bone: f32, step: f32, unit: f32) -> bool {
+        self.peel(c, index, bone, step, unit);
+        self.phase < 3 || self.acc.w < self.ert
+    }
+    /// The state machine alone (the prelude's `skull_peel_step`), which the
+    /// skull mask pass shares with the composite.
+    pub fn peel(&mut self, c: Vec4, index: u32, bone: f32, step: f32, unit: f32) {
         let is_bone = bone > self.bone_threshold;
         if self.phase == 0 {
             if bone <= self.skin_threshold && !is_bone {
                 accumulate(&mut self.acc, c, corrected(c.w, step, unit));
-                return true;
+                return;
             }
             self.phase = 1;
             self.skin_index = index;
@@ -90,12 +97,12 @@ impl SkullPeeling {
             } else if is_bone {
                 self.acc = Vec4::ZERO;
                 self.phase = 2;
-                return true;
+                return;
             }
         }
         if self.phase == 2 {
             if is_bone {
-                return true;
+                return;
             }
             self.phase = 3;
             self.exit_index = index;
@@ -104,10 +111,17 @@ impl SkullPeeling {
         if self.phase == 3 && is_bone && self.t2 > 0.0 && (index - self.exit_index) as f32 * step <= self.t2 {
             self.acc = self.exit_acc;
             self.phase = 2;
-            return true;
+            return;
         }
         accumulate(&mut self.acc, c, corrected(c.w, step, unit));
-        self.phase < 3 || self.acc.w < self.ert
+    }
+    /// The phase (see the prelude): 3 and 4 are behind the peel.
+    pub fn phase(&self) -> u32 {
+        self.phase
+    }
+    /// The accumulated opacity so far.
+    pub fn alpha(&self) -> f32 {
+        self.acc.w
     }
     pub fn finish(&self) -> Vec4 {
         self.acc

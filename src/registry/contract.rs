@@ -14,11 +14,12 @@
 //! | ray | `fn ray(pixel: vec2f, p: Params) -> Ray`; optionally `fn ray_focal(ray: Ray, ivs: Intervals, p: Params) -> vec4f` for rays marked `focal` |
 //! | interval | `fn interval(ray: Ray, ivs: Intervals, p: Params) -> Intervals` — restricts the ray's sampling intervals |
 //! | section | `fn section_t(ray: Ray, p: Params) -> f32` (where the ray meets the surface; < 0 misses) and `fn section(ray: Ray, t: f32, p: Params) -> vec4f` (its straight RGBA) |
+//! | pass | `fn pass_depth(ray: Ray, ivs: Intervals, p: Params) -> f32` — per pixel of the node's own capture view, the ray parameter (mm) of the first sample it keeps (`T_FAR`: none); the compiler voxelizes those depths into a volume (see [`crate::mask`]) |
 //!
 //! Extra inputs a manifest declares arrive after `p`, in name order: a field
 //! as the chain's `Sample` at the point (per-sample stages) or as a
 //! `FieldRef` the body samples itself with `field_value` (interval, ray and
-//! section stages); a plane or point from a control node; for interval kinds,
+//! section and pass stages); a plane or point from a control node; for interval kinds,
 //! another interval node's `Intervals` (evaluated on the same incoming `ivs`).
 //!
 //! `Params` is the struct the compiler declares from the kind's uniform
@@ -51,10 +52,13 @@ pub enum Stage {
     /// Shared parameters (a master plane, a focus point) other nodes read
     /// through an edge; no body.
     Control,
+    /// A volume computed on the GPU before the frame, from a view of the
+    /// node's own (a view-independent skull mask): its output is a field.
+    Pass,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 12] = [
+    pub const ALL: [Stage; 13] = [
         Stage::Volume,
         Stage::Transform,
         Stage::Clip,
@@ -67,6 +71,7 @@ impl Stage {
         Stage::Interval,
         Stage::Section,
         Stage::Control,
+        Stage::Pass,
     ];
 
     pub fn name(self) -> &'static str {
@@ -83,6 +88,7 @@ impl Stage {
             Stage::Interval => "interval",
             Stage::Section => "section",
             Stage::Control => "control",
+            Stage::Pass => "pass",
         }
     }
 
@@ -114,6 +120,8 @@ impl Stage {
             Stage::Section => (vec![], Some(PortType::Section)),
             // A control node's output type comes from its manifest.
             Stage::Control => (vec![], None),
+            // A pass's inputs are its manifest's (the volumes it reads).
+            Stage::Pass => (vec![], Some(PortType::Field)),
         }
     }
 
@@ -131,6 +139,7 @@ impl Stage {
             Stage::Ray => &["ray"],
             Stage::Interval => &["interval"],
             Stage::Section => &["section_t", "section"],
+            Stage::Pass => &["pass_depth"],
         }
     }
 
@@ -150,6 +159,7 @@ impl Stage {
             Stage::Ray => "fn ray(pixel: vec2f, p: Params) -> Ray",
             Stage::Interval => "fn interval(ray: Ray, ivs: Intervals, p: Params) -> Intervals",
             Stage::Section => "fn section_t(ray: Ray, p: Params) -> f32; fn section(ray: Ray, t: f32, p: Params) -> vec4f",
+            Stage::Pass => "fn pass_depth(ray: Ray, ivs: Intervals, p: Params) -> f32",
         }
     }
 
@@ -184,6 +194,7 @@ impl Stage {
             Stage::Section => {
                 "fn vg_contract(r: Ray, t: f32, p: Params) -> vec4f { return section(r, t, p); }\nfn vg_contract_t(r: Ray, q: Params) -> f32 { return section_t(r, q); }"
             }
+            Stage::Pass => "fn vg_contract(r: Ray, ivs: Intervals, p: Params) -> f32 { return pass_depth(r, ivs, p); }",
         }
     }
 }
@@ -215,17 +226,23 @@ pub fn gradient_globals(slots: &[usize]) -> String {
 
 /// The module-scope bindings every shader (and every contract check) has.
 pub fn globals(volume_slots: usize) -> String {
+    globals_for(&(0..volume_slots).collect::<Vec<_>>())
+}
+
+/// [`globals`] declaring only the volume slots `slots` (a pass module must
+/// not see the volume it writes as a sampled texture).
+pub fn globals_for(slots: &[usize]) -> String {
     let mut s = String::from(
         "@group(0) @binding(0) var<uniform> frame: Frame;\n\
          @group(0) @binding(2) var lut_atlas: texture_2d<f32>;\n",
     );
-    for k in 0..volume_slots {
+    for k in slots {
         s.push_str(&format!("@group(1) @binding({k}) var vol{k}: texture_3d<f32>;\n"));
     }
     // Per-ray stages read volumes through a slot number: WGSL cannot index
     // an array of 3D textures, so the slot picks its texture here.
     s.push_str("fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {\n    switch slot {\n");
-    for k in 0..volume_slots {
+    for k in slots {
         s.push_str(&format!(
             "        case {k}u: {{ if (nearest) {{ return voxel_nearest(vol{k}, v); }} return voxel_trilinear(vol{k}, v); }}\n"
         ));

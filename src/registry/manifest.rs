@@ -54,6 +54,9 @@ pub struct NodeKind {
     /// (Rgba32Float), and hands the result to `interval` as a last argument
     /// `texture_2d<f32>` (read with `textureLoad` at `frag_pixel`).
     pub has_pass: bool,
+    /// A pass kind: the extra input whose grid (and placement, through its
+    /// transforms) the volume it computes lives on.
+    pub grid: Option<String>,
     /// WGSL source of the body (empty for the `volume` source, whose sampling
     /// code is generated).
     pub body: String,
@@ -326,7 +329,7 @@ impl PortType {
     /// for per-sample stages, and a `FieldRef` (a handle the body samples
     /// itself along the ray) for per-ray stages (interval, ray, section).
     pub fn arg_type(self, stage: Stage) -> Option<&'static str> {
-        let per_ray = matches!(stage, Stage::Interval | Stage::Ray | Stage::Section);
+        let per_ray = matches!(stage, Stage::Interval | Stage::Ray | Stage::Section | Stage::Pass);
         match self {
             PortType::Field if per_ray => Some("FieldRef"),
             PortType::Field => Some("Sample"),
@@ -368,6 +371,8 @@ struct RawManifest {
     output: Option<String>,
     /// For combine kinds: how many inputs they take, [min, max].
     arity: Option<[u32; 2]>,
+    /// For pass kinds: the field input whose grid the computed volume takes.
+    grid: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -529,12 +534,13 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
                 | Stage::Ray
                 | Stage::Section
                 | Stage::Composite
+                | Stage::Pass
         ) {
             diags.push(Diagnostic::new(
                 "N012",
                 path,
                 format!(
-                    "input `{name}`: only clip, classify, shade, modulate, composite, interval, ray and section kinds take extra inputs"
+                    "input `{name}`: only clip, classify, shade, modulate, composite, interval, ray, section and pass kinds take extra inputs"
                 ),
             ));
             continue;
@@ -561,6 +567,18 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
         (_, Some(_)) => diags.push(Diagnostic::new("N013", path, "only control nodes declare `output`; other stages' outputs are fixed")),
         (_, None) => {}
     }
+    match (stage, &raw.grid) {
+        (Stage::Pass, Some(gname)) => {
+            if !inputs.iter().any(|p| &p.name == gname && p.ty == PortType::Field) {
+                diags.push(Diagnostic::new("N015", path, format!("`grid = \"{gname}\"` must name one of this kind's field inputs")));
+            }
+        }
+        (Stage::Pass, None) => {
+            diags.push(Diagnostic::new("N015", path, "a pass kind needs `grid = \"<input>\"`: the field input whose grid its volume takes"))
+        }
+        (_, Some(_)) => diags.push(Diagnostic::new("N015", path, "only pass kinds declare a `grid`")),
+        (_, None) => {}
+    }
     let arity = match (raw.arity, stage) {
         (None, _) => None,
         (Some([lo, hi]), Stage::Combine) if lo >= 1 && lo <= hi => Some((lo, hi)),
@@ -583,6 +601,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
         has_clip_range,
         has_focal,
         has_pass,
+        grid: raw.grid,
         arity,
         name: raw.kind,
         stage,

@@ -7,7 +7,7 @@
 
 use crate::compile::plan::{FieldSource, Plan};
 use crate::diag::{Diagnostic, Diagnostics};
-use crate::graph::{Projection, SceneGraph, StepUnit};
+use crate::graph::{Camera, Projection, Scene, SceneGraph, StepUnit};
 use crate::registry::{Registry, presets};
 use crate::value::Typed;
 use crate::volume::Volume;
@@ -130,7 +130,13 @@ fn gradients_of(vals: &[f32], dims: [usize; 3], mut slice_done: impl FnMut(usize
 
 /// Camera matrices, sampling distance and volume geometry for one frame.
 pub fn frame_data(g: &SceneGraph, plan: &Plan, volumes: &[&Volume], size: [u32; 2]) -> FrameData {
-    let cam = &g.camera;
+    let _ = plan;
+    frame_data_with(&g.camera, &g.scene, volumes, size)
+}
+
+/// The view-projection (clip ← world) of `cam` for an image of `size`, its
+/// unit viewing direction, and its inverse.
+pub fn camera_matrices(cam: &Camera, size: [u32; 2]) -> (Mat4, Vec3, Mat4) {
     let eye = Vec3::from(cam.eye);
     let target = Vec3::from(cam.target);
     let mut forward = (target - eye).normalize_or_zero();
@@ -152,7 +158,14 @@ pub fn frame_data(g: &SceneGraph, plan: &Plan, volumes: &[&Volume], size: [u32; 
             Mat4::orthographic_rh(-hw, hw, -hh, hh, -1000.0, 10_000.0)
         }
     };
-    let world_from_clip = (proj * view).inverse();
+    let clip_from_world = proj * view;
+    (clip_from_world, forward, clip_from_world.inverse())
+}
+
+/// [`frame_data`] for any camera and scene settings (a pass's capture view).
+pub fn frame_data_with(cam: &Camera, scene: &Scene, volumes: &[&Volume], size: [u32; 2]) -> FrameData {
+    let eye = Vec3::from(cam.eye);
+    let (_, forward, world_from_clip) = camera_matrices(cam, size);
 
     let mut min_spacing = f32::INFINITY;
     let mut lo = Vec3::splat(f32::INFINITY);
@@ -187,24 +200,23 @@ pub fn frame_data(g: &SceneGraph, plan: &Plan, volumes: &[&Volume], size: [u32; 
     if !min_spacing.is_finite() {
         min_spacing = 1.0;
     }
-    let step_mm = match g.scene.step_unit {
-        StepUnit::Mm => g.scene.step,
-        StepUnit::Voxel => g.scene.step * min_spacing,
+    let step_mm = match scene.step_unit {
+        StepUnit::Mm => scene.step,
+        StepUnit::Voxel => scene.step * min_spacing,
     };
     let diag = if hi.x >= lo.x { (hi - lo).length() } else { 1.0 };
     // Generous: registration may scale a volume; the loop ends at the interval anyway.
     let max_samples = ((8.0 * diag + 2000.0) / step_mm).ceil().clamp(1.0, MAX_SAMPLES_CAP as f32) as u32;
-    let _ = plan;
     FrameData {
         world_from_clip,
         eye,
         orthographic: cam.projection == Projection::Orthographic,
         forward,
-        light: Vec3::from(g.scene.light).normalize_or_zero(),
+        light: Vec3::from(scene.light).normalize_or_zero(),
         size,
-        background: g.scene.background,
+        background: scene.background,
         step_mm,
-        opacity_unit: g.scene.opacity_unit,
+        opacity_unit: scene.opacity_unit,
         max_samples,
         volumes: geoms,
     }

@@ -3,6 +3,9 @@
 //! structure hash; a parameter edit is a uniform/LUT write (or, for a 4D
 //! volume's `time`, a rewrite of that volume's texture) and never builds a
 //! pipeline ([`Renderer::pipeline_builds`] counts builds so tests can prove it).
+//! A `pass.*` node's volume (a view-independent skull mask, [`crate::mask`])
+//! is computed by its compute module before the frame, whenever its key
+//! changes — never because the scene camera moved.
 //! Bind group layouts come from naga's reflection of the compiled module.
 //! Never parses graph files.
 
@@ -121,6 +124,25 @@ struct CachedPipeline {
     /// Pre-passes (node, pipeline), in plan order: each renders its node's
     /// `pre_pass` into a texture the ray caster reads (group 3).
     prepasses: Vec<(u32, wgpu::RenderPipeline)>,
+    /// Volume passes, in `plan.volume_passes` order.
+    volume_passes: Vec<PassPipelines>,
+}
+
+/// A volume pass's two compute pipelines (layouts derived by wgpu from the module).
+struct PassPipelines {
+    node: u32,
+    depth: wgpu::ComputePipeline,
+    voxelize: wgpu::ComputePipeline,
+}
+
+/// A prepared graph's state for one volume pass: its capture frame and
+/// pass uniforms, and the key of the volume its slot's texture holds.
+struct MaskState {
+    node: u32,
+    slot: usize,
+    frame_buf: wgpu::Buffer,
+    pass_buf: wgpu::Buffer,
+    key: Option<String>,
 }
 
 /// Format of the textures pre-passes write (a depth and a length per pixel need floats).
@@ -183,6 +205,11 @@ pub struct Prepared {
     derived_keys: Vec<Option<crate::crop::Key>>,
     /// How many times a derived volume was recomputed after `prepare`.
     derived_updates: u64,
+    /// Volume passes (masks): their state, and how many times a mask was
+    /// computed on the GPU or loaded from its file (both counting `prepare`'s).
+    masks: Vec<MaskState>,
+    mask_computes: u64,
+    mask_loads: u64,
     bind_groups: Vec<wgpu::BindGroup>,
     /// The size the frame uniform was last written for.
     size: [u32; 2],
@@ -210,6 +237,14 @@ impl Prepared {
     /// crop's depth volume) and rewrote its texture.
     pub fn derived_updates(&self) -> u64 {
         self.derived_updates
+    }
+    /// How many times a volume pass's mask was computed on the GPU (at
+    /// `prepare` and after), and how many times one was loaded from its `file`.
+    pub fn mask_computes(&self) -> u64 {
+        self.mask_computes
+    }
+    pub fn mask_loads(&self) -> u64 {
+        self.mask_loads
     }
     /// The 3D texture bound for volume slot `k` (a time change rewrites it in
     /// place, so it stays the same texture).
@@ -259,6 +294,9 @@ impl Renderer {
     fn volumes_match(&self, p: &Prepared, g: &SceneGraph) -> bool {
         p.compiled.plan.volumes.iter().zip(&p.volumes).all(|(slot, v)| {
             matches!(g.node(slot.node).and_then(|n| n.params.get("file")), Some(crate::value::Value::Str(f)) if match slot.derived {
+                Some(node) if g.node(node).is_some_and(|n| n.kind.starts_with("pass.")) => {
+                    crate::mask::derived_source(&g.resolve_path(f), &g.node(node).map(|n| n.kind.clone()).unwrap_or_default(), node) == v.source
+                }
                 Some(node) => crate::crop::derived_source(&g.resolve_path(f), node) == v.source,
                 None => g.resolve_path(f) == v.source,
             })
@@ -276,8 +314,14 @@ impl Renderer {
         // Derived slots (a curvilinear crop's depth volume): computed here, on
         // the CPU, from the slot's source volume.
         let mut derived_keys = vec![None; volumes.len()];
+        let mut mask_slots = vec![false; volumes.len()];
         for (k, slot) in compiled.plan.volumes.iter().enumerate() {
-            if let Some(node) = slot.derived {
+            if let Some(node) = slot.derived.filter(|n| crate::mask::is_pass(g, reg, *n)) {
+                // A pass's mask: zeros on its grid until `update` computes (or loads) it.
+                let kind = g.node(node).map(|n| n.kind.clone()).unwrap_or_default();
+                volumes[k] = Arc::new(crate::mask::mask_volume(&volumes[k], &kind, node, vec![0.0; volumes[k].voxel_count()]));
+                mask_slots[k] = true;
+            } else if let Some(node) = slot.derived {
                 let vols: Vec<&Volume> = volumes.iter().map(|v| v.as_ref()).collect();
                 let key = crate::crop::key_for(&compiled.plan, g, reg, &vols, node, times[k])
                     .map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
@@ -288,7 +332,19 @@ impl Renderer {
         let mut vol_textures = Vec::new();
         let mut vol_times = Vec::new();
         for (k, (v, t)) in volumes.iter().zip(&times).enumerate() {
-            if derived_keys[k].is_some() {
+            if mask_slots[k] {
+                // A mask: this slot's own texture, written by the pass's compute module.
+                self.check_3d_limit(v)?;
+                let tex = self.texture_3d_with(
+                    "mask volume",
+                    v.dims,
+                    wgpu::TextureFormat::R32Float,
+                    wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
+                    bytemuck::cast_slice(&v.frame_f32(0)),
+                );
+                vol_textures.push(Arc::new(tex));
+                vol_times.push(None);
+            } else if derived_keys[k].is_some() {
                 // A derived volume: this slot's own texture, rewritten when its key changes.
                 self.check_3d_limit(v)?;
                 vol_textures.push(Arc::new(self.texture_3d(
@@ -346,6 +402,29 @@ impl Renderer {
             view_formats: &[],
         });
         let lut_view = lut.create_view(&wgpu::TextureViewDescriptor::default());
+        let frame_size = (160 + 96 * volumes.len().max(1)) as u64;
+        let masks: Vec<MaskState> = compiled
+            .plan
+            .volume_passes
+            .iter()
+            .map(|vp| MaskState {
+                node: vp.node,
+                slot: vp.slot,
+                frame_buf: device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("capture frame"),
+                    size: frame_size,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                }),
+                pass_buf: device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("volume pass"),
+                    size: 80,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                }),
+                key: None,
+            })
+            .collect();
         let vol_views: Vec<wgpu::TextureView> =
             vol_textures.iter().map(|t| t.create_view(&wgpu::TextureViewDescriptor::default())).collect();
         let stand_in = self.stand_in_gradient().create_view(&wgpu::TextureViewDescriptor::default());
@@ -366,6 +445,9 @@ impl Renderer {
             grad_on: vec![false; n],
             derived_keys,
             derived_updates: 0,
+            masks,
+            mask_computes: 0,
+            mask_loads: 0,
             bind_groups: Vec::new(),
             size: [0, 0],
             pass_targets: std::sync::Mutex::new(None),
@@ -416,6 +498,18 @@ impl Renderer {
 
     /// A 3D texture of `dims` texels holding `bytes` (tightly packed, x fastest).
     fn texture_3d(&self, label: &str, dims: [usize; 3], format: wgpu::TextureFormat, bytes: &[u8]) -> wgpu::Texture {
+        self.texture_3d_with(label, dims, format, wgpu::TextureUsages::empty(), bytes)
+    }
+
+    /// [`Self::texture_3d`] with `extra` usages besides sampling and uploads.
+    fn texture_3d_with(
+        &self,
+        label: &str,
+        dims: [usize; 3],
+        format: wgpu::TextureFormat,
+        extra: wgpu::TextureUsages,
+        bytes: &[u8],
+    ) -> wgpu::Texture {
         let size = wgpu::Extent3d { width: dims[0] as u32, height: dims[1] as u32, depth_or_array_layers: dims[2] as u32 };
         let tex = self.gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some(label),
@@ -424,7 +518,7 @@ impl Renderer {
             sample_count: 1,
             dimension: wgpu::TextureDimension::D3,
             format,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST | extra,
             view_formats: &[],
         });
         self.write_3d(&tex, bytes);
@@ -593,7 +687,170 @@ impl Renderer {
             );
         }
         p.size = [0, 0]; // camera or scene settings may have changed: rewrite the frame uniform
+        // Masks last: their compute modules read the parameters just written.
+        self.sync_masks(p, g, reg, &times)?;
         Ok(())
+    }
+
+    /// Recomputes (or loads from its `file`) every volume pass's mask whose
+    /// key changed, and rewrites its slot's texture in place (see [`crate::mask`]).
+    fn sync_masks(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry, times: &[f32]) -> Result<(), RenderError> {
+        let graph_err = |d: crate::diag::Diagnostic| RenderError::Graph(Diagnostics(vec![d]));
+        for i in 0..p.masks.len() {
+            let (node, slot) = (p.masks[i].node, p.masks[i].slot);
+            let vp = p.compiled.plan.volume_passes[i].clone();
+            let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
+            let key = crate::mask::key(&p.compiled.plan, g, reg, &vp, &vols, times).map_err(graph_err)?;
+            if p.masks[i].key.as_deref() == Some(key.as_str()) {
+                continue;
+            }
+            let kind = g.node(node).map(|n| n.kind.clone()).unwrap_or_default();
+            let file = crate::mask::file_of(g, node);
+            let stored = match &file {
+                Some(f) => crate::mask::read_stored(g, node, f, &p.volumes[slot], &key).map_err(graph_err)?,
+                None => crate::mask::Stored::Missing,
+            };
+            let mask = match stored {
+                crate::mask::Stored::Fresh(v) => {
+                    let values = v.frame_f32(0);
+                    self.write_3d(&p.vol_textures[slot], bytemuck::cast_slice(&values));
+                    p.mask_loads += 1;
+                    crate::mask::mask_volume(&p.volumes[slot], &kind, node, values)
+                }
+                _ => {
+                    let values = self.compute_mask(p, i, g, reg)?;
+                    p.mask_computes += 1;
+                    let mask = crate::mask::mask_volume(&p.volumes[slot], &kind, node, values);
+                    if let Some(f) = &file {
+                        crate::mask::write_stored(g, node, f, &mask, &key).map_err(graph_err)?;
+                    }
+                    mask
+                }
+            };
+            p.volumes[slot] = Arc::new(mask);
+            p.masks[i].key = Some(key);
+        }
+        Ok(())
+    }
+
+    /// Runs volume pass `i` of `p` on the GPU: the depth image from its
+    /// capture view, then the voxelization into its slot's texture; returns
+    /// the mask read back (x fastest).
+    fn compute_mask(&self, p: &Prepared, i: usize, g: &SceneGraph, reg: &Registry) -> Result<Vec<f32>, RenderError> {
+        let device = &self.gpu.device;
+        let m = &p.masks[i];
+        let params = data::node_params(g, reg, m.node).map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
+        let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
+        let frame = crate::mask::capture_frame(g, &params, &vols);
+        self.gpu.queue.write_buffer(&m.frame_buf, 0, &data::frame_bytes(&frame));
+        let mut pass = crate::mask::clip_from_world(&params).to_cols_array().to_vec();
+        pass.extend([crate::mask::bias(&params), 0.0, 0.0, 0.0]);
+        self.gpu.queue.write_buffer(&m.pass_buf, 0, bytemuck::cast_slice(&pass));
+        let [w, h] = frame.size;
+        let depth = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("capture depth"),
+            size: 4 * w as u64 * h as u64,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        let tex = &p.vol_textures[m.slot];
+        let mask_view = tex.create_view(&wgpu::TextureViewDescriptor::default());
+        let cached = &self.pipelines[p.structure_hash()];
+        let pipes =
+            cached.volume_passes.iter().find(|pp| pp.node == m.node).ok_or_else(|| RenderError::Gpu("volume pass not built".into()))?;
+        let compiled =
+            p.compiled.passes.iter().find(|c| c.node == m.node).ok_or_else(|| RenderError::Gpu("volume pass not compiled".into()))?;
+        let resource = |name: &str| -> Option<wgpu::BindingResource<'_>> {
+            Some(match name {
+                "frame" => m.frame_buf.as_entire_binding(),
+                "params" => p.params_buf.as_entire_binding(),
+                "lut_atlas" => wgpu::BindingResource::TextureView(&p.lut_view),
+                "vg_depth" => depth.as_entire_binding(),
+                "vg_mask" => wgpu::BindingResource::TextureView(&mask_view),
+                "vg_pass" => m.pass_buf.as_entire_binding(),
+                other => wgpu::BindingResource::TextureView(&p.vol_views[other.strip_prefix("vol")?.parse::<usize>().ok()?]),
+            })
+        };
+        let groups_for = |pipeline: &wgpu::ComputePipeline, entry: &str| -> Result<Vec<wgpu::BindGroup>, RenderError> {
+            let ep =
+                compiled.module.entry_points.iter().position(|e| e.name == entry).ok_or_else(|| RenderError::Gpu(format!("no {entry}")))?;
+            let info = compiled.info.get_entry_point(ep);
+            let mut by_group: BTreeMap<u32, Vec<wgpu::BindGroupEntry>> = BTreeMap::new();
+            for (handle, var) in compiled.module.global_variables.iter() {
+                let Some(b) = &var.binding else { continue };
+                if info[handle].is_empty() {
+                    continue;
+                }
+                let name = var.name.clone().unwrap_or_default();
+                let r = resource(&name).ok_or_else(|| RenderError::Gpu(format!("unexpected binding {name}")))?;
+                by_group.entry(b.group).or_default().push(wgpu::BindGroupEntry { binding: b.binding, resource: r });
+            }
+            let max = by_group.keys().next_back().copied().unwrap_or(0);
+            Ok((0..=max)
+                .map(|gi| {
+                    device.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: Some("volume pass"),
+                        layout: &pipeline.get_bind_group_layout(gi),
+                        entries: by_group.get(&gi).map_or(&[][..], |v| v.as_slice()),
+                    })
+                })
+                .collect())
+        };
+        let depth_groups = groups_for(&pipes.depth, "cs_depth")?;
+        let voxel_groups = groups_for(&pipes.voxelize, "cs_voxelize")?;
+        let size = tex.size();
+        let (nx, ny, nz) = (size.width, size.height, size.depth_or_array_layers);
+        let padded = (4 * nx).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("mask readback"),
+            size: padded as u64 * ny as u64 * nz as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("volume pass") });
+        {
+            let [dx, dy] = crate::compile::emit::DEPTH_WORKGROUP;
+            let mut cp = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("capture depth"), timestamp_writes: None });
+            cp.set_pipeline(&pipes.depth);
+            for (gi, bg) in depth_groups.iter().enumerate() {
+                cp.set_bind_group(gi as u32, bg, &[]);
+            }
+            cp.dispatch_workgroups(w.div_ceil(dx), h.div_ceil(dy), 1);
+        }
+        {
+            let [vx, vy, vz] = crate::compile::emit::VOXEL_WORKGROUP;
+            let mut cp = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("voxelize"), timestamp_writes: None });
+            cp.set_pipeline(&pipes.voxelize);
+            for (gi, bg) in voxel_groups.iter().enumerate() {
+                cp.set_bind_group(gi as u32, bg, &[]);
+            }
+            cp.dispatch_workgroups(nx.div_ceil(vx), ny.div_ceil(vy), nz.div_ceil(vz));
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &readback,
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(ny) },
+            },
+            size,
+        );
+        self.gpu.queue.submit([encoder.finish()]);
+        let slice = readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None }).map_err(|e| RenderError::Gpu(e.to_string()))?;
+        rx.recv().map_err(|e| RenderError::Gpu(e.to_string()))?.map_err(|e| RenderError::Gpu(e.to_string()))?;
+        self.gpu.take_errors()?;
+        let mapped = slice.get_mapped_range().map_err(|e| RenderError::Gpu(e.to_string()))?;
+        let mut values = Vec::with_capacity((nx * ny * nz) as usize);
+        for row in mapped.chunks(padded as usize) {
+            values.extend_from_slice(bytemuck::cast_slice::<u8, f32>(&row[..(4 * nx) as usize]));
+        }
+        drop(mapped);
+        readback.unmap();
+        Ok(values)
     }
 
     fn write_frame(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) {
@@ -872,12 +1129,41 @@ fn build_pipeline(device: &wgpu::Device, c: &Compiled) -> Result<CachedPipeline,
     let pipeline = raycast_pipeline(device, &layouts, &c.wgsl, "volgraph raycast")?;
     // A pre-pass reads groups 0–2 only: it must not see the texture it writes.
     let mut prepasses = Vec::new();
-    for node in c.plan.passes.iter().filter_map(|p| p.node) {
+    for node in c.plan.passes.iter().filter(|p| p.writes == "texture").filter_map(|p| p.node) {
         let label = format!("volgraph pre-pass {node}");
         prepasses.push((
             node,
             fullscreen_pipeline(device, &layouts[..layouts.len().min(3)], &c.wgsl, &label, &format!("fs_pass{node}"), PASS_FORMAT)?,
         ));
     }
-    Ok(CachedPipeline { pipeline, layouts, prepasses })
+    let mut volume_passes = Vec::new();
+    for pass in &c.passes {
+        let label = format!("volgraph volume pass {}", pass.node);
+        volume_passes.push(PassPipelines {
+            node: pass.node,
+            depth: compute_pipeline(device, &pass.wgsl, &label, "cs_depth")?,
+            voxelize: compute_pipeline(device, &pass.wgsl, &label, "cs_voxelize")?,
+        });
+    }
+    Ok(CachedPipeline { pipeline, layouts, prepasses, volume_passes })
+}
+
+/// A compute pipeline for entry `entry` of `wgsl`, its layout derived by
+/// wgpu from the bindings the entry point uses.
+fn compute_pipeline(device: &wgpu::Device, wgsl: &str, label: &str, entry: &str) -> Result<wgpu::ComputePipeline, RenderError> {
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let module =
+        device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(wgsl.into()) });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(label),
+        layout: None,
+        module: &module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    match pollster::block_on(scope.pop()) {
+        Some(err) => Err(RenderError::Gpu(format!("{label} ({entry}): {err}"))),
+        None => Ok(pipeline),
+    }
 }

@@ -231,6 +231,71 @@ fn composite_over(acc: vec4f, c: vec4f, a: f32) -> vec4f {
     return acc + (1.0 - acc.a) * vec4f(c.rgb * a, a);
 }
 
+// Skull peeling's state machine (Beyer §5.2), shared by the skull-peeling
+// composite and the view-independent skull mask pass. phase: 0 before the
+// skin, 1 between skin and bone (accumulating, may be peeled), 2 inside bone,
+// 3 behind bone (accumulating the brain), 4 no bone in front of the brain
+// (T1): plain front-to-back from the skin on.
+struct SkullPeel {
+    acc: vec4f,       // premultiplied
+    phase: u32,
+    // Distances count samples (index differences times the step), so a
+    // threshold that falls on the sample grid decides the same way everywhere.
+    skin_index: u32,  // sample number of the first skin sample
+    exit_index: u32,  // sample number where the ray last left bone
+    exit_acc: vec4f,  // the accumulation at that point (T2 drops what follows)
+}
+
+// The CT values that decide skin and bone, and the T1 / T2 extensions (mm, 0: off).
+struct SkullThresholds {
+    bone: f32,
+    skin: f32,
+    t1: f32,
+    t2: f32,
+}
+
+fn skull_peel_init() -> SkullPeel {
+    return SkullPeel(vec4f(0.0), 0u, 0u, 0u, vec4f(0.0));
+}
+
+// One sample: straight colour `c`, the CT value `bone` there. Accumulates
+// `c` unless the sample is bone (or the tissue between two pieces of one bone).
+fn skull_peel_step(st: ptr<function, SkullPeel>, c: vec4f, ctx: SampleCtx, bone: f32, th: SkullThresholds) {
+    let is_bone = bone > th.bone;
+    if ((*st).phase == 0u) {
+        if (bone <= th.skin && !is_bone) {
+            // in front of the skin: nothing dense, but keep what is there
+            (*st).acc = composite_over((*st).acc, c, step_opacity(c.a, ctx.step));
+            return;
+        }
+        (*st).phase = 1u;
+        (*st).skin_index = ctx.index;
+    }
+    if ((*st).phase == 1u) {
+        if (th.t1 > 0.0 && f32(ctx.index - (*st).skin_index) * ctx.step > th.t1) {
+            (*st).phase = 4u; // no bone near the skin: none in front of the brain
+        } else if (is_bone) {
+            (*st).acc = vec4f(0.0);
+            (*st).phase = 2u;
+            return;
+        }
+    }
+    if ((*st).phase == 2u) {
+        if (is_bone) { return; }
+        (*st).phase = 3u;
+        (*st).exit_index = ctx.index;
+        (*st).exit_acc = (*st).acc;
+    }
+    if ((*st).phase == 3u && is_bone) {
+        if (th.t2 > 0.0 && f32(ctx.index - (*st).exit_index) * ctx.step <= th.t2) {
+            (*st).acc = (*st).exit_acc; // the same bone: drop the tissue in between
+            (*st).phase = 2u;
+            return;
+        }
+    }
+    (*st).acc = composite_over((*st).acc, c, step_opacity(c.a, ctx.step));
+}
+
 // The smallest gradient (value units per mm) that has a direction, for a
 // volume whose values span `range` (x: min, y: max): below it, rounding.
 fn normal_floor(range: vec4f) -> f32 {
