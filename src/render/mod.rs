@@ -705,9 +705,11 @@ impl Renderer {
                 continue;
             }
             let kind = g.node(node).map(|n| n.kind.clone()).unwrap_or_default();
+            // The grid volume as loaded: the mask's `source` derives from its path.
+            let grid = self.volumes.get(&g.resolve_path(&p.compiled.plan.volumes[slot].file))?;
             let file = crate::mask::file_of(g, node);
             let stored = match &file {
-                Some(f) => crate::mask::read_stored(g, node, f, &p.volumes[slot], &key).map_err(graph_err)?,
+                Some(f) => crate::mask::read_stored(g, node, f, &grid, &key).map_err(graph_err)?,
                 None => crate::mask::Stored::Missing,
             };
             let mask = match stored {
@@ -715,12 +717,12 @@ impl Renderer {
                     let values = v.frame_f32(0);
                     self.write_3d(&p.vol_textures[slot], bytemuck::cast_slice(&values));
                     p.mask_loads += 1;
-                    crate::mask::mask_volume(&p.volumes[slot], &kind, node, values)
+                    crate::mask::mask_volume(&grid, &kind, node, values)
                 }
                 _ => {
                     let values = self.compute_mask(p, i, g, reg)?;
                     p.mask_computes += 1;
-                    let mask = crate::mask::mask_volume(&p.volumes[slot], &kind, node, values);
+                    let mask = crate::mask::mask_volume(&grid, &kind, node, values);
                     if let Some(f) = &file {
                         crate::mask::write_stored(g, node, f, &mask, &key).map_err(graph_err)?;
                     }
