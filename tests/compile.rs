@@ -1,5 +1,5 @@
 //! Tier 1: every graph in graphs/ checks, compiles and validates; its WGSL
-//! and plan are snapshot-tested (tests/out/graphs/, like naga's tests/out);
+//! (and each volume pass's compute module) and plan are snapshot-tested (tests/out/graphs/, like naga's tests/out);
 //! emission is deterministic; load → save → load is lossless; and every
 //! broken graph in tests/in/broken/ gives the diagnostic text in
 //! tests/out/broken/. Set VOLGRAPH_BLESS=1 to rewrite snapshots — then read
@@ -67,6 +67,11 @@ fn every_graph_compiles_validates_and_matches_its_snapshot() {
         let out = root().join("tests/out/graphs");
         if let Err(e) = snapshot(&out.join(format!("{stem}.wgsl")), &c.wgsl) {
             failures.push(e);
+        }
+        for pass in &c.passes {
+            if let Err(e) = snapshot(&out.join(format!("{stem}.pass{}.wgsl", pass.node)), &pass.wgsl) {
+                failures.push(e);
+            }
         }
         let plan = serde_json::to_string_pretty(&c.plan).unwrap() + "\n";
         if let Err(e) = snapshot(&out.join(format!("{stem}.plan.json")), &plan) {
