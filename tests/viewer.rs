@@ -362,3 +362,33 @@ fn slice_views_set_the_master_plane_and_the_focus_point() {
     settle(&mut h);
     assert_eq!(h.state().pipeline_builds(), builds, "plane and focus are parameters: no pipeline");
 }
+
+/// "Capture mask from this view" on a `pass.skull_mask` node copies the
+/// camera into its capture view — a parameter edit: no pipeline is built,
+/// and the case saved afterwards holds it.
+#[test]
+fn capture_mask_from_this_view_copies_the_camera() {
+    let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/skull_mask_view_independent.toml"))) else { return };
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    h.state_mut().edit(|g, _| volgraph::viewer::camera::orbit(&mut g.camera, 40.0, 15.0));
+    settle(&mut h);
+    let builds = h.state().pipeline_builds();
+    // The button sits below the fold of the side panel: press it through accesskit.
+    h.get_by_label("Capture mask from this view").click_accesskit();
+    settle(&mut h);
+    let g = h.state().graph().unwrap().clone();
+    let eye: Vec<f64> = match g.node(3).unwrap().params.get("eye") {
+        Some(volgraph::value::Value::List(v)) => v.iter().filter_map(|x| x.as_f64()).collect(),
+        other => panic!("eye not set: {other:?}"),
+    };
+    for (a, b) in eye.iter().zip(g.camera.eye) {
+        assert!((*a as f32 - b).abs() < 1e-4, "capture eye {eye:?} is not the camera's {:?}", g.camera.eye);
+    }
+    assert_eq!(h.state().pipeline_builds(), builds, "capturing the view built a pipeline");
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("case.toml");
+    h.state_mut().save_case(&case).expect("save");
+    let saved = volgraph::graph::file::load(&case).unwrap_or_else(|d| panic!("{}", d.render(&[])));
+    assert_eq!(saved.node(3).unwrap().params.get("eye"), g.node(3).unwrap().params.get("eye"), "the capture view is saved with the case");
+}

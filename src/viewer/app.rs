@@ -731,6 +731,14 @@ impl Viewer {
         ui.heading("Global nodes");
         let globals: Vec<u32> = g.nodes().map(|n| n.id).filter(|id| !in_chain.contains(id)).collect();
         for id in globals {
+            // A pass's capture view is parameters: copying the camera there is
+            // an edit (the mask recomputes, no pipeline), saved with the case.
+            if crate::mask::is_pass(&g, &reg, id)
+                && ui.button("Capture mask from this view").on_hover_text("Copy the current camera into this node's capture view").clicked()
+                && crate::mask::capture_view(&mut g, id)
+            {
+                self.edited = true;
+            }
             if node_params(ui, &mut g, &reg, id) {
                 self.edited = true;
             }
