@@ -185,7 +185,7 @@ pub enum Stored {
     /// A volgraph mask of another key: recompute and rewrite it.
     Stale,
     /// The mask for this key, on the grid.
-    Fresh(Volume),
+    Fresh(Box<Volume>),
 }
 
 /// A diagnostic on pass node `id`'s `file` parameter.
@@ -255,7 +255,7 @@ pub fn read_stored(g: &SceneGraph, id: u32, path: &Path, grid: &Volume, key: &st
     if stored != key {
         return Ok(Stored::Stale);
     }
-    Ok(Stored::Fresh(v))
+    Ok(Stored::Fresh(Box::new(v)))
 }
 
 /// Writes `mask` (values 0/1) to `path` as NIfTI-1 uint8 with `key` in its
