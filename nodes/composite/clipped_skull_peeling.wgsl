@@ -19,9 +19,10 @@ fn composite_init(p: Params) -> State {
 fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params, bone: Sample, outside: vec4f, skull: vec4f) -> bool {
     if ((*st).region == 2u) {
         var peel = (*st).peel;
-        let go = skull_peel_step(&peel, c, ctx, bone.value, p.bone_threshold, p.skin_threshold, p.t1, p.t2, p.ert);
+        let th = SkullThresholds(p.bone_threshold, p.skin_threshold, p.t1, p.t2);
+        skull_peel_step(&peel, c, ctx, bone.value, th);
         (*st).peel = peel;
-        return go;
+        return !skull_peel_settled(peel, ctx, th) || peel.acc.a < p.ert;
     }
     var col = outside;
     if ((*st).region == 1u) {

@@ -1,5 +1,6 @@
-// The state machine is the prelude's `skull_peel_step` (shared with
-// composite.clipped_skull_peeling).
+// The state machine lives in the prelude (`skull_peel_step`): the clipped
+// variant (`composite.clipped_skull_peeling`) and the skull mask pass
+// (`pass.skull_mask`) run the very same one.
 alias State = SkullPeel;
 
 fn composite_init(p: Params) -> State {
@@ -7,7 +8,9 @@ fn composite_init(p: Params) -> State {
 }
 
 fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params, bone: Sample) -> bool {
-    return skull_peel_step(st, c, ctx, bone.value, p.bone_threshold, p.skin_threshold, p.t1, p.t2, p.ert);
+    let th = SkullThresholds(p.bone_threshold, p.skin_threshold, p.t1, p.t2);
+    skull_peel_step(st, c, ctx, bone.value, th);
+    return !skull_peel_settled(*st, ctx, th) || (*st).acc.a < p.ert;
 }
 
 fn composite_finish(st: State, p: Params) -> vec4f {

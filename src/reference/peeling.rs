@@ -75,14 +75,20 @@ impl SkullPeeling {
             ert: f(p, "ert"),
         }
     }
-    /// One sample: colour `c` of sample number `index`, the CT value `bone` there
-    /// (the prelude's `skull_peel_step`).
+    /// One sample: colour `c` of sample number `index`, the CT value `bone`
+    /// there; false ends the ray (the composite's early termination).
     pub fn step(&mut self, c: Vec4, index: u32, bone: f32, step: f32, unit: f32) -> bool {
+        self.peel(c, index, bone, step, unit);
+        !self.settled(index, step) || self.acc.w < self.ert
+    }
+    /// The state machine alone (the prelude's `skull_peel_step`), which the
+    /// skull mask pass shares with the composite.
+    pub fn peel(&mut self, c: Vec4, index: u32, bone: f32, step: f32, unit: f32) {
         let is_bone = bone > self.bone_threshold;
         if self.phase == 0 {
             if bone <= self.skin_threshold && !is_bone {
                 accumulate(&mut self.acc, c, corrected(c.w, step, unit));
-                return true;
+                return;
             }
             self.phase = 1;
             self.skin_index = index;
@@ -93,12 +99,12 @@ impl SkullPeeling {
             } else if is_bone {
                 self.acc = Vec4::ZERO;
                 self.phase = 2;
-                return true;
+                return;
             }
         }
         if self.phase == 2 {
             if is_bone {
-                return true;
+                return;
             }
             self.phase = 3;
             self.exit_index = index;
@@ -107,15 +113,20 @@ impl SkullPeeling {
         if self.phase == 3 && is_bone && self.t2 > 0.0 && (index - self.exit_index) as f32 * step <= self.t2 {
             self.acc = self.exit_acc;
             self.phase = 2;
-            return true;
+            return;
         }
         accumulate(&mut self.acc, c, corrected(c.w, step, unit));
-        // Early termination only where nothing can reset the accumulation any
-        // more: behind the bone once T₂ has passed (a bone within T₂ drops
-        // what was gathered since the exit), or with no bone in front (T₁).
-        let settled = self.phase == 4
-            || (self.phase == 3 && (self.t2 <= 0.0 || (index - self.exit_index) as f32 * step > self.t2));
-        !settled || self.acc.w < self.ert
+    }
+    /// Whether nothing can reset the accumulation any more, so early
+    /// termination may end the ray (the prelude's `skull_peel_settled`):
+    /// behind the bone once T₂ has passed (a bone within T₂ drops what was
+    /// gathered since the exit), or with no bone in front (T₁).
+    pub fn settled(&self, index: u32, step: f32) -> bool {
+        self.phase == 4 || (self.phase == 3 && (self.t2 <= 0.0 || (index - self.exit_index) as f32 * step > self.t2))
+    }
+    /// The accumulated opacity so far.
+    pub fn alpha(&self) -> f32 {
+        self.acc.w
     }
     pub fn finish(&self) -> Vec4 {
         self.acc

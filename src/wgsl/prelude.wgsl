@@ -270,14 +270,13 @@ fn polygon_contains(poly: Polygon, pixel: vec2f, size: vec2f) -> bool {
     return inside;
 }
 
-// Skull peeling (Beyer et al. §5.2), shared by the composites that peel:
-// the CT value `bone` at each sample decides skin and bone while colour `c`
-// (premultiplied into `acc`) is accumulated. phase: 0 before the skin, 1
-// between skin and bone (accumulating, may be peeled), 2 inside bone, 3
-// behind bone (accumulating the brain), 4 no bone in front of the brain
+// Skull peeling's state machine (Beyer §5.2), shared by the skull-peeling
+// composite and the view-independent skull mask pass. phase: 0 before the
+// skin, 1 between skin and bone (accumulating, may be peeled), 2 inside bone,
+// 3 behind bone (accumulating the brain), 4 no bone in front of the brain
 // (T1): plain front-to-back from the skin on.
 struct SkullPeel {
-    acc: vec4f,
+    acc: vec4f,       // premultiplied
     phase: u32,
     // Distances count samples (index differences times the step), so a
     // threshold that falls on the sample grid decides the same way everywhere.
@@ -286,52 +285,63 @@ struct SkullPeel {
     exit_acc: vec4f,  // the accumulation at that point (T2 drops what follows)
 }
 
+// The CT values that decide skin and bone, and the T1 / T2 extensions (mm, 0: off).
+struct SkullThresholds {
+    bone: f32,
+    skin: f32,
+    t1: f32,
+    t2: f32,
+}
+
 fn skull_peel_init() -> SkullPeel {
     return SkullPeel(vec4f(0.0), 0u, 0u, 0u, vec4f(0.0));
 }
 
-// Thresholds: bone and skin are CT values, T1 and T2 mm (0: off). False
-// ends the ray: early termination at `ert`, only where nothing can reset the
-// accumulation any more — not before the bone (opaque skin must not end the
-// ray before the skull resets it), not within T2 of the bone's exit (a bone
-// met there drops what was gathered since: the diploe between the skull's
-// tables), but behind the bone once T2 has passed, or with no bone in front (T1).
-fn skull_peel_step(st: ptr<function, SkullPeel>, c: vec4f, ctx: SampleCtx, bone: f32, bone_threshold: f32, skin_threshold: f32, t1: f32, t2: f32, ert: f32) -> bool {
-    let is_bone = bone > bone_threshold;
+// One sample: straight colour `c`, the CT value `bone` there. Accumulates
+// `c` unless the sample is bone (or the tissue between two pieces of one bone).
+fn skull_peel_step(st: ptr<function, SkullPeel>, c: vec4f, ctx: SampleCtx, bone: f32, th: SkullThresholds) {
+    let is_bone = bone > th.bone;
     if ((*st).phase == 0u) {
-        if (bone <= skin_threshold && !is_bone) {
-            (*st).acc = composite_over((*st).acc, c, step_opacity(c.a, ctx.step)); // in front of the skin: nothing dense, but keep what is there
-            return true;
+        if (bone <= th.skin && !is_bone) {
+            // in front of the skin: nothing dense, but keep what is there
+            (*st).acc = composite_over((*st).acc, c, step_opacity(c.a, ctx.step));
+            return;
         }
         (*st).phase = 1u;
         (*st).skin_index = ctx.index;
     }
     if ((*st).phase == 1u) {
-        if (t1 > 0.0 && f32(ctx.index - (*st).skin_index) * ctx.step > t1) {
+        if (th.t1 > 0.0 && f32(ctx.index - (*st).skin_index) * ctx.step > th.t1) {
             (*st).phase = 4u; // no bone near the skin: none in front of the brain
         } else if (is_bone) {
             (*st).acc = vec4f(0.0);
             (*st).phase = 2u;
-            return true;
+            return;
         }
     }
     if ((*st).phase == 2u) {
-        if (is_bone) { return true; }
+        if (is_bone) { return; }
         (*st).phase = 3u;
         (*st).exit_index = ctx.index;
         (*st).exit_acc = (*st).acc;
     }
     if ((*st).phase == 3u && is_bone) {
-        if (t2 > 0.0 && f32(ctx.index - (*st).exit_index) * ctx.step <= t2) {
+        if (th.t2 > 0.0 && f32(ctx.index - (*st).exit_index) * ctx.step <= th.t2) {
             (*st).acc = (*st).exit_acc; // the same bone: drop the tissue in between
             (*st).phase = 2u;
-            return true;
+            return;
         }
     }
     (*st).acc = composite_over((*st).acc, c, step_opacity(c.a, ctx.step));
-    let settled = (*st).phase == 4u
-        || ((*st).phase == 3u && (t2 <= 0.0 || f32(ctx.index - (*st).exit_index) * ctx.step > t2));
-    return !settled || (*st).acc.a < ert;
+}
+
+// Whether nothing can reset the accumulation any more, so early termination
+// may end the ray: not before the bone (opaque skin must not end the ray
+// before the skull resets it), not within T2 of the bone's exit (a bone met
+// there drops what was gathered since: the diploe between the skull's
+// tables), but behind the bone once T2 has passed, or with no bone in front (T1).
+fn skull_peel_settled(st: SkullPeel, ctx: SampleCtx, th: SkullThresholds) -> bool {
+    return st.phase == 4u || (st.phase == 3u && (th.t2 <= 0.0 || f32(ctx.index - st.exit_index) * ctx.step > th.t2));
 }
 
 // The smallest gradient (value units per mm) that has a direction, for a
