@@ -507,12 +507,8 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
     let fctx = FrameCtx { step: frame.step_mm, max_samples: frame.max_samples, forward: frame.forward };
     let (w, h) = (size[0] as usize, size[1] as usize);
     let camera_ray = |px: usize, py: usize| -> Ray {
-        let pixel = Vec2::new(px as f32 + 0.5, py as f32 + 0.5);
-        let ndc = Vec2::new(pixel.x / w as f32 * 2.0 - 1.0, 1.0 - pixel.y / h as f32 * 2.0);
-        let near = frame.world_from_clip * ndc.extend(0.0).extend(1.0);
-        let far = frame.world_from_clip * ndc.extend(1.0).extend(1.0);
-        let origin = near.truncate() / near.w;
-        Ray { origin, dir: (far.truncate() / far.w - origin).normalize(), focal: false }
+        let (origin, dir) = data::camera_ray(&frame, Vec2::new(px as f32 + 0.5, py as f32 + 0.5));
+        Ray { origin, dir, focal: false }
     };
     // Pre-passes first, as on the GPU: one texel per pixel.
     let mut pass_images: BTreeMap<u32, Vec<Vec4>> = BTreeMap::new();

@@ -184,24 +184,34 @@ fn real_ct_skull_peeling_removes_the_skull_in_front_of_the_brain() {
     let Some(mut r) = renderer() else { return };
     let reg = registry();
     let text = std::fs::read_to_string(root().join("graphs/skull_peeling_ct.toml")).unwrap();
-    let text = text.replace("../data-extra/invesalius/cranium.nhdr", &ct.display().to_string()).replace("size = [320, 320]", "size = [48, 48]");
-    let plain_text = text.replace("composite.skull_peeling", "composite.front_to_back").replace(", bone = 1", "").replace(
-        "params = { bone_threshold = 400.0, skin_threshold = -400.0, t1 = 20.0, t2 = 8.0 }",
-        "",
-    );
+    let text =
+        text.replace("../data-extra/invesalius/cranium.nhdr", &ct.display().to_string()).replace("size = [320, 320]", "size = [48, 48]");
+    let plain_text = text
+        .replace("composite.skull_peeling", "composite.front_to_back")
+        .replace(", bone = 1", "")
+        .replace("params = { bone_threshold = 400.0, skin_threshold = -400.0, t1 = 20.0, t2 = 8.0 }", "");
     let dir = tempfile::tempdir().unwrap();
     let peeled = graph_in(dir.path(), "peeled.toml", &text);
     let (gpu, cpu) = gpu_and_reference(&mut r, &peeled, &reg);
     keep(&gpu, "peel_real_ct.png");
-    keep(&cpu, "peel_real_ct_cpu.png");
     let plain = graph_in(dir.path(), "plain.toml", &plain_text);
     let (dvr, dvr_cpu) = gpu_and_reference(&mut r, &plain, &reg);
     keep(&dvr, "peel_real_ct_plain.png");
-    let o2 = dvr.as_raw().chunks(4).zip(dvr_cpu.as_raw().chunks(4)).filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 2)).count();
-    eprintln!("PLAIN outliers {o2} max {}", max_diff(&dvr, &dvr_cpu));
-    // Real int16 data: as in graphs_render, a few rounding outliers are allowed.
-    let outliers = gpu.as_raw().chunks(4).zip(cpu.as_raw().chunks(4)).filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 2)).count();
-    assert!(max_diff(&gpu, &cpu) <= 8 && outliers * 200 <= 48 * 48, "GPU vs reference: {outliers} pixels over 2/255, max {}", max_diff(&gpu, &cpu));
+    // The tolerance of graphs_render: at most 0.5 % of the pixels over 2/255, none over 8/255.
+    for (name, gpu, cpu) in [("peeled", &gpu, &cpu), ("plain", &dvr, &dvr_cpu)] {
+        let outliers = gpu
+            .as_raw()
+            .chunks(4)
+            .zip(cpu.as_raw().chunks(4))
+            .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 2))
+            .count();
+        eprintln!("{name}: {outliers} pixels over 2/255, max {}", max_diff(gpu, cpu));
+        assert!(
+            max_diff(gpu, cpu) <= 8 && outliers * 200 <= 48 * 48,
+            "{name}: GPU vs reference: {outliers} pixels over 2/255, max {}",
+            max_diff(gpu, cpu)
+        );
+    }
     let (bone_plain, bone_peeled) = (bone_pixels(&dvr), bone_pixels(&gpu));
     let (tissue_plain, tissue_peeled) = (tissue_pixels(&dvr), tissue_pixels(&gpu));
     eprintln!("bone pixels: plain {bone_plain}, peeled {bone_peeled}; tissue pixels: plain {tissue_plain}, peeled {tissue_peeled}");

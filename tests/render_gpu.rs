@@ -328,3 +328,47 @@ fn oversized_images_are_refused_with_an_error() {
     // The renderer still works afterwards.
     assert!(r.render_image(&p, &g, [16, 16]).is_ok());
 }
+
+/// The camera ray (shared by the prelude's `camera_ray` and the reference) is
+/// good to a few ulp: unprojecting through the far plane was off by up to
+/// 0.05 mm at 0.5 m, which moved the samples of rays grazing a volume face by
+/// 30× that and split GPU from reference on a real CT seen from just above.
+#[test]
+fn camera_rays_are_accurate_to_a_few_ulp() {
+    use glam::{DMat4, DVec2, Vec2};
+    use volgraph::graph::Projection;
+    let reg = registry();
+    let mut g = volgraph::graph::file::load(&root().join("graphs/demo.toml")).unwrap();
+    g.camera.eye = [-560.0, -370.0, 180.0];
+    g.camera.target = [-122.0, -122.0, 80.0];
+    g.camera.up = [0.0, 0.0, 1.0];
+    let plan = volgraph::compile::compile(&g, &reg).unwrap().plan;
+    for projection in [Projection::Perspective, Projection::Orthographic] {
+        g.camera.projection = projection;
+        let f = volgraph::render::data::frame_data(&g, &plan, &[], [48, 48]);
+        // The same camera in f64.
+        let eye = f.eye.as_dvec3();
+        let view = DMat4::look_to_rh(eye, f.forward.as_dvec3(), glam::DVec3::Z);
+        let proj = match projection {
+            Projection::Perspective => DMat4::perspective_rh((g.camera.fov_y as f64).to_radians(), 1.0, 1.0, 10_000.0),
+            Projection::Orthographic => {
+                let h = g.camera.ortho_height as f64 * 0.5;
+                DMat4::orthographic_rh(-h, h, -h, h, -1000.0, 10_000.0)
+            }
+        };
+        let m = (proj * view).inverse();
+        let mut worst = 0.0f64;
+        for py in 0..48 {
+            for px in 0..48 {
+                let pixel = Vec2::new(px as f32 + 0.5, py as f32 + 0.5);
+                let (o, d) = volgraph::render::data::camera_ray(&f, pixel);
+                let ndc = DVec2::new(pixel.x as f64 / 24.0 - 1.0, 1.0 - pixel.y as f64 / 24.0);
+                let (a, b) = (m * ndc.extend(0.0).extend(1.0), m * ndc.extend(1.0).extend(1.0));
+                let (a, b) = (a.truncate() / a.w, b.truncate() / b.w);
+                let exact = a + 530.0 * (b - a).normalize();
+                worst = worst.max((o.as_dvec3() + 530.0 * d.as_dvec3() - exact).length());
+            }
+        }
+        assert!(worst < 1e-3, "{projection:?}: the camera ray is {worst:.2e} mm off at 530 mm");
+    }
+}

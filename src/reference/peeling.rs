@@ -110,8 +110,7 @@ impl SkullPeeling {
         // Early termination only where nothing can reset the accumulation any
         // more: behind the bone once T₂ has passed (a bone within T₂ drops
         // what was gathered since the exit), or with no bone in front (T₁).
-        let settled = self.phase == 4
-            || (self.phase == 3 && (self.t2 <= 0.0 || (index - self.exit_index) as f32 * step > self.t2));
+        let settled = self.phase == 4 || (self.phase == 3 && (self.t2 <= 0.0 || (index - self.exit_index) as f32 * step > self.t2));
         !settled || self.acc.w < self.ert
     }
     pub fn finish(&self) -> Vec4 {

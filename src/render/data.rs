@@ -11,7 +11,7 @@ use crate::graph::{Projection, SceneGraph, StepUnit};
 use crate::registry::{Registry, presets};
 use crate::value::Typed;
 use crate::volume::Volume;
-use glam::{DVec4, Mat4, Vec3, Vec4};
+use glam::{DVec4, Mat4, Vec2, Vec3, Vec4};
 use std::collections::BTreeMap;
 
 /// Width of each transfer-function row in the atlas (texels).
@@ -61,6 +61,9 @@ pub struct VolumeGeom {
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameData {
     pub world_from_clip: Mat4,
+    /// Inverse of projection × the view's rotation: clip space to world
+    /// offsets from the eye. Rays are unprojected with it (see [`camera_ray`]).
+    pub eye_from_clip: Mat4,
     pub eye: Vec3,
     pub orthographic: bool,
     pub forward: Vec3,
@@ -153,6 +156,7 @@ pub fn frame_data(g: &SceneGraph, plan: &Plan, volumes: &[&Volume], size: [u32; 
         }
     };
     let world_from_clip = (proj * view).inverse();
+    let eye_from_clip = (proj * Mat4::look_to_rh(Vec3::ZERO, forward, up)).inverse();
 
     let mut min_spacing = f32::INFINITY;
     let mut lo = Vec3::splat(f32::INFINITY);
@@ -197,6 +201,7 @@ pub fn frame_data(g: &SceneGraph, plan: &Plan, volumes: &[&Volume], size: [u32; 
     let _ = plan;
     FrameData {
         world_from_clip,
+        eye_from_clip,
         eye,
         orthographic: cam.projection == Projection::Orthographic,
         forward,
@@ -210,6 +215,28 @@ pub fn frame_data(g: &SceneGraph, plan: &Plan, volumes: &[&Volume], size: [u32; 
     }
 }
 
+/// The camera ray through the point `pixel` (pixel units, top-left origin) of
+/// the frame's image: the CPU twin of the prelude's `camera_ray`, operation for
+/// operation. It starts on the near plane; a perspective ray points away from
+/// the eye, an orthographic one along the view.
+///
+/// Unprojecting the near and far points through the full inverse
+/// view-projection (near 1 mm, far 10 m) loses about 1e-4 of the direction to
+/// f32 cancellation (the far point's w is 1 − 0.9999), and a GPU rounds that
+/// differently: up to 0.05 mm off the true ray at 0.5 m. A ray that grazes a
+/// volume face moves its entry, and so every sample, by that over the grazing
+/// angle (30× on a real head CT seen from just above the skull), which is
+/// enough to change which samples catch a thin skin fold. Offsets from the eye
+/// at the near plane have no such cancellation: the ray is good to a few ulp.
+pub fn camera_ray(f: &FrameData, pixel: Vec2) -> (Vec3, Vec3) {
+    let inv = Vec2::new(1.0 / f.size[0] as f32, 1.0 / f.size[1] as f32);
+    let ndc = Vec2::new(pixel.x * inv.x * 2.0 - 1.0, 1.0 - pixel.y * inv.y * 2.0);
+    let near = f.eye_from_clip * ndc.extend(0.0).extend(1.0);
+    let p0 = near.truncate() / near.w;
+    let dir = if f.orthographic { f.forward } else { p0.normalize() };
+    (f.eye + p0, dir)
+}
+
 fn push_vec4(out: &mut Vec<u8>, v: Vec4) {
     out.extend_from_slice(bytemuck::cast_slice(&v.to_array()));
 }
@@ -220,7 +247,7 @@ fn push_mat4(out: &mut Vec<u8>, m: &Mat4) {
 /// The `Frame` uniform's bytes (layout of `struct Frame` in the prelude).
 pub fn frame_bytes(f: &FrameData) -> Vec<u8> {
     let mut out = Vec::with_capacity(160 + 96 * f.volumes.len());
-    push_mat4(&mut out, &f.world_from_clip);
+    push_mat4(&mut out, &f.eye_from_clip);
     push_vec4(&mut out, f.eye.extend(if f.orthographic { 1.0 } else { 0.0 }));
     push_vec4(&mut out, f.forward.extend(0.0));
     push_vec4(&mut out, f.light.extend(0.0));

@@ -81,7 +81,7 @@ struct VolumeInfo {
 }
 
 struct Frame {
-    world_from_clip: mat4x4f,  // inverse view-projection
+    eye_from_clip: mat4x4f,    // inverse of projection x view rotation: clip -> world offset from the eye
     eye: vec4f,                // xyz: eye (world mm); w: 0 perspective, 1 orthographic
     forward: vec4f,            // camera viewing direction (unit)
     light: vec4f,              // xyz: direction towards a fixed light (unit)
@@ -435,11 +435,16 @@ fn inverse4(m: mat4x4f) -> mat4x4f {
 
 // The default ray when the graph has no ray node: through the pixel centre,
 // from the near plane, for both perspective and orthographic cameras.
+// Unprojected as an offset from the eye, never through the far plane: the far
+// point's w cancels to 1e-4 in f32, and the ray it gives is off by up to 0.05 mm
+// at 0.5 m, differently on every GPU (render::data::camera_ray, its twin, says more).
 fn camera_ray(pixel: vec2f) -> Ray {
     let ndc = vec2f(pixel.x * frame.size.z * 2.0 - 1.0, 1.0 - pixel.y * frame.size.w * 2.0);
-    let near = frame.world_from_clip * vec4f(ndc, 0.0, 1.0);
-    let far = frame.world_from_clip * vec4f(ndc, 1.0, 1.0);
+    let near = frame.eye_from_clip * vec4f(ndc, 0.0, 1.0);
     let p0 = near.xyz / near.w;
-    let p1 = far.xyz / far.w;
-    return Ray(p0, normalize(p1 - p0), 0u);
+    var dir = normalize(p0);
+    if (frame.eye.w > 0.5) {
+        dir = frame.forward.xyz;
+    }
+    return Ray(frame.eye.xyz + p0, dir, 0u);
 }
