@@ -101,7 +101,7 @@ pub fn capture_frame(g: &SceneGraph, p: &Params, volumes: &[&Volume]) -> FrameDa
 /// The capture camera's view-projection (clip ← world).
 pub fn clip_from_world(p: &Params) -> Mat4 {
     let (cam, size) = capture(p);
-    data::camera_matrices(&cam, size).0
+    data::camera_matrices(&cam, size).clip_from_world
 }
 
 /// The shadow-map bias (mm) of pass node parameters `p` (0 for a kind without one).
