@@ -43,6 +43,8 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
             };
             match spec.check(v) {
                 Ok(_) => {}
+                // Reported by check_objects, on the object's own line.
+                Err(_) if spec.ty == ParamType::Objects => {}
                 Err((false, e)) => {
                     d.push(Diagnostic::new("E004", path, format!("parameter `{name}`: {e}")).at(span, "wrong type").node(n.id))
                 }
@@ -76,6 +78,9 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
                         .node(n.id)
                         .note(format!("known: auto, {}", names.join(", "))),
                 );
+            }
+            if spec.ty == ParamType::Objects {
+                check_objects(g, reg, n, name, v, &mut d);
             }
             if spec.ty == ParamType::Tf
                 && let Ok(crate::value::Typed::Tf(src)) = spec.check(v)
@@ -251,6 +256,54 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
     // Diagnostics in file order, then by code, so output never flaps.
     d.0.sort_by(|a, b| (a.span.as_ref().map(|s| s.start), a.code, &a.message).cmp(&(b.span.as_ref().map(|s| s.start), b.code, &b.message)));
     if d.is_empty() { Ok(()) } else { Err(d) }
+}
+
+/// An `objects` parameter: its entries (typed errors on the entry's line),
+/// their transfer-function names, and the volume inputs they name.
+fn check_objects(g: &SceneGraph, reg: &Registry, n: &crate::graph::Node, name: &str, v: &crate::value::Value, d: &mut Diagnostics) {
+    let span = n.spans.params.get(name).cloned();
+    let entry_span = |entry: Option<usize>| entry.and_then(|e| n.spans.items.get(name).and_then(|s| s.get(e)).cloned()).or(span.clone());
+    let table = match crate::objects::ObjectTable::parse_entries(v) {
+        Ok(t) => t,
+        Err((entry, e)) => {
+            d.push(Diagnostic::new("E004", &g.path, format!("parameter `{name}`: {e}")).at(entry_span(entry), "bad object").node(n.id));
+            return;
+        }
+    };
+    for (i, o) in table.objects.iter().enumerate() {
+        for c in &o.components {
+            if let crate::objects::ObjectTf::D1(src) = &c.tf
+                && reg.resolve_tf(src).is_none()
+            {
+                let names: Vec<&str> = reg.colormaps().map(|c| c.name.as_str()).chain(reg.presets().map(|p| p.name.as_str())).collect();
+                let tf = match src {
+                    crate::registry::presets::TfSource::Named(s) => s.clone(),
+                    crate::registry::presets::TfSource::Points(_) => String::new(),
+                };
+                d.push(
+                    Diagnostic::new(
+                        "E004",
+                        &g.path,
+                        format!(
+                            "parameter `{name}`: {}: no colour map or modality preset is called \"{tf}\"",
+                            crate::objects::describe(o, i)
+                        ),
+                    )
+                    .at(entry_span(o.entry), "unknown transfer function")
+                    .node(n.id)
+                    .note(format!("known: {}", names.join(", "))),
+                );
+            }
+        }
+    }
+    for (i, msg) in table.unconnected_volumes(|k| !g.inputs(n.id, &format!("volume{k}")).is_empty()) {
+        d.push(
+            Diagnostic::new("E019", &g.path, format!("parameter `{name}`: {msg}"))
+                .at(entry_span(table.objects[i].entry), "volume not connected")
+                .node(n.id)
+                .note("connect the data volume to the node's matching `volume<k>` input"),
+        );
+    }
 }
 
 fn join_ids(ids: &[u32]) -> String {

@@ -29,6 +29,7 @@ pub mod compile;
 pub mod crop;
 pub mod diag;
 pub mod graph;
+pub mod objects;
 pub mod phantom;
 pub mod quicklook;
 pub mod reference;

@@ -71,6 +71,19 @@ impl Phantom {
         enc.finish()?.sync_all()
     }
 
+    /// Writes a gzip-compressed NIfTI-1 (`.nii.gz`) of uint16 voxels (values
+    /// rounded and clamped to 0 ..= 65535): label maps (object IDs, atlases).
+    pub fn write_nifti_u16_gz(&self, path: &Path) -> std::io::Result<()> {
+        let mut h = self.nifti_bytes(false);
+        h.truncate(352);
+        h[70..72].copy_from_slice(&512i16.to_le_bytes()); // uint16
+        h[72..74].copy_from_slice(&16i16.to_le_bytes());
+        h.extend(self.values.iter().flat_map(|v| (v.round().clamp(0.0, 65535.0) as u16).to_le_bytes()));
+        let mut enc = flate2::write::GzEncoder::new(std::fs::File::create(path)?, flate2::Compression::best());
+        enc.write_all(&h)?;
+        enc.finish()?.sync_all()
+    }
+
     /// Writes `frames` (same grid; the first one's affine) as one 4D NIfTI-1
     /// file, float32, frame after frame: a time series for tests.
     ///

@@ -8,6 +8,7 @@
 //! is an error, never a silent difference.
 
 mod cutting;
+mod objects;
 mod peeling;
 
 use crate::compile::plan::{ExtraSource, Plan};
@@ -139,7 +140,12 @@ fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
 #[derive(Clone, Copy)]
 enum Extra {
     Field(Sample),
-    Plane { normal: Vec3, point: Vec3 },
+    /// A `handle` field input (or an unconnected optional one: `field_none`).
+    Handle(FieldRef),
+    Plane {
+        normal: Vec3,
+        point: Vec3,
+    },
     Point(Vec3),
 }
 
@@ -266,7 +272,7 @@ fn combine(kind: &str, p: &Params, cs: &[Vec4]) -> Vec4 {
 enum Composite {
     OpacityPeeling(peeling::OpacityPeeling),
     SkullPeeling(peeling::SkullPeeling),
-    FrontToBack { acc: Vec4, ert: f32 },
+    FrontToBack { two: objects::TwoLevel, ert: f32 },
     Mip(Vec4),
     Minip(Vec4, bool),
     Average(Vec4, f32),
@@ -281,6 +287,8 @@ const MODELLED: &[&str] = &[
     "classify.lut1d",
     "classify.masked",
     "classify.lut2d",
+    "classify.objects",
+    "classify.smooth_boundaries",
     "shade.phong",
     "modulate.focus",
     "combine.linear",
@@ -312,6 +320,7 @@ struct NodeModel {
 
 enum ExtraModel {
     Field { slot: usize, m: Mat4, interpolation: u32 },
+    Handle(FieldRef),
     Plane { normal: Vec3, point: Vec3 },
     Point(Vec3),
 }
@@ -329,6 +338,10 @@ struct ChainModel {
     classify: NodeModel,
     ops: Vec<NodeModel>,
     extras: Vec<ExtraModel>,
+    /// The chain's own field as a handle (kinds with `needs = ["input_handle"]`).
+    input_ref: FieldRef,
+    /// A segmented classify's object table, first atlas row, light and smoothing.
+    objects: Option<(crate::objects::ObjectTable, usize, Vec4, bool)>,
 }
 
 /// Renders `g` on the CPU; straight-alpha float RGBA per pixel, row by row.
@@ -376,7 +389,9 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                     nearest: u(&params(*volume)?, "interpolation") == 1,
                 }),
                 ExtraSource::Intervals { node } => PerRayArg::Intervals(*node),
-                ExtraSource::Control { .. } => return Err(format!("the reference does not model control inputs of `{}`", kind(r.node))),
+                ExtraSource::Control { .. } | ExtraSource::Unconnected => {
+                    return Err(format!("the reference does not model control or unconnected inputs of `{}`", kind(r.node)));
+                }
             });
         }
         per_ray.insert(r.node, (kind(r.node), params(r.node)?, args));
@@ -392,8 +407,19 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             })
         };
         let mut extras = Vec::new();
+        let dims_at = |k: usize| {
+            let d = frame.volumes[k].dims;
+            Vec3::new(d[0] as f32, d[1] as f32, d[2] as f32)
+        };
         for e in &c.extras {
             extras.push(match &e.source {
+                ExtraSource::Field { volume_slot, volume, transforms } if e.handle => ExtraModel::Handle(FieldRef {
+                    slot: *volume_slot,
+                    m: frame.volumes[*volume_slot].voxel_from_world * registration(transforms)?.inverse(),
+                    dims: dims_at(*volume_slot),
+                    nearest: u(&params(*volume)?, "interpolation") == 1,
+                }),
+                ExtraSource::Unconnected => ExtraModel::Handle(objects::field_none()),
                 ExtraSource::Field { volume_slot, volume, transforms } => ExtraModel::Field {
                     slot: *volume_slot,
                     m: frame.volumes[*volume_slot].voxel_from_world * registration(transforms)?.inverse(),
@@ -415,7 +441,25 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             Some(n) => params(n)?.get("gradient") == Some(&Typed::U32(1)),
             None => false,
         };
+        let chain_m = frame.volumes[c.volume_slot].voxel_from_world * registration(&c.transforms)?.inverse();
+        let classify_p = params(c.classify)?;
+        let objects = match classify_p.get("objects") {
+            Some(Typed::Objects(t)) => Some((
+                (**t).clone(),
+                plan.luts.iter().find(|l| l.node == c.classify).map_or(0, |l| l.row as usize),
+                Vec4::new(f(&classify_p, "ambient"), f(&classify_p, "diffuse"), f(&classify_p, "specular"), f(&classify_p, "shininess")),
+                kind(c.classify) == "classify.smooth_boundaries" && u(&classify_p, "enabled") == 1,
+            )),
+            _ => None,
+        };
         chains.push(ChainModel {
+            input_ref: FieldRef {
+                slot: c.volume_slot,
+                m: chain_m,
+                dims: dims_at(c.volume_slot),
+                nearest: u(&params(c.volume)?, "interpolation") == 1,
+            },
+            objects,
             precomputed,
             slot: c.volume_slot,
             m: frame.volumes[c.volume_slot].voxel_from_world * registration(&c.transforms)?.inverse(),
@@ -462,7 +506,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
         .get(&plan.composite)
         .map(|(_, _, args)| args.iter().filter_map(|a| if let PerRayArg::Field(f) = a { Some(*f) } else { None }).collect())
         .unwrap_or_default();
-    let composite_step = |comp: &mut Composite, c: Vec4, inside: u32, index: u32, pos: Vec3| -> bool {
+    let composite_step = |comp: &mut Composite, c: Vec4, inside: u32, index: u32, pos: Vec3, hit: objects::Hit| -> bool {
         let premul = (c.truncate() * c.w).extend(c.w);
         match comp {
             Composite::OpacityPeeling(op) => op.step(c, frame.step_mm, frame.opacity_unit),
@@ -470,10 +514,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 let bone = composite_fields.first().map_or(0.0, |fr| cutting::field_value(fr, pos, &sample_dyn));
                 sp.step(c, index, bone, frame.step_mm, frame.opacity_unit)
             }
-            Composite::FrontToBack { acc, ert } => {
-                peeling::accumulate(acc, c, peeling::corrected(c.w, frame.step_mm, frame.opacity_unit));
-                acc.w < *ert
-            }
+            Composite::FrontToBack { two, ert } => two.step(c, hit, frame.step_mm, frame.opacity_unit, *ert),
             Composite::Mip(best) => {
                 if inside > 0 {
                     *best = best.max(premul);
@@ -587,7 +628,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                 sections.push((st, sc, st < 0.0 || sc.w <= 0.0));
             }
             let mut comp = match composite_kind.as_str() {
-                "composite.front_to_back" => Composite::FrontToBack { acc: Vec4::ZERO, ert: f(&composite_p, "ert") },
+                "composite.front_to_back" => Composite::FrontToBack { two: objects::TwoLevel::default(), ert: f(&composite_p, "ert") },
                 "composite.mip" => Composite::Mip(Vec4::ZERO),
                 "composite.minip" => Composite::Minip(Vec4::ONE, false),
                 "composite.average" => Composite::Average(Vec4::ZERO, 0.0),
@@ -607,7 +648,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                     for sec in sections.iter_mut() {
                         if !sec.2 && !done && t >= sec.0 {
                             sec.2 = true;
-                            done = !composite_step(&mut comp, sec.1, 1, index, ray.origin + sec.0 * ray.dir);
+                            done = !composite_step(&mut comp, sec.1, 1, index, ray.origin + sec.0 * ray.dir, objects::Hit::default());
                         }
                     }
                     if done {
@@ -615,6 +656,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                     }
                     let pos = origin + t * dir;
                     let mut inside = 0u32;
+                    let mut hit = objects::Hit::default();
                     let mut cols = Vec::with_capacity(chains.len());
                     for (ci, ((c, (o, d)), xr)) in chains.iter().zip(&rays).zip(&extra_rays).enumerate() {
                         let v = *o + t * *d;
@@ -631,6 +673,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                                         let value = if inside_box(xv, *slot) { sample(*slot, xv, *interpolation) } else { 0.0 };
                                         Extra::Field(Sample { value, pos, ..Default::default() })
                                     }
+                                    (ExtraModel::Handle(fr), _) => Extra::Handle(*fr),
                                     (ExtraModel::Plane { normal, point }, _) => Extra::Plane { normal: *normal, point: *point },
                                     (ExtraModel::Point(p), _) => Extra::Point(*p),
                                     _ => Extra::Point(Vec3::ZERO),
@@ -668,7 +711,27 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                                 }
                                 let cp = &c.classify.params;
                                 let x = window01(s.value, f(cp, "window_center"), f(cp, "window_width"));
-                                col = if c.classify.kind == "classify.lut2d" {
+                                col = if let Some((table, base, light, smooth)) = &c.objects {
+                                    let handles: Vec<FieldRef> = args(&c.classify)
+                                        .into_iter()
+                                        .map(|x| if let Extra::Handle(fr) = x { fr } else { objects::field_none() })
+                                        .collect();
+                                    let model = objects::Objects { table, atlas: &luts, base: *base, light: *light, smooth: *smooth };
+                                    let range = |k: usize| frame.volumes[k].range;
+                                    let env = objects::Env {
+                                        vols: std::array::from_fn(|k| handles.get(k).copied().unwrap_or_else(objects::field_none)),
+                                        labels: FieldRef { nearest: true, ..c.input_ref },
+                                        sample: &sample_dyn,
+                                        range: &range,
+                                        ortho_forward: frame.orthographic.then_some(frame.forward),
+                                        eye: frame.eye,
+                                    };
+                                    let (col, h) = model.classify(pos, &env);
+                                    if hit.id == 0 {
+                                        hit = h;
+                                    }
+                                    col
+                                } else if c.classify.kind == "classify.lut2d" {
                                     let y = (s.gradient.length() / f(cp, "gradient_max")).clamp(0.0, 1.0);
                                     let v = y * (data::LUT2D_ROWS - 1) as f32;
                                     let r0 = (v.floor() as usize).min(data::LUT2D_ROWS - 1);
@@ -706,7 +769,7 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
                         cols.push(col);
                     }
                     let c = combine(&combine_kind, &combine_p, &cols);
-                    let go = composite_step(&mut comp, c, inside, index, pos);
+                    let go = composite_step(&mut comp, c, inside, index, pos, hit);
                     if !go {
                         done = true;
                         break;
@@ -720,11 +783,11 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
             for sec in sections.iter_mut() {
                 if !sec.2 && !done {
                     sec.2 = true;
-                    done = !composite_step(&mut comp, sec.1, 1, index, ray.origin + sec.0 * ray.dir);
+                    done = !composite_step(&mut comp, sec.1, 1, index, ray.origin + sec.0 * ray.dir, objects::Hit::default());
                 }
             }
             let result = match comp {
-                Composite::FrontToBack { acc, .. } => acc,
+                Composite::FrontToBack { two, .. } => two.finish(),
                 Composite::OpacityPeeling(op) => op.finish(),
                 Composite::SkullPeeling(sp) => sp.finish(),
                 Composite::Mip(b) => b,

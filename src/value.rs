@@ -12,6 +12,9 @@ pub enum Value {
     Bool(bool),
     Str(String),
     List(Vec<Value>),
+    /// A TOML table (inline `{ key = value }` or `[[…]]`): the entries of
+    /// structured parameters such as an object list (`type = "objects"`).
+    Table(std::collections::BTreeMap<String, Value>),
 }
 
 impl Value {
@@ -23,7 +26,9 @@ impl Value {
             toml::Value::Boolean(b) => Value::Bool(*b),
             toml::Value::String(s) => Value::Str(s.clone()),
             toml::Value::Array(a) => Value::List(a.iter().map(Value::from_toml).collect::<Result<_, _>>()?),
-            toml::Value::Table(_) => return Err("a table is not a parameter value".into()),
+            toml::Value::Table(t) => {
+                Value::Table(t.iter().map(|(k, v)| Ok((k.clone(), Value::from_toml(v)?))).collect::<Result<_, String>>()?)
+            }
             toml::Value::Datetime(_) => return Err("a date is not a parameter value".into()),
         })
     }
@@ -64,6 +69,7 @@ impl Value {
             Value::Bool(_) => "a boolean",
             Value::Str(_) => "a string",
             Value::List(_) => "a list",
+            Value::Table(_) => "a table",
         }
     }
 }
@@ -95,7 +101,24 @@ impl fmt::Display for Value {
                 }
                 write!(f, "]")
             }
+            Value::Table(entries) => {
+                // An inline table: one line, keys sorted (BTreeMap order), so saving is deterministic.
+                write!(f, "{{")?;
+                for (i, (k, v)) in entries.iter().enumerate() {
+                    write!(f, "{}{} = {v}", if i > 0 { ", " } else { " " }, toml_key(k))?;
+                }
+                write!(f, "{}}}", if entries.is_empty() { "" } else { " " })
+            }
         }
+    }
+}
+
+/// A TOML key, quoted when it is not a bare key.
+pub fn toml_key(k: &str) -> String {
+    if !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        k.to_string()
+    } else {
+        toml::Value::String(k.to_string()).to_string()
     }
 }
 
@@ -110,6 +133,8 @@ pub enum Typed {
     Tf(TfSource),
     Tf2d(Vec<TfBox>),
     Text(String),
+    /// An object list, lowered to uniforms and atlas rows (see [`crate::objects`]).
+    Objects(Box<crate::objects::ObjectTable>),
 }
 
 /// One box of a 2D transfer function, in [0, 1]² of (windowed value,

@@ -5,7 +5,7 @@
 
 use super::plan::{Chain, ExtraSource, PerRay, Plan};
 use crate::graph::SceneGraph;
-use crate::registry::contract::{PRELUDE, globals, gradient_globals, instance_name, namespace_body, params_struct};
+use crate::registry::contract::{PRELUDE, globals, gradient_globals, instance_name, namespace_body_with, object_accessors, params_struct};
 use crate::registry::{Registry, Stage};
 use std::fmt::Write;
 use std::ops::Range;
@@ -102,7 +102,21 @@ pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) 
                 Origin::Generated { node: Some(inst.node) },
             );
         }
-        let body = namespace_body(&kind.body, kind.stage, inst.node);
+        let mut provided: Vec<&str> = Vec::new();
+        if let Some(obj) = kind.objects_param() {
+            // The body reads its object table through these, straight from the uniform.
+            o.push(
+                &object_accessors(
+                    &format!("params.n{}", inst.node),
+                    &obj.name,
+                    &instance_name(inst.node, "object_record"),
+                    &instance_name(inst.node, "object_component"),
+                ),
+                Origin::Generated { node: Some(inst.node) },
+            );
+            provided = vec!["object_record", "object_component"];
+        }
+        let body = namespace_body_with(&kind.body, kind.stage, inst.node, &provided);
         o.push(&body, Origin::Body { node: inst.node, file: kind.body_path.clone(), body_line: 1 });
         o.push("\n", Origin::Generated { node: Some(inst.node) });
     }
@@ -119,9 +133,11 @@ fn extra_args(chain: &Chain, c: usize, id: u32, reg: &Registry) -> String {
     let mut s = String::new();
     for (j, e) in chain.extras.iter().enumerate().filter(|(_, e)| e.node == id) {
         match &e.source {
+            ExtraSource::Field { .. } if e.handle => s.push_str(&format!(", xf{c}_{j}")),
             ExtraSource::Field { .. } => s.push_str(&format!(", x{c}_{j}")),
             ExtraSource::Control { node, ty } => s.push_str(&format!(", {}", control_value(*node, ty, reg))),
             ExtraSource::Intervals { .. } => {}
+            ExtraSource::Unconnected => s.push_str(", field_none()"),
         }
     }
     s
@@ -159,6 +175,7 @@ fn per_ray_call(plan: &Plan, node: u32, suffix: &str, base: &str, reg: &Registry
             ExtraSource::Field { .. } => s.push_str(&format!(", f{node}_{j}")),
             ExtraSource::Intervals { node: dep } => s.push_str(&format!(", iv{dep}_{suffix}")),
             ExtraSource::Control { node: ctl, ty } => s.push_str(&format!(", {}", control_value(*ctl, ty, reg))),
+            ExtraSource::Unconnected => s.push_str(", field_none()"),
         }
     }
     if plan.passes.iter().any(|p| p.node == Some(node)) {
@@ -248,7 +265,7 @@ fn emit_section_composite(o: &mut Out, plan: &Plan, sec: u32, comp: u32, when: &
     o.line(indent + 1, &format!("sdone{sec} = true;"), Some(sec));
     o.line(
         indent + 1,
-        &format!("let sctx{sec} = SampleCtx(st{sec}, step, ray.origin + st{sec} * ray.dir, -ray.dir, index, 1u);"),
+        &format!("let sctx{sec} = SampleCtx(st{sec}, step, ray.origin + st{sec} * ray.dir, -ray.dir, index, 1u, ObjectHit(0u, 0u, 0.0));"),
         Some(sec),
     );
     let cx = composite_extras(plan, comp, &format!("sctx{sec}.pos"));
@@ -300,7 +317,7 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, r
     } else {
         o.line(3, &format!("if (params.n{v}.interpolation == 1u) {{ s{c}.value = voxel_nearest(vol{k}, v{c}); }} else {{ s{c}.value = voxel_trilinear(vol{k}, v{c}); }}"), Some(v));
     }
-    for (j, e) in chain.extras.iter().enumerate() {
+    for (j, e) in chain.extras.iter().enumerate().filter(|(_, e)| !e.handle) {
         if let ExtraSource::Field { volume_slot, volume, .. } = &e.source {
             let n = format!("{c}_{j}");
             o.line(3, &format!("var x{n}: Sample;"), Some(e.node));
@@ -344,11 +361,16 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, r
     } else {
         o.line(4, &format!("if (cut) {{ s{c}.normal = cut_normal; s{c}.on_cut = 1u; }}"), Some(v));
     }
-    o.line(
-        4,
-        &format!("var col = n{}_classify(s{c}, params.n{}{});", chain.classify, chain.classify, extra_args(chain, c, chain.classify, reg)),
-        Some(chain.classify),
-    );
+    let cl = chain.classify;
+    let mut args = extra_args(chain, c, cl, reg);
+    if kind_of(cl).input_handle {
+        args.push_str(&format!(", fin{c}"));
+    }
+    o.line(4, &format!("var col = n{cl}_classify(s{c}, params.n{cl}{args});"), Some(cl));
+    if kind_of(cl).has_object {
+        // Two-level compositing: the first segmented chain names the sample's segment.
+        o.line(4, &format!("if (obj.id == 0u) {{ obj = n{cl}_classify_object(s{c}, params.n{cl}{args}); }}"), Some(cl));
+    }
     if !chain.colour_ops.is_empty() {
         o.line(4, "if (col.a > 0.0) {", Some(v));
         if ops_need && !classify_needs {
@@ -400,9 +422,21 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
         let k = chain.volume_slot;
         emit_ray_setup(o, &c.to_string(), k, &chain.transforms, v);
         for (j, e) in chain.extras.iter().enumerate() {
-            if let ExtraSource::Field { volume_slot, transforms, .. } = &e.source {
-                emit_ray_setup(o, &format!("x{c}_{j}"), *volume_slot, transforms, e.node);
+            if let ExtraSource::Field { volume_slot, volume, transforms } = &e.source {
+                if e.handle {
+                    emit_field_ref(o, &format!("xf{c}_{j}"), *volume_slot, *volume, transforms, e.node);
+                } else {
+                    emit_ray_setup(o, &format!("x{c}_{j}"), *volume_slot, transforms, e.node);
+                }
             }
+        }
+        if kind_of(chain.classify).input_handle {
+            // The classify body samples its own input away from the sample point (a label map's neighbours).
+            o.line(
+                1,
+                &format!("let fin{c} = FieldRef(m{c}, frame.volumes[{k}].dims.xyz, {k}u, params.n{v}.interpolation);"),
+                Some(chain.classify),
+            );
         }
         o.line(1, &format!("let b{c} = ray_box(o{c}, d{c}, vec3f(-0.5), frame.volumes[{k}].dims.xyz - vec3f(0.5));"), Some(v));
         o.line(1, &format!("if (b{c}.x <= b{c}.y) {{ tmin = min(tmin, b{c}.x); tmax = max(tmax, b{c}.y); }}"), Some(v));
@@ -489,6 +523,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
         emit_section_composite(o, plan, *sec, comp, &format!("t >= st{sec}"), 3);
     }
     o.line(3, "var inside = 0u;", None);
+    o.line(3, "var obj = ObjectHit(0u, 0u, 0.0);", None);
     for c in 0..n {
         o.line(3, &format!("var c{c} = vec4f(0.0);"), None);
         o.line(3, &format!("var s{c}: Sample;"), None);
@@ -503,7 +538,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     let cs = (0..n).map(|c| format!("c{c}")).collect::<Vec<_>>().join(", ");
     let ss = (0..n).map(|c| format!("s{c}")).collect::<Vec<_>>().join(", ");
     o.line(3, &format!("let c = n{comb}_combine(array<vec4f, {n}>({cs}), array<Sample, {n}>({ss}), params.n{comb});"), Some(comb));
-    o.line(3, "let ctx = SampleCtx(t, step, pos, -ray.dir, index, inside);", None);
+    o.line(3, "let ctx = SampleCtx(t, step, pos, -ray.dir, index, inside, obj);", None);
     let cx = composite_extras(plan, comp, "pos");
     o.line(3, &format!("if (!n{comp}_composite(&st, c, ctx, params.n{comp}{cx})) {{ done = true; break; }}"), Some(comp));
     o.line(3, "k += 1u;", None);

@@ -102,6 +102,13 @@ pub struct ExtraInput {
     pub node: u32,
     pub port: String,
     pub source: ExtraSource,
+    /// A per-sample body receives this field as a `FieldRef` (see `PortSpec::handle`).
+    #[serde(skip_serializing_if = "is_false")]
+    pub handle: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -112,6 +119,8 @@ pub enum ExtraSource {
     Control { node: u32, ty: String },
     /// Another interval node's result on the same incoming intervals.
     Intervals { node: u32 },
+    /// An optional field input left unconnected: a `FieldRef` that samples nothing.
+    Unconnected,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -185,6 +194,8 @@ pub fn align_size(wgsl: &str) -> (u64, u64) {
         "vec3f" => (16, 12),
         "vec4f" => (16, 16),
         "mat4x4f" => (16, 64),
+        // A segmented-rendering object table (prelude `ObjectTable`): vectors and arrays of 16-byte-aligned records.
+        "ObjectTable" => (16, crate::objects::TABLE_BYTES),
         other => unreachable!("no uniform parameter type {other}"),
     }
 }
@@ -316,6 +327,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
                     [*volume].into_iter().chain(transforms.iter().copied()).collect::<Vec<_>>()
                 }
                 ExtraSource::Control { node, .. } | ExtraSource::Intervals { node } => vec![*node],
+                ExtraSource::Unconnected => vec![],
             },
         ))
         .collect();
@@ -355,10 +367,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         }
         for r in &kind.resources {
             let row = luts.last().map_or(0, |l: &LutSlot| l.row + l.rows);
-            let rows = match r.ty {
-                crate::registry::ResourceType::Lut1d => 1,
-                crate::registry::ResourceType::Lut2d => crate::render::data::LUT2D_ROWS as u32,
-            };
+            let rows = r.ty.rows();
             luts.push(LutSlot { node: *id, resource: r.name.clone(), param: r.param.clone().unwrap_or_default(), row, rows });
             place(&r.name, "u32", FieldSource::LutRow(row), &mut fields);
             any = true;
@@ -465,7 +474,11 @@ fn extra_inputs(g: &SceneGraph, reg: &Registry, id: u32, volumes: &mut Vec<Volum
     let kind = kind_of(id);
     let mut out = Vec::new();
     for port in kind.extra_inputs() {
-        let src = g.inputs(id, &port.name)[0];
+        let Some(&src) = g.inputs(id, &port.name).first() else {
+            // `check` refuses a required input left open; an optional one samples nothing.
+            out.push(ExtraInput { node: id, port: port.name.clone(), source: ExtraSource::Unconnected, handle: port.handle });
+            continue;
+        };
         let source = match kind_of(src).stage {
             Stage::Control => ExtraSource::Control { node: src, ty: port.ty.arg_type(Stage::Classify).unwrap_or_default().to_string() },
             Stage::Interval => ExtraSource::Intervals { node: src },
@@ -499,7 +512,7 @@ fn extra_inputs(g: &SceneGraph, reg: &Registry, id: u32, volumes: &mut Vec<Volum
                 ExtraSource::Field { volume_slot: derived_slot_of(volumes, g, volume, derived), volume, transforms }
             }
         };
-        out.push(ExtraInput { node: id, port: port.name.clone(), source });
+        out.push(ExtraInput { node: id, port: port.name.clone(), source, handle: port.handle });
     }
     out
 }

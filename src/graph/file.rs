@@ -111,6 +111,9 @@ pub fn parse(path: &Path, text: &str) -> Result<SceneGraph, Diagnostics> {
         let mut node_spans = NodeSpans { node: Some(span.clone()), kind: Some(rn.kind.span()), ..Default::default() };
         for (name, v) in &rn.params {
             node_spans.params.insert(name.clone(), v.span());
+            if let Some(items) = item_spans(text, v.span()) {
+                node_spans.items.insert(name.clone(), items);
+            }
             match Value::from_toml(v.get_ref()) {
                 Ok(val) => {
                     params.insert(name.clone(), val);
@@ -173,6 +176,20 @@ pub fn parse(path: &Path, text: &str) -> Result<SceneGraph, Diagnostics> {
     }
     g.build_problems = problems;
     Ok(g)
+}
+
+/// The spans of the entries of an inline list written at `span` of `text`
+/// (toml's own values carry no spans below the parameter).
+fn item_spans(text: &str, span: std::ops::Range<usize>) -> Option<Vec<std::ops::Range<usize>>> {
+    let sub = text.get(span.clone())?;
+    if !sub.trim_start().starts_with('[') {
+        return None;
+    }
+    let parsed = toml::de::DeValue::parse(sub).ok()?;
+    match parsed.get_ref() {
+        toml::de::DeValue::Array(items) => Some(items.iter().map(|it| it.span().start + span.start..it.span().end + span.start).collect()),
+        _ => None,
+    }
 }
 
 fn apply_settings(

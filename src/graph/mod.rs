@@ -36,6 +36,9 @@ pub struct NodeSpans {
     pub node: Option<Range<usize>>,
     pub kind: Option<Range<usize>>,
     pub params: BTreeMap<String, Range<usize>>,
+    /// For a parameter written as an inline list: the span of each entry
+    /// (an object of an `objects` list), so a problem points at its line.
+    pub items: BTreeMap<String, Vec<Range<usize>>>,
     pub inputs: BTreeMap<String, Range<usize>>,
 }
 

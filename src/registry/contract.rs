@@ -92,7 +92,15 @@ impl Stage {
 
     /// Input ports and output type, fixed per stage.
     pub fn ports(self) -> (Vec<PortSpec>, Option<PortType>) {
-        let port = |name: &str, ty, multi, required| PortSpec { name: name.into(), ty, multi, required, extra: false, doc: String::new() };
+        let port = |name: &str, ty, multi, required| PortSpec {
+            name: name.into(),
+            ty,
+            multi,
+            required,
+            extra: false,
+            handle: false,
+            doc: String::new(),
+        };
         match self {
             Stage::Volume => (vec![], Some(PortType::Field)),
             Stage::Transform | Stage::Clip => (vec![port("in", PortType::Field, false, true)], Some(PortType::Field)),
@@ -188,6 +196,16 @@ impl Stage {
     }
 }
 
+/// The functions through which a body reads its `objects` table straight
+/// from the uniform (`uniform` is the node's member of it, e.g. `params.n7`);
+/// a dynamic index into the by-value `p` would copy the whole table.
+pub fn object_accessors(uniform: &str, param: &str, record: &str, component: &str) -> String {
+    format!(
+        "fn {record}(o: u32) -> ObjectRecord {{ return {uniform}.{param}.objects[min(o, MAX_OBJECTS - 1u)]; }}\n\
+         fn {component}(i: u32) -> ComponentRecord {{ return {uniform}.{param}.components[min(i, MAX_COMPONENTS - 1u)]; }}\n"
+    )
+}
+
 /// The declaration of a kind's `Params` struct under `struct_name`.
 pub fn params_struct(kind: &NodeKind, struct_name: &str) -> String {
     let mut s = format!("struct {struct_name} {{\n");
@@ -238,7 +256,10 @@ pub fn globals(volume_slots: usize) -> String {
 /// The stage signature with the kind's extra inputs appended, for messages.
 pub fn kind_signature(kind: &NodeKind) -> String {
     let base = kind.stage.signature();
-    let extras: Vec<String> = kind.extra_inputs().map(|i| format!("{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("?"))).collect();
+    let mut extras: Vec<String> = kind.extra_inputs().map(|i| format!("{}: {}", i.name, i.arg_type(kind.stage).unwrap_or("?"))).collect();
+    if kind.input_handle {
+        extras.push("input: FieldRef".into());
+    }
     if extras.is_empty() {
         return base.to_string();
     }
@@ -257,17 +278,23 @@ fn contract_call_for(kind: &NodeKind) -> String {
         if !kind.has_focal {
             return call;
         }
-        let params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
+        let params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.arg_type(kind.stage).unwrap_or("f32"))).collect();
         let args: String = extras.iter().map(|i| format!(", x_{}", i.name)).collect();
         return format!(
             "{call}\nfn vg_contract_focal(r: Ray, ivs: Intervals, p: Params{params}) -> vec4f {{ return ray_focal(r, ivs, p{args}); }}"
         );
     }
-    if extras.is_empty() && !kind.has_pass {
+    if extras.is_empty() && !kind.has_pass && !kind.input_handle && !kind.has_object {
         return call;
     }
-    let mut params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
+    let mut params: String = extras.iter().map(|i| format!(", x_{}: {}", i.name, i.arg_type(kind.stage).unwrap_or("f32"))).collect();
     let mut args: String = extras.iter().map(|i| format!(", x_{}", i.name)).collect();
+    if kind.input_handle {
+        params.push_str(", vg_input: FieldRef");
+        args.push_str(", vg_input");
+    }
+    let object_call =
+        format!("\nfn vg_contract_object(s: Sample, p: Params{params}) -> ObjectHit {{ return classify_object(s, p{args}); }}");
     let pass_call =
         format!("\nfn vg_contract_pass(r: Ray, ivs: Intervals, p: Params{params}) -> vec4f {{ return pre_pass(r, ivs, p{args}); }}");
     if kind.has_pass {
@@ -276,6 +303,7 @@ fn contract_call_for(kind: &NodeKind) -> String {
     }
     // Declared parameters end with `p: Params)`; the call ends with `p)`.
     let call = call.replacen("p: Params)", &format!("p: Params{params})"), 1).replacen(", p)", &format!(", p{args})"), 1);
+    let call = if kind.has_object { call + &object_call } else { call };
     if kind.has_pass { call + &pass_call } else { call }
 }
 
@@ -310,6 +338,11 @@ pub fn check_body(kind: &NodeKind) -> Result<(), Diagnostics> {
     }
     let mut head = format!("const NV: u32 = 1u;\n{}{PRELUDE}\n", globals(1));
     head.push_str(&params_struct(kind, "Params"));
+    if let Some(obj) = kind.objects_param() {
+        // What the compiler provides per instance (see `object_accessors`).
+        head.push_str("@group(0) @binding(1) var<uniform> vg_params: Params;\n");
+        head.push_str(&object_accessors("vg_params", &obj.name, "object_record", "object_component"));
+    }
     if kind.stage == Stage::Combine {
         head.push_str("const N: u32 = 2u;\n");
     }
@@ -322,8 +355,7 @@ pub fn check_body(kind: &NodeKind) -> Result<(), Diagnostics> {
                 None,
             ));
         }
-        let params: String =
-            kind.extra_inputs().map(|i| format!(", x_{}: {}", i.name, i.ty.arg_type(kind.stage).unwrap_or("f32"))).collect();
+        let params: String = kind.extra_inputs().map(|i| format!(", x_{}: {}", i.name, i.arg_type(kind.stage).unwrap_or("f32"))).collect();
         let args: String = kind.extra_inputs().map(|i| format!(", x_{}", i.name)).collect();
         calls.push_str(&format!("\nfn vg_contract_range(r: Ray, p: Params{params}) -> vec2f {{ return clip_range(r, p{args}); }}"));
     }
@@ -486,8 +518,14 @@ pub fn declared_names(body: &str) -> BTreeSet<String> {
 /// compiler-provided name gets the reversible prefix `n{id}_`; member
 /// accesses (`p.opacity`) and everything else stay as written.
 pub fn namespace_body(body: &str, stage: Stage, id: u32) -> String {
+    namespace_body_with(body, stage, id, &[])
+}
+
+/// [`namespace_body`], with more compiler-provided names (a kind's object accessors).
+pub fn namespace_body_with(body: &str, stage: Stage, id: u32, provided: &[&str]) -> String {
     let mut names = declared_names(body);
     names.extend(stage.provided_names().iter().map(|s| s.to_string()));
+    names.extend(provided.iter().map(|s| s.to_string()));
     let toks = tokens(body);
     let mut out = String::with_capacity(body.len() + 64);
     for (i, t) in toks.iter().enumerate() {

@@ -8,16 +8,33 @@
 //! body = "lut1d.wgsl"                  # next to this file
 //! needs = ["gradient"]                 # optional: sample data the body reads
 //! [params.window_center]
-//! type = "f32"                         # f32 i32 u32 bool vec2f vec3f vec4f mat4x4f enum tf path string
+//! type = "f32"                         # f32 i32 u32 bool vec2f vec3f vec4f mat4x4f enum tf tf2d objects path string
 //! default = 0.5
 //! range = [-1e6, 1e6]                  # optional, inclusive
 //! unit = "value"
 //! doc = "Data value at the middle of the window."
 //! [resources.lut]
-//! type = "lut1d"                       # a row of the transfer-function atlas
+//! type = "lut1d"                       # a row of the transfer-function atlas (lut2d: 64 rows; objects: see crate::objects)
 //! param = "tf"                         # rasterized from this tf parameter
 //! doc = "The colour/opacity table."
+//! [inputs.volume0]                     # an extra input (classify, clip, shade, … kinds)
+//! type = "field"
+//! handle = true                        # per-sample stages: a FieldRef the body samples itself, not a Sample
+//! optional = true                      # may stay unconnected (handle fields only): the body gets a null FieldRef
+//! doc = "…"
 //! ```
+//!
+//! `needs = ["input_handle"]` (classify kinds) appends the kind's own `in`
+//! field as a last `FieldRef` argument (a label map sampled away from the
+//! sample point). A classify body may also define
+//! `fn classify_object(s: Sample, p: Params, extras…) -> ObjectHit`: the
+//! segment (object) its last `classify` call put the sample in, which the
+//! compiler hands to the composite in `SampleCtx` (two-level compositing).
+//! A kind with an `objects` parameter reads its records through the
+//! compiler-provided `object_record(o: u32) -> ObjectRecord` and
+//! `object_component(i: u32) -> ComponentRecord` (straight from the uniform:
+//! indexing the by-value `p` would copy the whole table). `body` may be a
+//! list of files (shared helpers first), concatenated in order.
 
 use super::contract::Stage;
 use super::presets::TfSource;
@@ -40,6 +57,10 @@ pub struct NodeKind {
     pub output: Option<PortType>,
     /// The chain must compute gradients for this node (costs six extra samples).
     pub needs_gradient: bool,
+    /// Classify kinds: the body takes its own `in` field as a last `FieldRef` argument.
+    pub input_handle: bool,
+    /// Classify kinds whose body defines `classify_object` (segmented rendering).
+    pub has_object: bool,
     /// Combine kinds: the number of inputs they take, [min, max].
     pub arity: Option<(u32, u32)>,
     /// Clip kinds whose body also defines `clip_range(ray, p, ...) -> vec2f`:
@@ -76,6 +97,10 @@ impl NodeKind {
     pub fn uniform_params(&self) -> impl Iterator<Item = &ParamSpec> {
         self.params.iter().filter(|p| p.ty.wgsl().is_some())
     }
+    /// The kind's `objects` parameter (at most one), read through `object_record`.
+    pub fn objects_param(&self) -> Option<&ParamSpec> {
+        self.params.iter().find(|p| p.ty == ParamType::Objects)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -104,6 +129,10 @@ pub enum ParamType {
     /// A 2D transfer function over (value, gradient magnitude): boxes
     /// [x0, x1, g0, g1, r, g, b, a] in [0, 1]².
     Tf2d,
+    /// A list of segmented objects (labels → volume, transfer function,
+    /// mode, clip box…), lowered to the prelude's `ObjectTable` uniform and
+    /// an `objects` resource's atlas rows; see [`crate::objects`].
+    Objects,
     /// A file, relative to the graph file.
     Path,
     Str,
@@ -126,11 +155,12 @@ impl ParamType {
             },
             "tf" => ParamType::Tf,
             "tf2d" => ParamType::Tf2d,
+            "objects" => ParamType::Objects,
             "path" => ParamType::Path,
             "string" => ParamType::Str,
             other => {
                 return Err(format!(
-                    "unknown parameter type `{other}` (expected f32, i32, u32, bool, vec2f, vec3f, vec4f, mat4x4f, enum, tf, tf2d, path or string)"
+                    "unknown parameter type `{other}` (expected f32, i32, u32, bool, vec2f, vec3f, vec4f, mat4x4f, enum, tf, tf2d, objects, path or string)"
                 ));
             }
         })
@@ -147,6 +177,7 @@ impl ParamType {
             ParamType::Vec3 => "vec3f",
             ParamType::Vec4 => "vec4f",
             ParamType::Mat4 => "mat4x4f",
+            ParamType::Objects => "ObjectTable",
             ParamType::Tf | ParamType::Tf2d | ParamType::Path | ParamType::Str => return None,
         })
     }
@@ -164,6 +195,7 @@ impl ParamType {
             ParamType::Enum(c) => format!("one of {}", c.iter().map(|c| format!("\"{c}\"")).collect::<Vec<_>>().join(", ")),
             ParamType::Tf => "a colour-map or preset name, or a list of [x, r, g, b, a] points".into(),
             ParamType::Tf2d => "a list of [x0, x1, g0, g1, r, g, b, a] boxes".into(),
+            ParamType::Objects => "a list of object tables ({ labels = [...], volume = 0, tf = \"gray\", mode = \"shaded\", … })".into(),
             ParamType::Path => "a file path (string)".into(),
             ParamType::Str => "a string".into(),
         }
@@ -220,6 +252,7 @@ impl ParamType {
                 _ => tf_points(v).map(|p| Typed::Tf(TfSource::Points(p))),
             },
             ParamType::Tf2d => crate::value::tf2d_boxes(v).map(Typed::Tf2d),
+            ParamType::Objects => crate::objects::ObjectTable::parse(v).map(|t| Typed::Objects(Box::new(t))),
             ParamType::Path | ParamType::Str => match v {
                 Value::Str(s) => Ok(Typed::Text(s.clone())),
                 _ => Err(wrong()),
@@ -273,6 +306,20 @@ pub enum ResourceType {
     /// `LUT2D_ROWS` consecutive atlas rows (value across, gradient magnitude
     /// down), from a `tf2d` parameter; the body sees the first row.
     Lut2d,
+    /// [`crate::objects::ROWS`] atlas rows from an `objects` parameter: the
+    /// label → object table, then the objects' 1D and 2D tables.
+    Objects,
+}
+
+impl ResourceType {
+    /// Atlas rows the resource takes.
+    pub fn rows(self) -> u32 {
+        match self {
+            ResourceType::Lut1d => 1,
+            ResourceType::Lut2d => crate::render::data::LUT2D_ROWS as u32,
+            ResourceType::Objects => crate::objects::ROWS as u32,
+        }
+    }
 }
 
 /// What flows along an edge.
@@ -336,6 +383,14 @@ impl PortType {
     }
 }
 
+impl PortSpec {
+    /// The WGSL type the body receives this input as (see [`PortType::arg_type`];
+    /// a `handle` field is a `FieldRef`).
+    pub fn arg_type(&self, stage: Stage) -> Option<&'static str> {
+        if self.handle { Some("FieldRef") } else { self.ty.arg_type(stage) }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct PortSpec {
     pub name: String,
@@ -346,7 +401,17 @@ pub struct PortSpec {
     /// Declared by the manifest (beyond the stage's own ports): the body
     /// receives it as an extra argument after `p`, in name order.
     pub extra: bool,
+    /// A field a per-sample body receives as a `FieldRef` (sampled where it
+    /// likes) instead of a `Sample` at the point.
+    pub handle: bool,
     pub doc: String,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum RawBody {
+    One(String),
+    Files(Vec<String>),
 }
 
 #[derive(Deserialize)]
@@ -355,7 +420,7 @@ struct RawManifest {
     kind: String,
     stage: String,
     doc: String,
-    body: Option<String>,
+    body: Option<RawBody>,
     #[serde(default)]
     needs: Vec<String>,
     #[serde(default)]
@@ -375,6 +440,10 @@ struct RawManifest {
 struct RawInput {
     #[serde(rename = "type")]
     ty: String,
+    #[serde(default)]
+    handle: bool,
+    #[serde(default)]
+    optional: bool,
     doc: String,
 }
 
@@ -449,15 +518,28 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
         let ty = match rr.ty.as_str() {
             "lut1d" => ResourceType::Lut1d,
             "lut2d" => ResourceType::Lut2d,
+            "objects" => ResourceType::Objects,
             other => {
-                diags.push(Diagnostic::new("N006", path, format!("resource `{name}`: unknown type `{other}` (expected lut1d or lut2d)")));
+                diags.push(Diagnostic::new(
+                    "N006",
+                    path,
+                    format!("resource `{name}`: unknown type `{other}` (expected lut1d, lut2d or objects)"),
+                ));
                 continue;
             }
         };
-        let want = if ty == ResourceType::Lut1d { ParamType::Tf } else { ParamType::Tf2d };
+        let want = match ty {
+            ResourceType::Lut1d => ParamType::Tf,
+            ResourceType::Lut2d => ParamType::Tf2d,
+            ResourceType::Objects => ParamType::Objects,
+        };
         let from = rr.param.as_ref().and_then(|p| params.iter().find(|s| &s.name == p)).map(|s| s.ty == want);
         if from != Some(true) {
-            let what = if ty == ResourceType::Lut1d { "a lut1d needs `param` naming a tf" } else { "a lut2d needs `param` naming a tf2d" };
+            let what = match ty {
+                ResourceType::Lut1d => "a lut1d needs `param` naming a tf",
+                ResourceType::Lut2d => "a lut2d needs `param` naming a tf2d",
+                ResourceType::Objects => "an objects resource needs `param` naming an objects",
+            };
             diags.push(Diagnostic::new("N006", path, format!("resource `{name}`: {what} parameter of this kind")));
             continue;
         }
@@ -471,11 +553,20 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
         }
         resources.push(ResourceSpec { name, ty, param: rr.param, doc: rr.doc });
     }
+    if params.iter().filter(|p| p.ty == ParamType::Objects).count() > 1 {
+        diags.push(Diagnostic::new("N005", path, "a kind takes at most one `objects` parameter"));
+    }
     let mut needs_gradient = false;
+    let mut input_handle = false;
     for n in &raw.needs {
         match n.as_str() {
             "gradient" => needs_gradient = true,
-            other => diags.push(Diagnostic::new("N007", path, format!("unknown need `{other}` (expected gradient)"))),
+            "input_handle" if stage == Stage::Classify => input_handle = true,
+            other => diags.push(Diagnostic::new(
+                "N007",
+                path,
+                format!("unknown need `{other}` (expected gradient, or input_handle for classify kinds)"),
+            )),
         }
     }
     let (body, body_path) = match (&raw.body, stage) {
@@ -489,18 +580,37 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
             (String::new(), path.to_path_buf())
         }
         (Some(b), _) => {
-            let body_path = path.parent().unwrap_or(Path::new("")).join(b);
-            match bodies.get(body_path.as_path()) {
-                Some(t) => (t.to_string(), body_path),
-                None => {
-                    diags.push(Diagnostic::new(
+            // Several files (shared helpers first) are concatenated; the last
+            // one names the body in messages.
+            let files = match b {
+                RawBody::One(f) => vec![f.clone()],
+                RawBody::Files(f) => f.clone(),
+            };
+            let mut text = String::new();
+            let mut body_path = path.to_path_buf();
+            if files.is_empty() {
+                diags.push(Diagnostic::new("N008", path, "`body` lists no file"));
+            }
+            for f in &files {
+                body_path = path.parent().unwrap_or(Path::new("")).join(f);
+                match bodies.get(body_path.as_path()) {
+                    Some(t) => {
+                        text.push_str(t);
+                        if !t.ends_with('\n') {
+                            text.push('\n');
+                        }
+                    }
+                    None => diags.push(Diagnostic::new(
                         "N008",
                         path,
                         format!("body file `{}` not found next to the manifest", body_path.display()),
-                    ));
-                    (String::new(), body_path)
+                    )),
                 }
             }
+            if files.len() == 1 {
+                text = bodies.get(body_path.as_path()).map(|t| t.to_string()).unwrap_or_default();
+            }
+            (text, body_path)
         }
     };
     if !diags.is_empty() {
@@ -543,7 +653,26 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
             diags.push(Diagnostic::new("N012", path, format!("input `{name}` must be a WGSL identifier unlike the stage's own ports")));
             continue;
         }
-        inputs.push(PortSpec { name, ty, multi: false, required: true, extra: true, doc: ri.doc });
+        let per_sample = matches!(stage, Stage::Clip | Stage::Classify | Stage::Shade | Stage::Modulate);
+        if ri.handle && !(per_sample && ty == PortType::Field) {
+            diags.push(Diagnostic::new(
+                "N012",
+                path,
+                format!("input `{name}`: `handle = true` is for field inputs of clip, classify, shade and modulate kinds (per-ray kinds always get a FieldRef)"),
+            ));
+            continue;
+        }
+        if ri.optional && !ri.handle {
+            diags.push(Diagnostic::new(
+                "N012",
+                path,
+                format!(
+                    "input `{name}`: only `handle = true` field inputs may be optional (an unconnected one arrives as a null FieldRef)"
+                ),
+            ));
+            continue;
+        }
+        inputs.push(PortSpec { name, ty, multi: false, required: !ri.optional, extra: true, handle: ri.handle, doc: ri.doc });
     }
     match (stage, raw.output.as_deref()) {
         (Stage::Control, Some(o)) => match PortType::parse(o).and_then(|t| t.control_struct().map(|s| (t, s))) {
@@ -579,7 +708,10 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
     let has_clip_range = stage == Stage::Clip && super::contract::declared_names(&body).contains("clip_range");
     let has_focal = stage == Stage::Ray && super::contract::declared_names(&body).contains("ray_focal");
     let has_pass = stage == Stage::Interval && super::contract::declared_names(&body).contains("pre_pass");
+    let has_object = stage == Stage::Classify && super::contract::declared_names(&body).contains("classify_object");
     Ok(NodeKind {
+        input_handle,
+        has_object,
         has_clip_range,
         has_focal,
         has_pass,

@@ -284,6 +284,7 @@ pub fn params_bytes(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<u
                     Some(Typed::Floats(xs)) => bytemuck::cast_slice(xs).to_vec(),
                     Some(Typed::I32(i)) => i.to_le_bytes().to_vec(),
                     Some(Typed::U32(u)) => u.to_le_bytes().to_vec(),
+                    Some(Typed::Objects(t)) => t.uniform_bytes(),
                     _ => vec![0; f.size as usize],
                 }
             }
@@ -310,6 +311,10 @@ pub fn lut_rows(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<Vec<[
         };
         match params.get(&slot.param) {
             Some(Typed::Tf2d(boxes)) => rows.extend(rasterize_2d(boxes)),
+            Some(Typed::Objects(t)) => match t.atlas_rows(|src| reg.resolve_tf(src)) {
+                Ok(r) => rows.extend(r),
+                Err(e) => d.push(Diagnostic::new("E004", &g.path, format!("parameter `{}`: {e}", slot.param)).node(slot.node)),
+            },
             Some(Typed::Tf(src)) => match reg.resolve_tf(src) {
                 Some(points) => rows.push(presets::rasterize(&points, LUT_WIDTH)),
                 None => d.push(

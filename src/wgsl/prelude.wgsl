@@ -72,6 +72,42 @@ struct SampleCtx {
     view_dir: vec3f, // unit vector from the sample towards the eye
     index: u32,      // sample number along the ray (samples where no chain is active are skipped)
     inside: u32,     // number of chains whose box contains the sample and whose clips keep it
+    object: ObjectHit, // the segment (object) the sample belongs to; id 0 where no chain is segmented
+}
+
+// What a segmented classify kind (`classify_object`) says about its last
+// sample, for two-level compositing: `id` is 1 + the object index (0: the
+// sample belongs to no segment), `mode` how the composite treats the
+// segment (0: front-to-back, 1: maximum intensity), and `value` the data
+// value a MIP segment maximizes.
+struct ObjectHit {
+    id: u32,
+    mode: u32,
+    value: f32,
+}
+
+// Segmented multi-volume rendering (src/objects.rs): an object table in a
+// node's uniform parameters, its TF and label rows in the atlas.
+const MAX_OBJECTS: u32 = 16u;
+const MAX_COMPONENTS: u32 = 32u;
+const OBJECT_LABEL_ROWS: u32 = 256u; // 65536 labels, LUT_WIDTH per row
+
+struct ObjectRecord {
+    info: vec4u,     // x: mode (0 unshaded, 1 shaded, 2 mip, 3 iso), y: first component, z: components, w: visible
+    clip_min: vec4f, // xyz: the object's clip box minimum (world mm); w: iso value (iso mode)
+    clip_max: vec4f, // xyz: clip box maximum; w: opacity
+    boundary: vec4f, // x: boundary iso, y: search steps, z: search step (mm), w: 1 for a blending object
+}
+
+struct ComponentRecord {
+    tf: vec4u,     // x: volume index, y: atlas row (from the resource's first row), z: 1 for a 2D table
+    window: vec4f, // x: window centre, y: window width, z: blend weight, w: gradient magnitude at the table's bottom
+}
+
+struct ObjectTable {
+    count: vec4u, // x: objects (background included), y: components
+    objects: array<ObjectRecord, MAX_OBJECTS>,
+    components: array<ComponentRecord, MAX_COMPONENTS>,
 }
 
 struct VolumeInfo {
@@ -254,6 +290,69 @@ fn field_value(f: FieldRef, world: vec3f) -> f32 {
     let v = (f.voxel_from_world * vec4f(world, 1.0)).xyz;
     if (any(v < vec3f(-0.5)) || any(v > f.dims - vec3f(0.5))) { return 0.0; }
     return field_fetch(f.slot, v, f.nearest == 1u);
+}
+
+// A FieldRef that samples nothing (an unconnected optional input): dims 0, so
+// field_value is 0 everywhere.
+fn field_none() -> FieldRef {
+    return FieldRef(mat4x4f(), vec3f(0.0), 0xffffffffu, 0u);
+}
+
+// The same field, nearest-neighbour sampled (labels are exact integers).
+fn field_nearest(f: FieldRef) -> FieldRef {
+    var r = f;
+    r.nearest = 1u;
+    return r;
+}
+
+// World-space gradient (value units per mm) of a field at a world point:
+// central differences of the trilinear field in voxel-index space (six
+// fetches of eight voxels each), edges clamped as the chains' gradients are;
+// zero outside the grid.
+fn field_gradient(f: FieldRef, world: vec3f) -> vec3f {
+    let v = (f.voxel_from_world * vec4f(world, 1.0)).xyz;
+    if (any(v < vec3f(-0.5)) || any(v > f.dims - vec3f(0.5))) { return vec3f(0.0); }
+    let n = f.nearest == 1u;
+    let dx = field_fetch(f.slot, v + vec3f(1.0, 0.0, 0.0), n) - field_fetch(f.slot, v - vec3f(1.0, 0.0, 0.0), n);
+    let dy = field_fetch(f.slot, v + vec3f(0.0, 1.0, 0.0), n) - field_fetch(f.slot, v - vec3f(0.0, 1.0, 0.0), n);
+    let dz = field_fetch(f.slot, v + vec3f(0.0, 0.0, 1.0), n) - field_fetch(f.slot, v - vec3f(0.0, 0.0, 1.0), n);
+    let m = f.voxel_from_world;
+    return transpose(mat3x3f(m[0].xyz, m[1].xyz, m[2].xyz)) * (0.5 * vec3f(dx, dy, dz));
+}
+
+// The unit shading normal of a gradient of volume slot `slot` (zero below
+// the rounding floor, as for the chains' own gradients).
+fn field_normal(slot: u32, g: vec3f) -> vec3f {
+    let len = length(g);
+    return select(vec3f(0.0), -g / len, len > normal_floor(frame.volumes[min(slot, NV - 1u)].range));
+}
+
+// The object index of a label through the label table starting at atlas row
+// `base` (65536 labels; others, and negative values, are the background 0).
+fn object_of_label(base: u32, label: f32) -> u32 {
+    let l = round(label);
+    if (l < 0.0 || l > 65535.0) { return 0u; }
+    let i = u32(l);
+    return u32(textureLoad(lut_atlas, vec2u(i & 255u, base + (i >> 8u)), 0).x);
+}
+
+// Unit vector from a world point towards the eye (headlight shading in
+// bodies that have no view direction: orthographic cameras look along
+// frame.forward).
+fn view_dir_at(pos: vec3f) -> vec3f {
+    if (frame.eye.w > 0.5) { return -frame.forward.xyz; }
+    return normalize(frame.eye.xyz - pos);
+}
+
+// Two-sided Blinn-Phong with a headlight (the phong node's arithmetic);
+// a zero normal leaves the colour unshaded.
+fn headlight_phong(c: vec4f, normal: vec3f, view: vec3f, k: vec4f) -> vec4f {
+    if (dot(normal, normal) < 0.25) { return c; }
+    let n = select(-normal, normal, dot(normal, view) >= 0.0);
+    let diff = max(dot(n, view), 0.0);
+    let spec = pow(max(dot(n, view), 0.0), k.w);
+    let rgb = c.rgb * (k.x + k.y * diff) + vec3f(k.z * spec);
+    return vec4f(min(rgb, vec3f(1.0)), c.a);
 }
 
 // Entry and exit t of a ray through the box [lo, hi]; t0 > t1 when it misses.
