@@ -11,6 +11,7 @@
 //! - `deep_voi.nii.gz`: an ellipsoid label around the left thalamus (the IDVR cutaway's VOI), 2 mm grid.
 //! - `pet.nii.gz`: a PET stand-in on a 2 mm grid: smoothed grey matter uptake,
 //!   a hypometabolic left temporal lobe and a hot right frontal lesion.
+//! - `mni_objects.nii.gz`: an object-ID map on the MNI grid (uint16): grey and white matter, a deep lesion, the arteries as a voxel mask, a depth electrode with label 40000.
 //! - `manssour_sphere.nii.gz`, `manssour_cube.nii.gz`: the two 100³ volumes of
 //!   Manssour et al. §3.
 use glam::DVec3;
@@ -85,7 +86,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for n in &nidus {
         arteries.push((n, 0.9));
     }
-    phantom::tubes(&grid, &arteries).write_nifti_u8_gz(&out.join("arteries.nii.gz"))?;
+    let artery_tubes = phantom::tubes(&grid, &arteries);
+    artery_tubes.write_nifti_u8_gz(&out.join("arteries.nii.gz"))?;
     let sss: &[[f64; 3]] =
         &[[0.0, 62.0, 35.0], [0.0, 35.0, 68.0], [0.0, -20.0, 78.0], [0.0, -70.0, 60.0], [0.0, -100.0, 22.0], [0.0, -104.0, 5.0]];
     let straight: &[[f64; 3]] = &[[0.0, -104.0, 5.0], [0.0, -55.0, 18.0], [0.0, -35.0, 12.0]];
@@ -152,6 +154,35 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ],
     );
     head_vessels.write_nifti_u8_gz(&out.join("head_vessels.nii.gz"))?;
+
+    // An object-ID (label) map on the MNI grid for segmented multi-volume
+    // rendering (Beyer §5.4): 1 grey matter, 2 white matter (probability sum
+    // > 0.5, the larger wins), 3 a deep lesion (sphere r 9 mm in the right
+    // basal ganglia), 4 arteries (the artery phantom > 0.5, a voxel staircase
+    // of its smooth tubes), 40000 a depth electrode (a label ≥ 256, as in
+    // AAL-style atlases) from the right temporal skin to the lesion; 0 elsewhere. uint16.
+    let mut labels = Phantom { dims: gm.dims, affine: gm.affine, values: vec![0.0; gm.voxel_count()] };
+    let to_artery = grid.affine.inverse();
+    let electrode = (DVec3::new(68.0, -12.0, 16.0), DVec3::new(31.0, -6.0, 9.0));
+    labels.fill(|wpos, [i, j, k]| {
+        let ix = i + gm.dims[0] * (j + gm.dims[1] * k);
+        let a = (to_artery * wpos.extend(1.0)).truncate().round();
+        let artery = a.cmpge(DVec3::ZERO).all()
+            && a.cmplt(DVec3::new(grid.dims[0] as f64, grid.dims[1] as f64, grid.dims[2] as f64)).all()
+            && artery_tubes.values[artery_tubes.index(a.x as usize, a.y as usize, a.z as usize)] > 0.5;
+        if phantom::segment_distance(wpos, electrode.0, electrode.1) < 1.5 {
+            40000.0
+        } else if artery {
+            4.0
+        } else if (wpos - DVec3::new(24.0, -4.0, 8.0)).length() < 9.0 {
+            3.0
+        } else if g[ix] + w[ix] > 127.5 {
+            if g[ix] >= w[ix] { 1.0 } else { 2.0 }
+        } else {
+            0.0
+        }
+    });
+    labels.write_nifti_u16_gz(&out.join("mni_objects.nii.gz"))?;
 
     phantom::layered_sphere(100).write_nifti_u8_gz(&out.join("manssour_sphere.nii.gz"))?;
     phantom::layered_cube(100).write_nifti_u8_gz(&out.join("manssour_cube.nii.gz"))?;

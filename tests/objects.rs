@@ -328,3 +328,24 @@ fn bad_objects_give_typed_errors_with_file_line_and_node() {
     let d = volgraph::check::check(&g, &reg).unwrap_err();
     assert!(d.iter().any(|x| x.code == "E004" && x.message.contains("object 1 must be a table")), "{d}");
 }
+
+#[test]
+fn the_viewer_switches_smooth_boundaries_off_while_interacting_without_a_pipeline() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    write_ball(dir.path(), 8.0);
+    let g = graph_in(dir.path(), "g.toml", &graph("classify.smooth_boundaries", BALL, FRONT.0, FRONT.1, ""));
+    let plain = graph_in(dir.path(), "p.toml", &graph("classify.objects", BALL, FRONT.0, FRONT.1, ""));
+    let mut prepared = Some(r.prepare(&g, &reg).unwrap());
+    let smooth = r.render_image(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap();
+    let builds = r.pipeline_builds();
+    let fast = volgraph::viewer::scene::while_interacting(&g).expect("the graph has a smooth-boundaries node");
+    r.sync(&mut prepared, &fast, &reg).unwrap();
+    let dragging = r.render_image(prepared.as_ref().unwrap(), &fast, [40, 40]).unwrap();
+    assert_eq!(r.pipeline_builds(), builds, "switching smoothing off built a pipeline");
+    let p = r.prepare(&plain, &reg).unwrap();
+    assert_eq!(max_diff(&dragging, &r.render_image(&p, &plain, [40, 40]).unwrap()), 0, "while interacting the view is classify.objects'");
+    assert!(max_diff(&dragging, &smooth) > 100, "smoothing changes the image");
+    assert!(volgraph::viewer::scene::while_interacting(&plain).is_none());
+}

@@ -54,9 +54,19 @@ fn field_gradient(f: &FieldRef, world: Vec3, sample: Sampler) -> Vec3 {
     if v.cmplt(Vec3::splat(-0.5)).any() || v.cmpgt(f.dims - Vec3::splat(0.5)).any() {
         return Vec3::ZERO;
     }
-    let d = |o: Vec3| sample(f.slot, v + o, f.nearest) - sample(f.slot, v - o, f.nearest);
-    let g = 0.5 * Vec3::new(d(Vec3::X), d(Vec3::Y), d(Vec3::Z));
-    Mat3::from_mat4(f.m).transpose() * g
+    let b = v.floor();
+    let fr = v - b;
+    let mut acc = Vec3::ZERO;
+    for n in 0..8u32 {
+        let o = Vec3::new((n & 1) as f32, ((n >> 1) & 1) as f32, ((n >> 2) & 1) as f32);
+        let p = b + o;
+        // Voxel values: nearest fetches at voxel centres (the WGSL's field_fetch(…, true)).
+        let t = |d: Vec3| sample(f.slot, p + d, true) - sample(f.slot, p - d, true);
+        let g = 0.5 * Vec3::new(t(Vec3::X), t(Vec3::Y), t(Vec3::Z));
+        let w = Vec3::select(o.cmpgt(Vec3::splat(0.5)), fr, Vec3::ONE - fr);
+        acc += w.x * w.y * w.z * g;
+    }
+    Mat3::from_mat4(f.m).transpose() * acc
 }
 
 fn normal_floor(range: (f32, f32)) -> f32 {

@@ -130,6 +130,9 @@ pub struct Viewer {
     hists: BTreeMap<PathBuf, Histogram>,
     tex_id: Option<egui::TextureId>,
     last_interaction: f64,
+    /// The core draws the interactive version of the graph (see
+    /// [`scene::while_interacting`]): smooth boundaries off while dragging.
+    fast: bool,
     /// Background check + compile of a structural edit.
     compile: Option<CompileJob>,
     /// Structure of the graph the core draws / of the one being compiled.
@@ -180,6 +183,7 @@ impl Viewer {
             hists: BTreeMap::new(),
             tex_id: None,
             last_interaction: -10.0,
+            fast: false,
             compile: None,
             drawn_key: None,
             pending_key: None,
@@ -364,6 +368,28 @@ impl Viewer {
         }
     }
 
+    /// Switches the drawn graph between its interactive version (smooth
+    /// boundaries off, [`scene::while_interacting`]) and the full one: a
+    /// uniform write through `sync`, never a pipeline build.
+    fn set_fast(&mut self, fast: bool) {
+        if fast == self.fast {
+            return;
+        }
+        self.fast = fast;
+        // Only a graph whose structure the core already draws: anything else
+        // is (being) compiled in the background.
+        let Some(g) = self.graph.as_ref().filter(|g| Some(scene::structure_key(g)) == self.drawn_key) else { return };
+        let g = if fast { scene::while_interacting(g) } else { Some(g.clone()) };
+        let Some(g) = g else { return };
+        let Ok(mut guard) = self.core.lock() else { return };
+        let c = &mut *guard;
+        let reg = c.reg.clone();
+        if c.prepared.is_some() && c.renderer.sync(&mut c.prepared, &g, &reg).is_ok() {
+            c.graph = Some(g);
+            c.dirty = true;
+        }
+    }
+
     /// Volumes the renderer loaded for the current graph (a new `volume`
     /// node or `file`), for the slice views, histograms and picking.
     fn refresh_volumes(&mut self) {
@@ -419,6 +445,9 @@ impl Viewer {
             // Same structure: `sync` checks, finds the plan unchanged and
             // calls `update` (uniforms and LUT rows, no pipeline); a new
             // volume file reloads its texture, still without a pipeline.
+            // An edit is an interaction: costly refinements stay off.
+            self.fast = true;
+            let g = scene::while_interacting(&g).unwrap_or(g);
             let res = c.renderer.sync(&mut c.prepared, &g, &reg);
             match &res {
                 Ok(()) => c.graph = Some(g),
@@ -820,6 +849,7 @@ impl Viewer {
             self.pick(pos, rect);
         }
         let interacting = now - self.last_interaction < 0.3 || resp.dragged();
+        self.set_fast(interacting);
         // Target size: the view's pixels, capped, reduced while interacting.
         let ppp = ui.ctx().pixels_per_point();
         let (w, h) = (rect.width() * ppp, rect.height() * ppp);

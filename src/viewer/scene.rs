@@ -64,6 +64,27 @@ pub fn param_f64(g: &SceneGraph, reg: &Registry, id: u32, name: &str) -> Option<
 }
 
 /// Sets a parameter (dropping its file span, which no longer describes it).
+/// Parameters switched off while the view is dragged (the way the view drops
+/// resolution): expensive per-sample refinements whose `false` is a uniform
+/// write, never a pipeline build.
+const OFF_WHILE_INTERACTING: &[(&str, &str)] = &[("classify.smooth_boundaries", "enabled")];
+
+/// `g` as the view draws it while the user interacts: every parameter of
+/// [`OFF_WHILE_INTERACTING`] false (smooth boundaries, Beyer §5.5, cost a
+/// gradient and a label search per sample). `None` when nothing changes.
+pub fn while_interacting(g: &SceneGraph) -> Option<SceneGraph> {
+    let ids: Vec<(u32, &str)> =
+        g.nodes().filter_map(|n| OFF_WHILE_INTERACTING.iter().find(|(k, _)| *k == n.kind).map(|(_, p)| (n.id, *p))).collect();
+    if ids.is_empty() {
+        return None;
+    }
+    let mut out = g.clone();
+    for (id, p) in ids {
+        set_param(&mut out, id, p, Value::Bool(false));
+    }
+    Some(out)
+}
+
 pub fn set_param(g: &mut SceneGraph, id: u32, name: &str, v: Value) -> bool {
     let Some(n) = g.node_mut(id) else { return false };
     if n.params.get(name) == Some(&v) {

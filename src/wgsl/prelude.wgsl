@@ -305,19 +305,31 @@ fn field_nearest(f: FieldRef) -> FieldRef {
     return r;
 }
 
-// World-space gradient (value units per mm) of a field at a world point:
-// central differences of the trilinear field in voxel-index space (six
-// fetches of eight voxels each), edges clamped as the chains' gradients are;
-// zero outside the grid.
+// World-space gradient (value units per mm) of a field at a world point: the
+// central differences at the eight voxels around it, interpolated
+// trilinearly (the chains' cell_gradient, from 48 exact voxel fetches, so a
+// plateau of equal voxels has exactly no gradient), edges clamped; zero
+// outside the grid.
 fn field_gradient(f: FieldRef, world: vec3f) -> vec3f {
     let v = (f.voxel_from_world * vec4f(world, 1.0)).xyz;
     if (any(v < vec3f(-0.5)) || any(v > f.dims - vec3f(0.5))) { return vec3f(0.0); }
-    let n = f.nearest == 1u;
-    let dx = field_fetch(f.slot, v + vec3f(1.0, 0.0, 0.0), n) - field_fetch(f.slot, v - vec3f(1.0, 0.0, 0.0), n);
-    let dy = field_fetch(f.slot, v + vec3f(0.0, 1.0, 0.0), n) - field_fetch(f.slot, v - vec3f(0.0, 1.0, 0.0), n);
-    let dz = field_fetch(f.slot, v + vec3f(0.0, 0.0, 1.0), n) - field_fetch(f.slot, v - vec3f(0.0, 0.0, 1.0), n);
+    let b = floor(v);
+    let fr = v - b;
+    var acc = vec3f(0.0);
+    for (var n = 0u; n < 8u; n++) {
+        let o = vec3f(f32(n & 1u), f32((n >> 1u) & 1u), f32((n >> 2u) & 1u));
+        let p = b + o;
+        // Voxel values: nearest fetches at voxel centres.
+        let g = 0.5 * vec3f(
+            field_fetch(f.slot, p + vec3f(1.0, 0.0, 0.0), true) - field_fetch(f.slot, p - vec3f(1.0, 0.0, 0.0), true),
+            field_fetch(f.slot, p + vec3f(0.0, 1.0, 0.0), true) - field_fetch(f.slot, p - vec3f(0.0, 1.0, 0.0), true),
+            field_fetch(f.slot, p + vec3f(0.0, 0.0, 1.0), true) - field_fetch(f.slot, p - vec3f(0.0, 0.0, 1.0), true),
+        );
+        let w = select(1.0 - fr, fr, o > vec3f(0.5));
+        acc += w.x * w.y * w.z * g;
+    }
     let m = f.voxel_from_world;
-    return transpose(mat3x3f(m[0].xyz, m[1].xyz, m[2].xyz)) * (0.5 * vec3f(dx, dy, dz));
+    return transpose(mat3x3f(m[0].xyz, m[1].xyz, m[2].xyz)) * acc;
 }
 
 // The unit shading normal of a gradient of volume slot `slot` (zero below
