@@ -40,7 +40,7 @@ struct VolumeInfo {
 }
 
 struct Frame {
-    world_from_clip: mat4x4f,
+    eye_from_clip: mat4x4f,
     eye: vec4f,
     forward: vec4f,
     light: vec4f,
@@ -271,10 +271,11 @@ fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4f {
 fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     // ---- per ray ----
     let ndc = vec2f(frag.x * frame.size.z * 2.0 - 1.0, 1.0 - frag.y * frame.size.w * 2.0);
-    let near = frame.world_from_clip * vec4f(ndc, 0.0, 1.0);
-    let far = frame.world_from_clip * vec4f(ndc, 1.0, 1.0);
-    let origin = near.xyz / near.w;
-    let dir = normalize(far.xyz / far.w - origin);
+    // Unprojected at the near plane as an offset from the eye (perspective).
+    let near = frame.eye_from_clip * vec4f(ndc, 0.0, 1.0);
+    let p0 = near.xyz / near.w;
+    let origin = frame.eye.xyz + p0;
+    let dir = normalize(p0);
     let view_dir = -dir;
     let step = frame.step.x;
     let bg = frame.background;

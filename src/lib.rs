@@ -30,6 +30,7 @@ pub mod crop;
 pub mod diag;
 pub mod graph;
 pub mod mask;
+pub mod objects;
 pub mod phantom;
 pub mod quicklook;
 pub mod reference;

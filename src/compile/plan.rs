@@ -139,6 +139,13 @@ pub struct ExtraInput {
     pub node: u32,
     pub port: String,
     pub source: ExtraSource,
+    /// A per-sample body receives this field as a `FieldRef` (see `PortSpec::handle`).
+    #[serde(skip_serializing_if = "is_false")]
+    pub handle: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -151,6 +158,8 @@ pub enum ExtraSource {
     Intervals { node: u32 },
     /// The per-sample colour of chain `chain` (a composite's rgba input).
     Chain { chain: usize },
+    /// An optional field input left unconnected: a `FieldRef` that samples nothing.
+    Unconnected,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -226,6 +235,8 @@ pub fn align_size(wgsl: &str) -> (u64, u64) {
         "mat4x4f" => (16, 64),
         // The prelude's `struct Polygon { count: u32, pts: array<vec4f, MAX / 2> }`.
         "Polygon" => (16, 16 + 8 * crate::registry::POLYGON_MAX as u64),
+        // A segmented-rendering object table (prelude `ObjectTable`): vectors and arrays of 16-byte-aligned records.
+        "ObjectTable" => (16, crate::objects::TABLE_BYTES),
         other => unreachable!("no uniform parameter type {other}"),
     }
 }
@@ -368,7 +379,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
                         [*volume].into_iter().chain(transforms.iter().copied()).collect::<Vec<_>>()
                     }
                     ExtraSource::Control { node, .. } | ExtraSource::Intervals { node } => vec![*node],
-                    ExtraSource::Chain { .. } => vec![],
+                    ExtraSource::Chain { .. } | ExtraSource::Unconnected => vec![],
                 }),
         )
         .collect();
@@ -408,10 +419,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         }
         for r in &kind.resources {
             let row = luts.last().map_or(0, |l: &LutSlot| l.row + l.rows);
-            let rows = match r.ty {
-                crate::registry::ResourceType::Lut1d => 1,
-                crate::registry::ResourceType::Lut2d => crate::render::data::LUT2D_ROWS as u32,
-            };
+            let rows = r.ty.rows();
             luts.push(LutSlot { node: *id, resource: r.name.clone(), param: r.param.clone().unwrap_or_default(), row, rows });
             place(&r.name, "u32", FieldSource::LutRow(row), &mut fields);
             any = true;
@@ -622,11 +630,15 @@ fn extra_inputs(
     let kind = kind_of(id);
     let mut out = Vec::new();
     for port in kind.extra_inputs() {
-        let src = g.inputs(id, &port.name)[0];
+        let Some(&src) = g.inputs(id, &port.name).first() else {
+            // `check` refuses a required input left open; an optional one samples nothing.
+            out.push(ExtraInput { node: id, port: port.name.clone(), source: ExtraSource::Unconnected, handle: port.handle });
+            continue;
+        };
         if port.ty == crate::registry::PortType::Rgba {
             // Planned with the chains (or reported there when it is none).
             if let Some(c) = colour.iter().find(|c| c.port == port.name) {
-                out.push(ExtraInput { node: id, port: port.name.clone(), source: ExtraSource::Chain { chain: c.chain } });
+                out.push(ExtraInput { node: id, port: port.name.clone(), source: ExtraSource::Chain { chain: c.chain }, handle: false });
             }
             continue;
         }
@@ -684,7 +696,7 @@ fn extra_inputs(
                 ExtraSource::Field { volume_slot: derived_slot_of(volumes, g, volume, derived), volume, transforms }
             }
         };
-        out.push(ExtraInput { node: id, port: port.name.clone(), source });
+        out.push(ExtraInput { node: id, port: port.name.clone(), source, handle: port.handle });
     }
     out
 }
