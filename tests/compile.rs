@@ -53,6 +53,11 @@ fn every_graph_compiles_validates_and_matches_its_snapshot() {
     let mut failures = Vec::new();
     for path in &graphs {
         let g = graph_file::load(&rel(path)).unwrap_or_else(|d| panic!("{}", d.render(&[])));
+        // Real data fetched on demand (data-extra/): its snapshot is checked where it is present.
+        if let Some(f) = absent_extra_data(&g) {
+            eprintln!("{}: skipped, {} absent (scripts/fetch-real-ct.sh fetches it)", path.display(), f.display());
+            continue;
+        }
         let c = match volgraph::compile::compile(&g, &reg) {
             Ok(c) => c,
             Err(d) => {

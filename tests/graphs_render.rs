@@ -19,19 +19,9 @@ fn every_graph_renders_and_matches_the_reference() {
     let mut failures = Vec::new();
     for path in paths {
         let mut g = graph_file::load(path.strip_prefix(root()).unwrap()).unwrap();
-        // Real data fetched on demand (scripts/fetch-real-ct.sh) lives in the
-        // git-ignored data-extra/: graphs on it are skipped where it is absent.
-        let absent: Vec<_> = g
-            .graph
-            .node_weights()
-            .filter_map(|n| match n.params.get("file") {
-                Some(volgraph::value::Value::Str(f)) => Some(g.resolve_path(f)),
-                _ => None,
-            })
-            .filter(|f| f.components().any(|c| c.as_os_str() == "data-extra") && !f.exists())
-            .collect();
-        if !absent.is_empty() {
-            eprintln!("{}: skipped, {} absent (scripts/fetch-real-ct.sh fetches it)", path.display(), absent[0].display());
+        // Real data fetched on demand lives in the git-ignored data-extra/.
+        if let Some(f) = absent_extra_data(&g) {
+            eprintln!("{}: skipped, {} absent (scripts/fetch-real-ct.sh fetches it)", path.display(), f.display());
             continue;
         }
         // Small and coarse: the reference runs on the CPU.

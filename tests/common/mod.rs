@@ -55,3 +55,16 @@ pub fn gpu_and_reference(r: &mut Renderer, g: &SceneGraph, reg: &Registry) -> (i
     let px = volgraph::reference::render(g, reg, p.plan(), &vols, g.scene.size).unwrap_or_else(|e| panic!("reference: {e}"));
     (gpu, volgraph::reference::to_image(&px, g.scene.size))
 }
+
+/// The first volume file of `g` that lies in the git-ignored `data-extra/`
+/// (real data fetched on demand, e.g. by scripts/fetch-real-ct.sh) and is
+/// absent: tests skip such graphs.
+pub fn absent_extra_data(g: &SceneGraph) -> Option<PathBuf> {
+    g.graph
+        .node_weights()
+        .filter_map(|n| match n.params.get("file") {
+            Some(volgraph::value::Value::Str(f)) => Some(g.resolve_path(f)),
+            _ => None,
+        })
+        .find(|f| f.components().any(|c| c.as_os_str() == "data-extra") && !f.exists())
+}
