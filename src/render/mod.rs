@@ -802,13 +802,6 @@ impl Renderer {
         let voxel_groups = groups_for(&pipes.voxelize, "cs_voxelize")?;
         let size = tex.size();
         let (nx, ny, nz) = (size.width, size.height, size.depth_or_array_layers);
-        let padded = (4 * nx).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("mask readback"),
-            size: padded as u64 * ny as u64 * nz as u64,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("volume pass") });
         {
             let [dx, dy] = crate::compile::emit::DEPTH_WORKGROUP;
@@ -828,11 +821,37 @@ impl Renderer {
             }
             cp.dispatch_workgroups(nx.div_ceil(vx), ny.div_ceil(vy), nz.div_ceil(vz));
         }
+        // One row per (y, z) of 4-byte texels: the mask's f32 values, x fastest.
+        let bytes = self.read_texture(encoder, tex, 4 * nx, ny * nz, "mask readback")?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+
+    /// Copies all of `tex` (a 2D image, or a 3D one read as `rows` rows of
+    /// `row_bytes` bytes: height × depth) into a mappable buffer at the end of
+    /// `encoder`, submits it, waits, and returns the rows without their
+    /// copy-alignment padding.
+    fn read_texture(
+        &self,
+        mut encoder: wgpu::CommandEncoder,
+        tex: &wgpu::Texture,
+        row_bytes: u32,
+        rows: u32,
+        label: &str,
+    ) -> Result<Vec<u8>, RenderError> {
+        let device = &self.gpu.device;
+        let size = tex.size();
+        let padded = row_bytes.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: padded as u64 * rows as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
             wgpu::TexelCopyBufferInfo {
                 buffer: &readback,
-                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(ny) },
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(size.height) },
             },
             size,
         );
@@ -846,13 +865,13 @@ impl Renderer {
         rx.recv().map_err(|e| RenderError::Gpu(e.to_string()))?.map_err(|e| RenderError::Gpu(e.to_string()))?;
         self.gpu.take_errors()?;
         let mapped = slice.get_mapped_range().map_err(|e| RenderError::Gpu(e.to_string()))?;
-        let mut values = Vec::with_capacity((nx * ny * nz) as usize);
+        let mut out = Vec::with_capacity((row_bytes * rows) as usize);
         for row in mapped.chunks(padded as usize) {
-            values.extend_from_slice(bytemuck::cast_slice::<u8, f32>(&row[..(4 * nx) as usize]));
+            out.extend_from_slice(&row[..row_bytes as usize]);
         }
         drop(mapped);
         readback.unmap();
-        Ok(values)
+        Ok(out)
     }
 
     fn write_frame(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) {
@@ -993,39 +1012,9 @@ impl Renderer {
             view_formats: &[],
         });
         let view = target.create_view(&wgpu::TextureViewDescriptor::default());
-        let padded = (4 * size[0]).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: padded as u64 * size[1] as u64,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         self.draw_with(pipeline, p, g, &mut encoder, &view, size);
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: &target, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &readback,
-                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(size[1]) },
-            },
-            extent,
-        );
-        self.gpu.queue.submit([encoder.finish()]);
-        let slice = readback.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None }).map_err(|e| RenderError::Gpu(e.to_string()))?;
-        rx.recv().map_err(|e| RenderError::Gpu(e.to_string()))?.map_err(|e| RenderError::Gpu(e.to_string()))?;
-        self.gpu.take_errors()?;
-        let mapped = slice.get_mapped_range().map_err(|e| RenderError::Gpu(e.to_string()))?;
-        let mut pixels = Vec::with_capacity((4 * size[0] * size[1]) as usize);
-        for row in mapped.chunks(padded as usize) {
-            pixels.extend_from_slice(&row[..(4 * size[0]) as usize]);
-        }
-        drop(mapped);
-        readback.unmap();
+        let pixels = self.read_texture(encoder, &target, 4 * size[0], size[1], "readback")?;
         image::RgbaImage::from_raw(size[0], size[1], pixels).ok_or_else(|| RenderError::Gpu("readback size mismatch".into()))
     }
 }
