@@ -19,13 +19,14 @@ fn pass_depth(ray: Ray, ivs: Intervals, p: Params, bone: FieldRef, mr: FieldRef)
             let pos = ray.origin + t * ray.dir;
             let tissue = select(0.0, 1.0, field_value(mr, pos) >= p.tissue);
             let before = st.acc.a;
-            skull_peel_step(&st, vec4f(1.0, 1.0, 1.0, tissue), SampleCtx(t, step, pos, -ray.dir, index, 1u, ObjectHit(0u, 0u, 0.0)), field_value(bone, pos), th);
+            let ctx = SampleCtx(t, step, pos, -ray.dir, index, 1u, ObjectHit(0u, 0u, 0.0));
+            skull_peel_step(&st, vec4f(1.0, 1.0, 1.0, tissue), ctx, field_value(bone, pos), th);
             if (st.acc.a <= 0.0) {
                 first = T_FAR;
             } else if (before <= 0.0) {
                 first = t;
             }
-            if (st.acc.a > 0.0 && skull_peel_settled(st, SampleCtx(t, step, pos, -ray.dir, index, 1u, ObjectHit(0u, 0u, 0.0)), th)) {
+            if (st.acc.a > 0.0 && skull_peel_settled(st, ctx, th)) {
                 return first; // behind the peel, past T2: nothing later resets it
             }
             k += 1u;
