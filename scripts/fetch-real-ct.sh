@@ -12,7 +12,7 @@
 #   data-extra/invesalius/cranium.nhdr   (the header, written here)
 #   data-extra/invesalius/matrix.dat     (14 155 776 bytes, from the package)
 #
-# Used by graphs/skull_peeling_ct.toml and the real-CT test in tests/peeling.rs
+# Used by graphs/skull_peeling_ct.toml and the real-CT test in tests/integration/peeling.rs
 # (which skip when the files are absent). About 19 MB is downloaded once.
 #
 # Usage: scripts/fetch-real-ct.sh          (from anywhere; idempotent)

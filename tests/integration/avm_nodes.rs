@@ -4,7 +4,7 @@
 //! normal, the focus leaves its sphere unchanged and attenuates outside by the
 //! falloff, opacity_color takes alpha from A and colour from B.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::phantom::Phantom;
 

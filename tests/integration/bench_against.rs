@@ -4,7 +4,7 @@
 //! groups and must give the same image, before and after parameter edits
 //! (so the reference reads its parameters from the uniform). No timings here.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::graph::{SceneGraph, file as graph_file};
 use volgraph::render::{Prepared, RenderError, Renderer};

@@ -1,7 +1,7 @@
 //! The `volgraph` binary: exit codes (0 ok, 1 bad input, 2 usage), the
 //! diagnostics it prints, and the render / quick-look paths end to end.
 
-mod common;
+use crate::common;
 use common::*;
 use std::process::Command;
 

@@ -7,7 +7,7 @@
 //! changes nothing (the stencil); editing a polygon builds no pipeline; bad
 //! polygons and rgba inputs are typed errors naming the node.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::phantom::{HeadFeatures, head};
 use volgraph::value::Value;

@@ -5,7 +5,7 @@
 //! tests/out/broken/. Set VOLGRAPH_BLESS=1 to rewrite snapshots — then read
 //! the diff before committing it.
 
-mod common;
+use crate::common;
 use common::*;
 use std::path::{Path, PathBuf};
 use volgraph::graph::file as graph_file;

@@ -5,7 +5,7 @@
 //! `crop_depth` is a uniform, the region and threshold recompute the depth
 //! volume — neither builds a pipeline.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::phantom::Phantom;
 use volgraph::value::Value;

@@ -5,7 +5,7 @@
 //! lens — against the CPU oracle within 2/255, alone and composed with the
 //! AVM-pipeline nodes.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::phantom::Phantom;
 

@@ -2,7 +2,7 @@
 //! naga-valid WGSL or return a typed error — never a panic; random bytes as a
 //! graph file or node file give a typed error.
 
-mod common;
+use crate::common;
 use common::*;
 use proptest::prelude::*;
 use std::path::Path;

@@ -2,7 +2,7 @@
 //! CPU reference within 2/255 (bar rare outliers, see below); the images land
 //! in target/test-images/.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::graph::file as graph_file;
 

@@ -2,7 +2,7 @@
 //! contract; broken node files are refused with an error naming the file;
 //! a user folder adds kinds and presets with no rebuild.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::registry::{Registry, Stage, contract};
 

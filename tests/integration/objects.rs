@@ -4,7 +4,7 @@
 //! boxes, visibility, blending objects, a label ≥ 256, two-level MIP) and
 //! against analytic expectations; typed errors for bad object lists.
 
-mod common;
+use crate::common;
 use common::*;
 use std::path::Path;
 use volgraph::phantom::Phantom;

@@ -3,7 +3,7 @@
 //! show with no bone or skin in front of it from six directions; the T₁ and
 //! T₂ extensions each have a phantom that fails without them.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::phantom::{HeadFeatures, head};
 

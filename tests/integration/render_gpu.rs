@@ -1,7 +1,7 @@
 //! GPU images (lavapipe in CI) against the CPU reference ray caster and
 //! against analytic expectations. Images land in target/test-images/.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::phantom::Phantom;
 

@@ -7,7 +7,7 @@
 //! scene camera recomputes nothing, the capture view recomputes without a
 //! pipeline), the `file` save / load / stale paths, and bad input.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::phantom::{HeadFeatures, head};
 use volgraph::value::Value;

@@ -5,7 +5,7 @@
 //! pipeline build; out-of-range times clamp; a `time` on a 3D file is
 //! harmless. Images land in target/test-images/.
 
-mod common;
+use crate::common;
 use common::*;
 use volgraph::graph::SceneGraph;
 use volgraph::phantom::Phantom;

@@ -2,7 +2,7 @@
 //! input and renders it with egui-wgpu on lavapipe. The 3D view is kept at
 //! ≤ 96 pixels (software Vulkan).
 
-mod common;
+use crate::common;
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, wgpu::WgpuTestRenderer};

@@ -1,7 +1,7 @@
 //! `volgraph view` as a real program: the window under Xvfb with
 //! `--screenshot`, and bad input reported without a window.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};

@@ -1,0 +1,27 @@
+//! volgraph's integration tests, as one test binary: each module is one area
+//! (compiler snapshots, GPU images against the CPU reference, viewer, CLI…).
+//! One binary instead of one per file links wgpu, naga and egui once, which
+//! keeps CI's build time and disk use down. The loader tests
+//! (`tests/volume_io.rs`) stay a binary of their own: they install a counting
+//! global allocator.
+
+mod common;
+
+mod autotf;
+mod avm_nodes;
+mod bench_against;
+mod cli;
+mod clipped_peeling;
+mod compile;
+mod crop;
+mod cutting;
+mod fuzz;
+mod graphs_render;
+mod nodes;
+mod objects;
+mod peeling;
+mod render_gpu;
+mod skull_mask;
+mod time_series;
+mod viewer;
+mod viewer_cli;
