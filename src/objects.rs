@@ -65,8 +65,14 @@ pub enum Mode {
     Iso = 3,
 }
 
+/// What an entry without `window_center` / `window_width` / `iso` gets.
+pub const DEFAULT_WINDOW_CENTER: f32 = 0.5;
+pub const DEFAULT_WINDOW_WIDTH: f32 = 1.0;
+pub const DEFAULT_ISO: f32 = 0.5;
+
 impl Mode {
-    const NAMES: [&'static str; 4] = ["unshaded", "shaded", "mip", "iso"];
+    /// The names graph files use, in mode-number order.
+    pub const NAMES: [&'static str; 4] = ["unshaded", "shaded", "mip", "iso"];
     fn parse(s: &str) -> Option<Mode> {
         Some(match s {
             "unshaded" => Mode::Unshaded,
@@ -240,8 +246,8 @@ fn component(map: &BTreeMap<String, Value>, keys: &[&str]) -> Result<Component, 
     Ok(Component {
         volume: e.uint("volume", 0, u32::MAX)?,
         tf,
-        window_center: e.num("window_center", 0.5, |_| true, "finite")?,
-        window_width: e.num("window_width", 1.0, |x| x > 0.0, "positive")?,
+        window_center: e.num("window_center", DEFAULT_WINDOW_CENTER, |_| true, "finite")?,
+        window_width: e.num("window_width", DEFAULT_WINDOW_WIDTH, |x| x > 0.0, "positive")?,
         gradient_max: e.num("gradient_max", 1.0, |x| x > 0.0, "positive")?,
         weight: e.num("weight", 1.0, |x| x >= 0.0, "at least 0")?,
     })
@@ -322,7 +328,7 @@ fn object(map: &BTreeMap<String, Value>) -> Result<(Object, bool), String> {
             .ok_or_else(|| format!("`mode` = \"{s}\" is not one of {}", Mode::NAMES.map(|n| format!("\"{n}\"")).join(", ")))?,
         Some(v) => return Err(format!("`mode` must be a string, found {}", v.type_name())),
     };
-    o.iso = e.num("iso", 0.5, |_| true, "finite")?;
+    o.iso = e.num("iso", DEFAULT_ISO, |_| true, "finite")?;
     o.clip_min = e.vec3("clip_min", [-UNBOUNDED; 3])?;
     o.clip_max = e.vec3("clip_max", [UNBOUNDED; 3])?;
     if (0..3).any(|a| o.clip_min[a] > o.clip_max[a]) {

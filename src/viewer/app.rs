@@ -1085,15 +1085,34 @@ impl Viewer {
     fn slice_layers(&self) -> Vec<slices::Layer> {
         let Some(g) = self.graph.as_ref() else { return Vec::new() };
         let mut out = Vec::new();
+        let volume_of = |node: u32| {
+            let Some(Value::Str(f)) = scene::param(g, &self.reg, node, "file") else { return None };
+            self.volumes.get(&g.resolve_path(&f)).cloned()
+        };
         for ch in scene::chains(g, &self.reg) {
-            let Some(Value::Str(f)) = scene::param(g, &self.reg, ch.volume, "file") else { continue };
-            let Some(v) = self.volumes.get(&g.resolve_path(&f)).cloned() else { continue };
+            let Some(v) = volume_of(ch.volume) else { continue };
+            // A label map: its objects' anatomy below, its objects' colours over it.
+            if let Some(seg) = scene::segmented(g, &self.reg, &ch) {
+                // In grey with the volume's own window (its modality's, else its
+                // range): object windows are made for 3D tables, not for slices.
+                if let Some(node) = seg.base()
+                    && let Some(volume) = volume_of(node)
+                {
+                    let bare = scene::Chain { volume: node, nodes: Vec::new(), lut1d: None };
+                    let window = scene::window(g, &self.reg, &bare, volume.value_range());
+                    out.push(slices::Layer { volume, window, tf: None, visible: true, labels: None });
+                }
+                let labels = Some(seg.label_colours(&self.reg));
+                out.push(slices::Layer { volume: v, window: (0.0, 1.0), tf: None, visible: true, labels });
+                continue;
+            }
             let visible = ch.lut1d.is_none_or(|l| !self.hidden_opacity.contains_key(&l));
             out.push(slices::Layer {
                 window: scene::window(g, &self.reg, &ch, v.value_range()),
                 tf: scene::tf_points(g, &self.reg, &ch),
                 volume: v,
                 visible,
+                labels: None,
             });
         }
         out
@@ -1123,8 +1142,10 @@ impl Viewer {
         ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
         let layers = if ai == 0 { self.slice_layers() } else { Vec::new() };
         let key = if ai == 0 {
-            let parts: Vec<String> =
-                layers.iter().map(|l| format!("{}{:?}{:?}{}", l.volume.source.display(), l.window, l.tf, l.visible)).collect();
+            let parts: Vec<String> = layers
+                .iter()
+                .map(|l| format!("{}{:?}{:?}{}{:?}", l.volume.source.display(), l.window, l.tf, l.visible, l.labels))
+                .collect();
             format!("{:?}{parts:?}", self.crosshair)
         } else {
             String::new()

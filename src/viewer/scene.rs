@@ -1,6 +1,7 @@
 //! What the viewer reads out of a scene graph: the volume chains, their
-//! windows and tables, the structure key that tells a parameter edit from a
-//! structural one, and parameter edits themselves.
+//! windows and tables, a segmented chain's objects as slice colours, the
+//! structure key that tells a parameter edit from a structural one, and
+//! parameter edits themselves.
 
 use crate::graph::SceneGraph;
 use crate::registry::{Registry, Stage};
@@ -19,7 +20,9 @@ pub fn stage_of(g: &SceneGraph, reg: &Registry, id: u32) -> Option<Stage> {
 }
 
 /// A volume and the per-volume nodes below it (transform, clip, classify,
-/// shade, modulate), following the first consumer of each stage.
+/// shade, modulate), following the first consumer of each stage through its
+/// main `in` port: a volume read as a field (a mask, a segmented object's
+/// data volume) is its own chain, not the chain of the node reading it.
 #[derive(Debug, Clone)]
 pub struct Chain {
     pub volume: u32,
@@ -35,7 +38,7 @@ pub fn chains(g: &SceneGraph, reg: &Registry) -> Vec<Chain> {
         let mut at = v.id;
         // Bounded: a cycle (reported by check) must not hang the UI.
         for _ in 0..64 {
-            let next = g.consumers(at).into_iter().map(|(c, _)| c).find(|c| {
+            let next = g.consumers(at).into_iter().filter(|(_, port)| port == "in").map(|(c, _)| c).find(|c| {
                 matches!(stage_of(g, reg, *c), Some(Stage::Transform | Stage::Clip | Stage::Classify | Stage::Shade | Stage::Modulate))
                     && !nodes.contains(c)
             });
@@ -135,6 +138,62 @@ pub fn tf_points(g: &SceneGraph, reg: &Registry, chain: &Chain) -> Option<Vec<cr
         other => crate::registry::presets::TfSource::Points(crate::value::tf_points(&other).ok()?),
     };
     reg.resolve_tf(&src)
+}
+
+/// A segmented chain: its classify node holds an object list (`type =
+/// "objects"`, e.g. `classify.objects`) that maps the chain's label volume
+/// to objects, each drawn from one of the node's data volumes.
+pub struct Segmented {
+    pub node: u32,
+    pub table: crate::objects::ObjectTable,
+    /// The volume node on each `volume{k}` input, if one is connected.
+    pub inputs: Vec<Option<u32>>,
+}
+
+/// The chain's segmented classify node and its parsed object list; none when
+/// the chain has none or its list does not parse (the check reports that).
+pub fn segmented(g: &SceneGraph, reg: &Registry, chain: &Chain) -> Option<Segmented> {
+    chain.nodes.iter().find_map(|&id| {
+        let spec = reg.kind(&g.node(id)?.kind)?.objects_param()?;
+        let table = crate::objects::ObjectTable::parse(&param(g, reg, id, &spec.name)?).ok()?;
+        let inputs = (0..crate::objects::MAX_VOLUMES).map(|k| g.inputs(id, &format!("volume{k}")).first().copied()).collect();
+        Some(Segmented { node: id, table, inputs })
+    })
+}
+
+impl Segmented {
+    /// The slice colour of each visible object's labels: its (first)
+    /// table's colour where that table is most opaque, filled at half the
+    /// object's opacity, as 3D Slicer fills segments. The background object
+    /// (every label not listed) is not drawn.
+    pub fn label_colours(&self, reg: &Registry) -> Vec<crate::viewer::slices::LabelColour> {
+        let mut out = Vec::new();
+        for o in self.table.objects.iter().skip(1).filter(|o| o.visible && o.opacity > 0.0) {
+            let Some(c) = o.components.first() else { continue };
+            let Some(rgba) = most_opaque(reg, &c.tf) else { continue };
+            for &(lo, hi) in &o.labels {
+                out.push(crate::viewer::slices::LabelColour { lo, hi, rgba: [rgba[0], rgba[1], rgba[2], 0.5 * o.opacity] });
+            }
+        }
+        out
+    }
+
+    /// The anatomy under the labels in the slices: the volume node of the
+    /// first object's first component (the first entry, even when hidden, so
+    /// that hiding objects does not swap the anatomy).
+    pub fn base(&self) -> Option<u32> {
+        let c = self.table.objects.iter().skip(1).find_map(|o| o.components.first())?;
+        *self.inputs.get(c.volume as usize)?
+    }
+}
+
+/// The colour of a table (1D points or 2D boxes) where it is most opaque.
+fn most_opaque(reg: &Registry, tf: &crate::objects::ObjectTf) -> Option<[f32; 4]> {
+    let colours: Vec<[f32; 4]> = match tf {
+        crate::objects::ObjectTf::D1(src) => reg.resolve_tf(src)?.iter().map(|p| p.rgba).collect(),
+        crate::objects::ObjectTf::D2(boxes) => boxes.iter().map(|b| b.rgba).collect(),
+    };
+    colours.into_iter().filter(|c| c[3] > 0.0).max_by(|a, b| a[3].total_cmp(&b[3]))
 }
 
 /// A polygon parameter's vertices (normalized image coordinates); none

@@ -2,8 +2,10 @@
 //! through the crosshair, resampled in world millimetres (1 pixel = `mm_per_px`)
 //! through each volume's file affine (nearest voxel). The first volume is
 //! drawn in grey with its window; the others are laid over it with their
-//! transfer function's colour and opacity. Registration (`transform` nodes)
-//! is not applied here; the 3D view applies it.
+//! transfer function's colour and opacity, and a label map (a segmented
+//! chain's object-ID volume) with each visible object's colour, half
+//! opaque, as 3D Slicer fills segments. Registration (`transform` nodes) is
+//! not applied here; the 3D view applies it.
 //!
 //! Orientation follows the quick-look convention (neurological): axial seen
 //! from above (anterior up, the patient's left on the left), coronal from
@@ -51,6 +53,28 @@ pub struct Layer {
     /// Overlay colours (ignored for the base layer, which is grey).
     pub tf: Option<Vec<TfPoint>>,
     pub visible: bool,
+    /// A label map's colours instead of a window and table: the voxel's
+    /// label, looked up here (labels not listed are not drawn).
+    pub labels: Option<Vec<LabelColour>>,
+}
+
+/// The colour a range of labels is drawn in; `rgba[3]` is its opacity over
+/// the layers below.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LabelColour {
+    pub lo: u32,
+    pub hi: u32,
+    pub rgba: [f32; 4],
+}
+
+/// The colour of `label`, first listed range first.
+fn label_colour(colours: &[LabelColour], label: f32) -> Option<[f32; 4]> {
+    let l = label.round();
+    if !(0.0..=u32::MAX as f32).contains(&l) {
+        return None;
+    }
+    let l = l as u32;
+    colours.iter().find(|c| (c.lo..=c.hi).contains(&l)).map(|c| c.rgba)
 }
 
 /// The world box every volume fits in.
@@ -140,6 +164,14 @@ pub fn resample(layers: &[Layer], axis: Axis, center: DVec3, box_: (DVec3, DVec3
                     continue;
                 }
                 let Some(val) = sample(&l.volume, &w2v[li], p) else { continue };
+                if let Some(colours) = &l.labels {
+                    if let Some(c) = label_colour(colours, val) {
+                        for k in 0..3 {
+                            rgb[k] = rgb[k] * (1.0 - c[3]) + c[k] * c[3];
+                        }
+                    }
+                    continue;
+                }
                 let t = (((val as f64 - l.window.0) / l.window.1) + 0.5).clamp(0.0, 1.0) as f32;
                 if li == 0 {
                     rgb = [t; 3];
@@ -201,7 +233,7 @@ mod tests {
             (Axis::Sagittal, Box::new(|p: DVec3| p.y as f32), "left", "right"),
         ] {
             let v = volume(f);
-            let layers = [Layer { volume: v.clone(), window: (0.0, 8.0), tf: None, visible: true }];
+            let layers = [Layer { volume: v.clone(), window: (0.0, 8.0), tf: None, visible: true, labels: None }];
             let s = resample(&layers, axis, DVec3::ZERO, bounds(&[v]), 1.0);
             assert_eq!(s.image.size, [9, 9]);
             let at = |w: &str| match w {
@@ -216,5 +248,39 @@ mod tests {
             let p = s.pixel(w);
             assert!((p[0] - 2.5).abs() < 1e-9 && (p[1] - 6.5).abs() < 1e-9);
         }
+    }
+
+    /// A label map over a grey base: each listed label's colour blended at
+    /// its opacity over the grey, unlisted labels (and the background)
+    /// leave the grey as it is.
+    #[test]
+    fn label_maps_are_filled_with_their_object_colours() {
+        let base = volume(|_| 4.0);
+        // Label 2 on the left half (x < 0), 7 at x = 0, 9 on the right.
+        let labels = volume(|p| {
+            if p.x < -0.5 {
+                2.0
+            } else if p.x < 0.5 {
+                7.0
+            } else {
+                9.0
+            }
+        });
+        let colours =
+            vec![LabelColour { lo: 2, hi: 2, rgba: [1.0, 0.0, 0.0, 0.5] }, LabelColour { lo: 5, hi: 8, rgba: [0.0, 0.0, 1.0, 1.0] }];
+        let layers = [
+            Layer { volume: base.clone(), window: (4.0, 8.0), tf: None, visible: true, labels: None },
+            Layer { volume: labels, window: (0.0, 1.0), tf: None, visible: true, labels: Some(colours) },
+        ];
+        let s = resample(&layers, Axis::Axial, DVec3::ZERO, bounds(&[base]), 1.0);
+        let px = |x: usize| s.image.pixels[4 * s.image.size[0] + x];
+        // The base alone is mid-grey: (4 − 4) / 8 + 0.5 = 0.5 → 127.
+        let grey = (0.5f32 * 255.0) as u8;
+        assert_eq!(px(8), egui::Color32::from_rgb(grey, grey, grey), "label 9 is not listed");
+        assert_eq!(px(4), egui::Color32::from_rgb(0, 0, 255), "label 7 lies in 5..=8, fully opaque");
+        let r = ((0.5f32 * 0.5 + 0.5) * 255.0) as u8;
+        let gb = ((0.5f32 * 0.5) * 255.0) as u8;
+        assert_eq!(px(0), egui::Color32::from_rgb(r, gb, gb), "label 2: red at half opacity over grey");
+        assert_eq!(label_colour(&layers[1].labels.clone().unwrap(), -3.0), None, "negative values are no label");
     }
 }

@@ -1,13 +1,16 @@
 //! Widgets generated from the registry: one per parameter, by its
 //! `ParamSpec` type (f32/i32/u32 sliders where a range is given, drag values
 //! otherwise, bool checkbox, enum combo, vector drag values, text for paths
-//! and strings, a draw tool and Clear for polygons). Values go into the
-//! graph's params, never into WGSL.
+//! and strings, a draw tool and Clear for polygons, an object list for
+//! segmented classification). Values go into the graph's params, never into
+//! WGSL.
 
 use super::scene;
 use crate::graph::SceneGraph;
+use crate::objects::{DEFAULT_ISO, DEFAULT_WINDOW_CENTER, DEFAULT_WINDOW_WIDTH, Mode};
 use crate::registry::{ParamSpec, ParamType, Registry};
 use crate::value::Value;
+use std::collections::BTreeMap;
 
 /// Mouse-wheel movement this frame (lines count as 50 points): read from
 /// the raw events so slice stepping is not smoothed away.
@@ -35,7 +38,7 @@ pub(crate) type PolygonTool = Option<(u32, String)>;
 pub(crate) fn node_params(ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry, id: u32, tool: &mut PolygonTool) -> bool {
     let Some(kind) = g.node(id).and_then(|n| reg.kind(&n.kind)).cloned() else { return false };
     let specs: Vec<&ParamSpec> =
-        kind.params.iter().filter(|p| !matches!(p.ty, ParamType::Tf | ParamType::Tf2d | ParamType::Polygon)).collect();
+        kind.params.iter().filter(|p| !matches!(p.ty, ParamType::Tf | ParamType::Tf2d | ParamType::Polygon | ParamType::Objects)).collect();
     let mut changed = false;
     ui.label(egui::RichText::new(format!("{id} {}", kind.name)).strong());
     let polygons: Vec<&ParamSpec> = kind.params.iter().filter(|p| p.ty == ParamType::Polygon).collect();
@@ -64,11 +67,117 @@ pub(crate) fn node_params(ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry,
             });
         }
     }
+    for p in kind.params.iter().filter(|p| p.ty == ParamType::Objects) {
+        if let Some(v) = objects_editor(ui, id, p, scene::param(g, reg, id, &p.name)) {
+            changed |= scene::set_param(g, id, &p.name, v);
+        }
+    }
     for p in specs {
         if let Some(v) = param_widget(ui, p, scene::param(g, reg, id, &p.name)) {
             changed |= scene::set_param(g, id, &p.name, v);
         }
     }
+    changed
+}
+
+/// The object list of a segmented classify node (`type = "objects"`), laid
+/// out like 3D Slicer's segment list: per object a visibility checkbox named
+/// after the object and its opacity, and under a fold its mode, window, iso
+/// value and (for a blending object) each component's weight. Only the
+/// edited keys of an entry are rewritten; everything else (labels, tables,
+/// clip box) is kept as written. All of these are uniform writes.
+fn objects_editor(ui: &mut egui::Ui, node: u32, p: &ParamSpec, v: Option<Value>) -> Option<Value> {
+    let Some(Value::List(mut entries)) = v else {
+        ui.label(format!("{}: not a list of objects", p.name));
+        return None;
+    };
+    let mut changed = false;
+    ui.label(egui::RichText::new(format!("{} ({})", p.name, entries.len())).italics()).on_hover_text(&p.doc);
+    for (k, entry) in entries.iter_mut().enumerate() {
+        let Value::Table(map) = entry else { continue };
+        let name = object_name(map, k);
+        let get = |map: &BTreeMap<String, Value>, key: &str, default: f64| map.get(key).and_then(|v| v.as_f64()).unwrap_or(default);
+        ui.horizontal(|ui| {
+            let mut visible = !matches!(map.get("visible"), Some(Value::Bool(false)));
+            let labels = map.get("labels").map(|l| format!("labels {l}")).unwrap_or_else(|| "every label not listed".into());
+            if ui.checkbox(&mut visible, &name).on_hover_text(format!("visible ({labels})")).changed() {
+                map.insert("visible".into(), Value::Bool(visible));
+                changed = true;
+            }
+            let mut opacity = get(map, "opacity", 1.0);
+            if ui.add(egui::Slider::new(&mut opacity, 0.0..=1.0).text("opacity")).on_hover_text(format!("{name}: opacity")).changed() {
+                map.insert("opacity".into(), Value::Float(opacity));
+                changed = true;
+            }
+        });
+        egui::CollapsingHeader::new(format!("{name}: mode and window")).id_salt(("object", node, k)).show(ui, |ui| {
+            let mode = match map.get("mode") {
+                Some(Value::Str(m)) => m.clone(),
+                _ => Mode::NAMES[0].to_string(),
+            };
+            egui::ComboBox::new(("object mode", node, k), "mode").selected_text(&mode).show_ui(ui, |ui| {
+                for m in Mode::NAMES {
+                    if ui.selectable_label(m == mode, m).clicked() && m != mode {
+                        map.insert("mode".into(), Value::Str(m.into()));
+                        changed = true;
+                    }
+                }
+            });
+            if mode == "iso" {
+                let mut iso = get(map, "iso", DEFAULT_ISO as f64);
+                if ui.add(egui::DragValue::new(&mut iso).speed(0.01).prefix("iso ")).changed() {
+                    map.insert("iso".into(), Value::Float(iso));
+                    changed = true;
+                }
+            }
+            match map.get_mut("blend") {
+                Some(Value::List(components)) => {
+                    for (c, comp) in components.iter_mut().enumerate() {
+                        let Value::Table(comp) = comp else { continue };
+                        ui.label(format!("component {c} (volume{})", comp.get("volume").map(|v| v.to_string()).unwrap_or_default()));
+                        changed |= window_editor(ui, comp);
+                        let mut w = comp.get("weight").and_then(|v| v.as_f64()).unwrap_or(1.0);
+                        if ui.add(egui::DragValue::new(&mut w).speed(0.01).range(0.0..=f64::MAX).prefix("weight ")).changed() {
+                            comp.insert("weight".into(), Value::Float(w));
+                            changed = true;
+                        }
+                    }
+                }
+                _ => changed |= window_editor(ui, map),
+            }
+        });
+    }
+    changed.then_some(Value::List(entries))
+}
+
+/// An entry's name as the viewer shows it: its `name`, "background", or
+/// its object number (entries are objects 1, 2, …).
+fn object_name(map: &BTreeMap<String, Value>, k: usize) -> String {
+    match (map.get("name"), map.get("background")) {
+        (Some(Value::Str(n)), _) => n.clone(),
+        (_, Some(Value::Bool(true))) => "background".into(),
+        _ => format!("object {}", k + 1),
+    }
+}
+
+/// Window centre and width of one component (a plain object or one `blend`
+/// entry), with `crate::objects`' defaults where the file gives none.
+fn window_editor(ui: &mut egui::Ui, map: &mut BTreeMap<String, Value>) -> bool {
+    let mut center = map.get("window_center").and_then(|v| v.as_f64()).unwrap_or(DEFAULT_WINDOW_CENTER as f64);
+    let mut width = map.get("window_width").and_then(|v| v.as_f64()).unwrap_or(DEFAULT_WINDOW_WIDTH as f64);
+    let speed = (width.abs() * 0.01).max(1e-3);
+    let mut changed = false;
+    ui.horizontal(|ui| {
+        if ui.add(egui::DragValue::new(&mut center).speed(speed).prefix("window centre ")).changed() {
+            map.insert("window_center".into(), Value::Float(center));
+            changed = true;
+        }
+        // The width must stay positive (`crate::objects` rejects 0).
+        if ui.add(egui::DragValue::new(&mut width).speed(speed).range(1e-6..=f64::MAX).prefix("width ")).changed() {
+            map.insert("window_width".into(), Value::Float(width));
+            changed = true;
+        }
+    });
     changed
 }
 

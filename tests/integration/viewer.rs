@@ -57,6 +57,13 @@ fn view3d(h: &mut Harness<'static, Viewer>) -> image::RgbaImage {
     image::imageops::crop_imm(&img, r.left() as u32, r.top() as u32, r.width() as u32, r.height() as u32).to_image()
 }
 
+/// One slice view's pixels in a rendered UI image.
+fn slice(h: &mut Harness<'static, Viewer>, axis: Axis) -> image::RgbaImage {
+    let img = h.render().expect("render");
+    let r = h.state().slice_rect(axis);
+    image::imageops::crop_imm(&img, r.left() as u32, r.top() as u32, r.width() as u32, r.height() as u32).to_image()
+}
+
 fn differing(a: &image::RgbaImage, b: &image::RgbaImage) -> usize {
     a.pixels().zip(b.pixels()).filter(|(x, y)| x.0.iter().zip(y.0).any(|(p, q)| p.abs_diff(q) > 8)).count()
 }
@@ -449,4 +456,71 @@ fn capture_mask_from_this_view_copies_the_camera() {
     h.state_mut().save_case(&case).expect("save");
     let saved = volgraph::graph::file::load(&case).unwrap_or_else(|d| panic!("{}", d.render(&[])));
     assert_eq!(saved.node(3).unwrap().params.get("eye"), g.node(3).unwrap().params.get("eye"), "the capture view is saved with the case");
+}
+
+/// The side panel's object list for `classify.objects`: unticking an object
+/// (its checkbox is named after it) hides it — a uniform write, no pipeline
+/// — the 3D view then matches the CPU reference of the edited case, and the
+/// entry's `visible = false` is saved with the case while every other key of
+/// the entry is kept as written.
+#[test]
+fn the_object_list_hides_an_object_without_a_pipeline() {
+    let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/segmented_multivolume.toml"))) else { return };
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let objects = |h: &Harness<'static, Viewer>| match h.state().graph().unwrap().node(10).unwrap().params.get("objects") {
+        Some(volgraph::value::Value::List(v)) => v.clone(),
+        other => panic!("objects: {other:?}"),
+    };
+    let original = objects(&h);
+    let builds = h.state().pipeline_builds();
+    let shown = h.state().render_image([48, 48]).expect("render");
+    let slices_shown = slice(&mut h, Axis::Axial);
+    h.get_by_label("white matter").click_accesskit();
+    settle(&mut h);
+    let edited = objects(&h);
+    let volgraph::value::Value::Table(wm) = &edited[1] else { panic!("entry 1: {:?}", edited[1]) };
+    assert_eq!(wm.get("visible"), Some(&volgraph::value::Value::Bool(false)), "white matter is hidden");
+    let volgraph::value::Value::Table(wm0) = &original[1] else { unreachable!() };
+    assert!(wm0.iter().all(|(k, v)| wm.get(k) == Some(v)), "the entry's other keys are kept: {wm:?}");
+    assert_eq!(edited[0], original[0], "the other objects are untouched");
+    assert_eq!(h.state().pipeline_builds(), builds, "hiding an object built a pipeline");
+    let hidden = h.state().render_image([48, 48]).expect("render");
+    common::keep(&shown, "viewer_objects_shown.png");
+    common::keep(&hidden, "viewer_objects_white_matter_hidden.png");
+    common::keep(&h.render().expect("render"), "viewer_objects_ui.png");
+    // The slices show the T1 under the labels, white matter filled in its own
+    // colour; hidden, its fill is gone and only the T1 shows there.
+    let slices_hidden = slice(&mut h, Axis::Axial);
+    common::keep(&slices_shown, "viewer_objects_axial.png");
+    common::keep(&slices_hidden, "viewer_objects_axial_white_matter_hidden.png");
+    let changed = differing(&slices_shown, &slices_hidden);
+    assert!(changed > 50, "hiding white matter changed {changed} slice pixels");
+    let grey = |p: &image::Rgba<u8>| p[0].abs_diff(p[1]) <= 1 && p[1].abs_diff(p[2]) <= 1;
+    let greys = |img: &image::RgbaImage| img.pixels().filter(|p| grey(p) && p[0] > 20).count();
+    assert!(
+        greys(&slices_hidden) > greys(&slices_shown) + changed / 2,
+        "where the fill was, the grey T1 shows: {} grey pixels shown, {} hidden, {changed} changed",
+        greys(&slices_shown),
+        greys(&slices_hidden)
+    );
+    assert!(differing(&shown, &hidden) > 20, "hiding white matter changed {} pixels", differing(&shown, &hidden));
+    // Against the CPU reference of the edited case (real data: graphs_render's tolerance).
+    let Some(mut r) = common::renderer() else { return };
+    let mut g = h.state().graph().unwrap().clone();
+    g.scene.size = [48, 48];
+    let (gpu, cpu) = common::gpu_and_reference(&mut r, &g, &common::registry());
+    assert_eq!(common::max_diff(&gpu, &hidden), 0, "the viewer renders the edited case");
+    let over: Vec<u8> = gpu.as_raw().iter().zip(cpu.as_raw()).map(|(a, b)| a.abs_diff(*b)).filter(|d| *d > 2).collect();
+    assert!(over.len() * 200 <= gpu.as_raw().len() && over.iter().all(|d| *d <= 8), "GPU vs reference: {over:?}");
+    // Ticking it again restores the image exactly.
+    h.get_by_label("white matter").click_accesskit();
+    settle(&mut h);
+    assert_eq!(common::max_diff(&h.state().render_image([48, 48]).expect("render"), &shown), 0, "shown again");
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("case.toml");
+    h.get_by_label("white matter").click_accesskit();
+    settle(&mut h);
+    h.state_mut().save_case(&case).expect("save");
+    let saved = volgraph::graph::file::load(&case).unwrap_or_else(|d| panic!("{}", d.render(&[])));
+    assert_eq!(saved.node(10).unwrap().params.get("objects"), Some(&volgraph::value::Value::List(objects(&h))), "the object list is saved");
 }
