@@ -1006,15 +1006,26 @@ impl Viewer {
         let Some(g) = self.graph.as_ref() else { return };
         let reg = self.reg.clone();
         let chains = scene::chains(g, &reg);
+        let volume_of = |node: u32| {
+            let Some(Value::Str(f)) = scene::param(g, &reg, node, "file") else { return None };
+            self.volumes.get(&g.resolve_path(&f)).cloned().map(|v| (v.world_to_voxel(), v))
+        };
         let mut layers = Vec::new();
+        // Segmented chains: the label map, and the data volume on each input.
+        let mut segmented = Vec::new();
         for ch in &chains {
-            let Some(Value::Str(f)) = scene::param(g, &reg, ch.volume, "file") else { continue };
-            let Some(v) = self.volumes.get(&g.resolve_path(&f)).cloned() else { continue };
+            let Some((w2v, v)) = volume_of(ch.volume) else { continue };
+            if let Some(seg) = scene::segmented(g, &reg, ch) {
+                let data: Vec<_> = seg.inputs.iter().map(|n| n.and_then(volume_of)).collect();
+                segmented.push((seg, v, w2v, data));
+                continue;
+            }
             let (Some(l), Some(tf)) = (ch.lut1d, scene::tf_points(g, &reg, ch)) else { continue };
             let op = scene::param_f64(g, &reg, l, "opacity").unwrap_or(1.0) as f32;
-            layers.push((v.clone(), v.world_to_voxel(), scene::window(g, &reg, ch, v.value_range()), tf, op));
+            layers.push((v.clone(), w2v, scene::window(g, &reg, ch, v.value_range()), tf, op));
         }
-        let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.0.clone()).collect();
+        let pickers: Vec<_> = segmented.iter().map(|(seg, ..)| seg.picker(&reg)).collect();
+        let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.0.clone()).chain(segmented.iter().map(|(_, v, ..)| v.clone())).collect();
         if vols.is_empty() {
             return;
         }
@@ -1048,15 +1059,17 @@ impl Viewer {
         let mut accumulated = 0.0f32;
         while t < t1 {
             let pt = o + d * t;
-            for (v, w2v, (c, w), tf, op) in &layers {
-                let ijk = w2v.transform_point3(pt);
-                let (i, j, k) = (ijk.x.round(), ijk.y.round(), ijk.z.round());
-                if i < 0.0 || j < 0.0 || k < 0.0 || i >= v.dims[0] as f64 || j >= v.dims[1] as f64 || k >= v.dims[2] as f64 {
-                    continue;
-                }
-                let val = v.value(i as usize, j as usize, k as usize, 0) as f64;
+            let lut_alphas = layers.iter().map(|(v, w2v, (c, w), tf, op)| {
+                let val = slices::sample(v, w2v, pt)? as f64;
                 let x = ((val - c) / w + 0.5).clamp(0.0, 1.0) as f32;
-                let alpha = crate::registry::presets::eval_tf(tf, x)[3] * op;
+                Some(crate::registry::presets::eval_tf(tf, x)[3] * op)
+            });
+            let object_alphas = segmented.iter().zip(&pickers).map(|((_, labels, w2v, data), picker)| {
+                let label = slices::sample(labels, w2v, pt)?;
+                let value = |k: u32| data.get(k as usize)?.as_ref().and_then(|(w2v, v)| slices::sample(v, w2v, pt));
+                Some(picker.alpha(label, pt, value))
+            });
+            for alpha in lut_alphas.chain(object_alphas).flatten() {
                 accumulated += (1.0 - accumulated) * alpha.clamp(0.0, 1.0);
                 if alpha > 0.1 || accumulated >= 0.5 {
                     self.set_focus(pt);

@@ -187,6 +187,76 @@ impl Segmented {
     }
 }
 
+/// What picking needs of a segmented chain, resolved once per pick: the
+/// object of every label and each component's table.
+pub struct ObjectPicker<'a> {
+    seg: &'a Segmented,
+    label_objects: Vec<u32>,
+    /// Per object, per component: its table's points (none for a 2D table,
+    /// whose boxes are read directly).
+    tables: Vec<Vec<Option<Vec<crate::registry::presets::TfPoint>>>>,
+}
+
+impl Segmented {
+    pub fn picker(&self, reg: &Registry) -> ObjectPicker<'_> {
+        let tables = self
+            .table
+            .objects
+            .iter()
+            .map(|o| {
+                o.components
+                    .iter()
+                    .map(|c| match &c.tf {
+                        crate::objects::ObjectTf::D1(src) => reg.resolve_tf(src),
+                        crate::objects::ObjectTf::D2(_) => None,
+                    })
+                    .collect()
+            })
+            .collect();
+        ObjectPicker { seg: self, label_objects: self.table.label_objects(), tables }
+    }
+}
+
+impl ObjectPicker<'_> {
+    /// The opacity the shader gives the sample at `pos` (world mm) whose
+    /// label is `label`: the object's visibility and clip box, its
+    /// components' windowed tables summed by weight (as
+    /// `nodes/classify/objects_common.wgsl` blends them) times its opacity;
+    /// an iso object is opaque where its value reaches `iso`. `value(k)` is
+    /// data volume k at `pos` (nearest), none outside it. Shading does not
+    /// change opacity, and a MIP object is taken at each sample's own value.
+    pub fn alpha(&self, label: f32, pos: glam::DVec3, value: impl Fn(u32) -> Option<f32>) -> f32 {
+        let l = label.round();
+        if !(0.0..crate::objects::LABELS as f32).contains(&l) {
+            return 0.0;
+        }
+        let oi = self.label_objects[l as usize] as usize;
+        let o = &self.seg.table.objects[oi];
+        let p = pos.as_vec3().to_array();
+        if !o.visible || (0..3).any(|a| p[a] < o.clip_min[a] || p[a] > o.clip_max[a]) {
+            return 0.0;
+        }
+        if o.mode == crate::objects::Mode::Iso {
+            let first = o.components.first().and_then(|c| value(c.volume));
+            return if first.is_some_and(|v| v >= o.iso) { o.opacity } else { 0.0 };
+        }
+        let mut alpha = 0.0;
+        for (c, points) in o.components.iter().zip(&self.tables[oi]) {
+            let Some(v) = value(c.volume) else { continue };
+            let x = ((v - c.window_center) / c.window_width + 0.5).clamp(0.0, 1.0);
+            let a = match (&c.tf, points) {
+                (_, Some(points)) => crate::registry::presets::eval_tf(points, x)[3],
+                (crate::objects::ObjectTf::D2(boxes), None) => {
+                    boxes.iter().filter(|b| (b.x[0]..=b.x[1]).contains(&x)).map(|b| b.rgba[3]).fold(0.0, f32::max)
+                }
+                _ => 0.0,
+            };
+            alpha += a * c.weight;
+        }
+        alpha.min(1.0) * o.opacity
+    }
+}
+
 /// The colour of a table (1D points or 2D boxes) where it is most opaque.
 fn most_opaque(reg: &Registry, tf: &crate::objects::ObjectTf) -> Option<[f32; 4]> {
     let colours: Vec<[f32; 4]> = match tf {

@@ -524,3 +524,69 @@ fn the_object_list_hides_an_object_without_a_pipeline() {
     let saved = volgraph::graph::file::load(&case).unwrap_or_else(|d| panic!("{}", d.render(&[])));
     assert_eq!(saved.node(10).unwrap().params.get("objects"), Some(&volgraph::value::Value::List(objects(&h))), "the object list is saved");
 }
+
+/// Two clicks a step apart at `pos`: a double-click.
+fn double_click(h: &mut Harness<'static, Viewer>, pos: egui::Pos2) {
+    h.hover_at(pos);
+    h.step();
+    for _ in 0..2 {
+        for pressed in [true, false] {
+            h.event(egui::Event::PointerButton { pos, button: egui::PointerButton::Primary, pressed, modifiers: egui::Modifiers::NONE });
+        }
+        h.step();
+    }
+}
+
+/// Picking in a segmented case goes through the objects: a double-click
+/// lands on a voxel of a visible object inside its clip box, and once that
+/// object is hidden the same pixel picks deeper, on another object.
+#[test]
+fn double_click_picks_segmented_objects_and_sees_through_hidden_ones() {
+    let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/segmented_multivolume.toml"))) else { return };
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let labels = volgraph::volume::load(&common::root().join("data/phantoms/mni_objects.nii.gz")).expect("label map");
+    let w2v = labels.world_to_voxel();
+    let label_at = |p: glam::DVec3| {
+        let ijk = w2v.transform_point3(p).round();
+        labels.value(ijk.x as usize, ijk.y as usize, ijk.z as usize, 0) as u32
+    };
+    // Object names by label, from the case's own list (plain labels only here).
+    let mut names = std::collections::BTreeMap::new();
+    let Some(volgraph::value::Value::List(entries)) = h.state().graph().unwrap().node(10).unwrap().params.get("objects").cloned() else {
+        panic!("no object list")
+    };
+    for e in &entries {
+        let volgraph::value::Value::Table(m) = e else { continue };
+        let (Some(volgraph::value::Value::Str(name)), Some(l)) = (m.get("name"), m.get("labels").and_then(|l| l.as_f64_list())) else {
+            continue;
+        };
+        for l in l {
+            names.insert(l as u32, name.clone());
+        }
+    }
+    let eye = glam::Vec3::from(h.state().graph().unwrap().camera.eye).as_dvec3();
+    let c = h.state().view3d_rect().center();
+    double_click(&mut h, c);
+    let first = h.state().crosshair();
+    assert!(h.state().status().starts_with("picked"), "{}", h.state().status());
+    let l1 = label_at(first);
+    let name = names.get(&l1).unwrap_or_else(|| panic!("picked {first:?}, label {l1}: not an object")).clone();
+    // Inside the object's own clip box: what the box clips away is not picked
+    // (grey matter keeps x ≤ 0, so the right hemisphere in front is passed).
+    let entry = entries.iter().find_map(|e| match e {
+        volgraph::value::Value::Table(m) if m.get("name") == Some(&volgraph::value::Value::Str(name.clone())) => Some(m),
+        _ => None,
+    });
+    let bound = |key: &str, default: f64| entry.and_then(|m| m.get(key)).and_then(|v| v.as_f64_list()).unwrap_or(vec![default; 3]);
+    let (lo, hi) = (bound("clip_min", f64::NEG_INFINITY), bound("clip_max", f64::INFINITY));
+    assert!((0..3).all(|a| first[a] >= lo[a] - 1.0 && first[a] <= hi[a] + 1.0), "{first:?} outside {name}'s clip box {lo:?}..{hi:?}");
+    h.get_by_label(&name).click_accesskit();
+    settle(&mut h);
+    double_click(&mut h, c);
+    let second = h.state().crosshair();
+    assert!(h.state().status().starts_with("picked"), "{}", h.state().status());
+    let l2 = label_at(second);
+    assert!(names.contains_key(&l2) && l2 != l1, "the second pick ({second:?}, label {l2}) is on another visible object than {name}");
+    assert!(second.distance(eye) > first.distance(eye) + 1.0, "{name} hidden, the pick went deeper: {first:?} then {second:?}");
+    eprintln!("picked {name} at {first:?}; with it hidden, {} at {second:?}", names[&l2]);
+}
