@@ -8,43 +8,8 @@ use crate::common;
 use common::*;
 use volgraph::phantom::Phantom;
 
-/// Graph text builder: nodes as (id, kind, inputs, params) TOML fragments.
-struct G {
-    text: String,
-}
-
-impl G {
-    fn new(size: u32, projection: &str, eye: [f32; 3], up: [f32; 3], extra_scene: &str) -> G {
-        G {
-            text: format!(
-                "[scene]\nsize = [{size}, {size}]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\n{extra_scene}\n\
-                 [camera]\nprojection = \"{projection}\"\neye = {eye:?}\ntarget = [0.0, 0.0, 0.0]\nup = {up:?}\nfov_y = 40.0\northo_height = 32.0\n"
-            ),
-        }
-    }
-    fn node(mut self, id: u32, kind: &str, inputs: &str, params: &str) -> G {
-        self.text.push_str(&format!("\n[[node]]\nid = {id}\nkind = \"{kind}\"\n"));
-        if !inputs.is_empty() {
-            self.text.push_str(&format!("inputs = {{ {inputs} }}\n"));
-        }
-        if !params.is_empty() {
-            self.text.push_str(&format!("params = {{ {params} }}\n"));
-        }
-        self
-    }
-}
-
 fn blob(dir: &std::path::Path) {
-    let mut p = Phantom::centred([32, 32, 32], [1.0; 3]);
-    p.fill(|w, _| {
-        let d = w.length() / 13.0;
-        ((1.0 - d).max(0.0) + 0.2 * (w.x * 0.4).sin().abs() * (1.0 - d).max(0.0)) as f32
-    });
-    p.write_nifti(&dir.join("blob.nii")).unwrap();
-    // A second volume on another grid: a tube along z (a vessel stand-in).
-    let mut v = Phantom::new([20, 20, 24], [1.5, 1.5, 1.25], [-14.25, -14.25, -14.375]);
-    v.fill(|w, _| if ((w.x - 3.0).powi(2) + (w.y + 2.0).powi(2)).sqrt() < 3.0 { 1.0 } else { 0.0 });
-    v.write_nifti(&dir.join("tube.nii")).unwrap();
+    blob_and_tube(dir);
     // A mask: the half-space y > 0 of the blob grid.
     let mut m = Phantom::centred([16, 16, 16], [2.0; 3]);
     m.fill(|w, _| if w.y > 0.0 { 1.0 } else { 0.0 });
@@ -65,9 +30,6 @@ fn compare(name: &str, g: &volgraph::graph::SceneGraph) {
     let lit = gpu.pixels().filter(|p| p.0[0] > 8 || p.0[1] > 8 || p.0[2] > 8).count();
     assert!(lit > 40, "{name}: the image is nearly blank ({lit} lit pixels)");
 }
-
-const PERSP: [f32; 3] = [38.0, -46.0, 30.0];
-const UPZ: [f32; 3] = [0.0, 0.0, 1.0];
 
 fn blob_chain(g: G, classify_inputs: &str) -> G {
     let _ = classify_inputs;

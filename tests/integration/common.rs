@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use volgraph::graph::{SceneGraph, file as graph_file};
+use volgraph::phantom::Phantom;
 use volgraph::registry::Registry;
 use volgraph::render::Renderer;
 
@@ -67,4 +68,51 @@ pub fn absent_extra_data(g: &SceneGraph) -> Option<PathBuf> {
             _ => None,
         })
         .find(|f| f.components().any(|c| c.as_os_str() == "data-extra") && !f.exists())
+}
+
+/// Graph text builder: a scene and a camera looking at the origin, then
+/// nodes as (id, kind, inputs, params) TOML fragments.
+pub struct G {
+    pub text: String,
+}
+
+impl G {
+    /// `extra_scene`: more `[scene]` lines (e.g. `opacity_unit = 1.0`).
+    pub fn new(size: u32, projection: &str, eye: [f32; 3], up: [f32; 3], extra_scene: &str) -> G {
+        G {
+            text: format!(
+                "[scene]\nsize = [{size}, {size}]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\n{extra_scene}\n\
+                 [camera]\nprojection = \"{projection}\"\neye = {eye:?}\ntarget = [0.0, 0.0, 0.0]\nup = {up:?}\nfov_y = 40.0\northo_height = 32.0\n"
+            ),
+        }
+    }
+    pub fn node(mut self, id: u32, kind: &str, inputs: &str, params: &str) -> G {
+        self.text.push_str(&format!("\n[[node]]\nid = {id}\nkind = \"{kind}\"\n"));
+        if !inputs.is_empty() {
+            self.text.push_str(&format!("inputs = {{ {inputs} }}\n"));
+        }
+        if !params.is_empty() {
+            self.text.push_str(&format!("params = {{ {params} }}\n"));
+        }
+        self
+    }
+}
+
+/// An oblique perspective view of the origin, z up.
+pub const PERSP: [f32; 3] = [38.0, -46.0, 30.0];
+pub const UPZ: [f32; 3] = [0.0, 0.0, 1.0];
+
+/// Writes `blob.nii` (32³ at 1 mm: a ball fading out by radius 13 mm, with
+/// a ripple along x) and `tube.nii` (a 3 mm tube along z on another grid:
+/// a vessel stand-in) into `dir`.
+pub fn blob_and_tube(dir: &Path) {
+    let mut p = Phantom::centred([32, 32, 32], [1.0; 3]);
+    p.fill(|w, _| {
+        let d = w.length() / 13.0;
+        ((1.0 - d).max(0.0) + 0.2 * (w.x * 0.4).sin().abs() * (1.0 - d).max(0.0)) as f32
+    });
+    p.write_nifti(&dir.join("blob.nii")).unwrap();
+    let mut v = Phantom::new([20, 20, 24], [1.5, 1.5, 1.25], [-14.25, -14.25, -14.375]);
+    v.fill(|w, _| if ((w.x - 3.0).powi(2) + (w.y + 2.0).powi(2)).sqrt() < 3.0 { 1.0 } else { 0.0 });
+    v.write_nifti(&dir.join("tube.nii")).unwrap();
 }

@@ -9,33 +9,6 @@ use crate::common;
 use common::*;
 use volgraph::phantom::Phantom;
 
-struct G {
-    text: String,
-}
-
-impl G {
-    fn new(size: u32, projection: &str, eye: [f32; 3], up: [f32; 3]) -> G {
-        G {
-            text: format!(
-                "[scene]\nsize = [{size}, {size}]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\n\
-                 [camera]\nprojection = \"{projection}\"\neye = {eye:?}\ntarget = [0.0, 0.0, 0.0]\nup = {up:?}\nfov_y = 40.0\northo_height = 32.0\n"
-            ),
-        }
-    }
-    fn node(mut self, id: u32, kind: &str, inputs: &str, params: &str) -> G {
-        self.text.push_str(&format!("\n[[node]]\nid = {id}\nkind = \"{kind}\"\n"));
-        if !inputs.is_empty() {
-            self.text.push_str(&format!("inputs = {{ {inputs} }}\n"));
-        }
-        if !params.is_empty() {
-            self.text.push_str(&format!("params = {{ {params} }}\n"));
-        }
-        self
-    }
-}
-
-const PERSP: [f32; 3] = [38.0, -46.0, 30.0];
-const UPZ: [f32; 3] = [0.0, 0.0, 1.0];
 const TOP: [f32; 3] = [0.0, 0.0, 60.0];
 const UPY: [f32; 3] = [0.0, 1.0, 0.0];
 /// Opaque above 0.5: a solid surface wherever the value is 1.
@@ -44,15 +17,7 @@ const SOLID: &str = "tf = [[0.0, 0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0, 0.0],
 const RAMP: &str = "tf = [[0.0, 0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 1.0, 1.0, 1.0]], window_center = 0.5, window_width = 1.0";
 
 fn phantoms(dir: &std::path::Path) {
-    let mut p = Phantom::centred([32, 32, 32], [1.0; 3]);
-    p.fill(|w, _| {
-        let d = w.length() / 13.0;
-        ((1.0 - d).max(0.0) + 0.2 * (w.x * 0.4).sin().abs() * (1.0 - d).max(0.0)) as f32
-    });
-    p.write_nifti(&dir.join("blob.nii")).unwrap();
-    let mut v = Phantom::new([20, 20, 24], [1.5, 1.5, 1.25], [-14.25, -14.25, -14.375]);
-    v.fill(|w, _| if ((w.x - 3.0).powi(2) + (w.y + 2.0).powi(2)).sqrt() < 3.0 { 1.0 } else { 0.0 });
-    v.write_nifti(&dir.join("tube.nii")).unwrap();
+    blob_and_tube(dir);
     let mut c = Phantom::centred([32, 32, 32], [1.0; 3]);
     c.fill(|_, _| 1.0);
     c.write_nifti(&dir.join("solid.nii")).unwrap();
@@ -74,7 +39,7 @@ fn compare(name: &str, g: &volgraph::graph::SceneGraph) -> Option<image::RgbaIma
 
 /// The two-volume scene (blob and tube) with `cut` nodes (ids 40..) on the composite.
 fn two_volumes(cut: &[(u32, &str, &str, &str)], intervals: &str, sections: &str) -> G {
-    let mut g = G::new(40, "perspective", PERSP, UPZ)
+    let mut g = G::new(40, "perspective", PERSP, UPZ, "")
         .node(1, "volume", "", "file = \"blob.nii\"")
         .node(2, "volume", "", "file = \"tube.nii\"")
         .node(3, "classify.lut1d", "in = 1", "tf = \"hot\", window_center = 0.4, window_width = 0.8, opacity = 0.6")
@@ -170,7 +135,7 @@ fn inclusion_silhouettes_are_the_projected_objects() {
     let dir = tempfile::tempdir().unwrap();
     phantoms(dir.path());
     let solid = |cut: &str, params: &str| {
-        G::new(32, "orthographic", TOP, UPY)
+        G::new(32, "orthographic", TOP, UPY, "")
             .node(1, "volume", "", "file = \"solid.nii\"")
             .node(2, "classify.lut1d", "in = 1", SOLID)
             .node(3, "combine.linear", "in = [2]", "")
@@ -226,7 +191,7 @@ fn exclusion_leaves_two_intervals_whose_samples_average_as_computed() {
     let reg = registry();
     let dir = tempfile::tempdir().unwrap();
     phantoms(dir.path());
-    let text = G::new(32, "orthographic", TOP, UPY)
+    let text = G::new(32, "orthographic", TOP, UPY, "")
         .node(1, "volume", "", "file = \"zsq.nii\"")
         .node(2, "classify.lut1d", "in = 1", RAMP)
         .node(3, "combine.linear", "in = [2]", "")
@@ -303,7 +268,7 @@ fn section_probe_and_lens_match_the_reference() {
     let g = graph_in(dir.path(), "section.toml", &g.text);
     compare("section", &g);
     // The probe on the blob, a clip plane on the tube: two techniques on two volumes at once.
-    let text = G::new(40, "perspective", PERSP, UPZ)
+    let text = G::new(40, "perspective", PERSP, UPZ, "")
         .node(1, "volume", "", "file = \"blob.nii\"")
         .node(2, "volume", "", "file = \"tube.nii\"")
         .node(3, "classify.lut1d", "in = 1", "tf = \"gray\", window_center = 0.4, window_width = 0.8, opacity = 0.5")
@@ -375,7 +340,7 @@ fn idvr_frustum_opens_a_view_onto_the_voi_and_matches_the_reference() {
     v.fill(|w, _| if (w - glam::DVec3::new(3.0, -2.0, -2.0)).length() < 5.0 { 1.0 } else { 0.0 });
     v.write_nifti(&dir.path().join("voi.nii")).unwrap();
     let graph = |cut: bool, stride: u32| {
-        let g = G::new(32, "orthographic", TOP, UPY)
+        let g = G::new(32, "orthographic", TOP, UPY, "")
             .node(1, "volume", "", "file = \"solid.nii\"")
             .node(2, "classify.lut1d", "in = 1", "tf = [[0.0, 0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0, 0.0], [0.51, 0.9, 0.5, 0.2, 0.08], [1.0, 0.9, 0.5, 0.2, 0.08]], window_center = 0.5, window_width = 1.0")
             .node(3, "volume", "", "file = \"voi.nii\", interpolation = \"nearest\"")
