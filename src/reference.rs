@@ -359,6 +359,114 @@ struct ChainModel {
 
 /// Renders `g` on the CPU; straight-alpha float RGBA per pixel, row by row.
 pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], size: [u32; 2]) -> Result<Vec<Vec4>, String> {
+    cast(g, reg, plan, volumes, size, None).map(|(pixels, _)| pixels)
+}
+
+/// The world point a click on `pixel` of an image of `size` picks: where the
+/// pixel's ray, exactly as this reference (and so the GPU) casts it, makes
+/// the pixel's colour — clips, cuts, peeling, objects, lenses and all.
+/// Accumulating composites: the last sample at which the accumulated opacity
+/// rises through half its final value (after a peeling reset, in the layer
+/// that shows); MIP / MinIP: the sample kept; average: the first sample
+/// with any opacity; first hit: the hit. None where the pixel shows nothing.
+pub fn pick(
+    g: &SceneGraph,
+    reg: &Registry,
+    plan: &Plan,
+    volumes: &[&Volume],
+    size: [u32; 2],
+    pixel: [u32; 2],
+) -> Result<Option<Vec3>, String> {
+    if pixel[0] >= size[0] || pixel[1] >= size[1] {
+        return Ok(None);
+    }
+    let (_, trace) = cast(g, reg, plan, volumes, size, Some(pixel))?;
+    Ok(trace.pick())
+}
+
+/// One composited sample of a traced ray.
+struct TraceStep {
+    pos: Vec3,
+    /// The sample's combined colour.
+    colour: Vec4,
+    /// The composite's accumulated opacity after it (accumulating kinds).
+    accumulated: Option<f32>,
+}
+
+#[derive(Default)]
+struct Trace {
+    steps: Vec<TraceStep>,
+    /// Set by a first-hit composite: where it stopped.
+    first_hit: Option<Vec3>,
+    /// Inside a lens: where its focal ray found the sample it shows.
+    lens_hit: Option<Vec3>,
+    kind: String,
+}
+
+impl Trace {
+    fn pick(&self) -> Option<Vec3> {
+        if self.lens_hit.is_some() {
+            return self.lens_hit;
+        }
+        let at = |i: Option<usize>| i.map(|i| self.steps[i].pos);
+        let best = |better: fn(f32, f32) -> bool| {
+            let mut best: Option<usize> = None;
+            for (i, s) in self.steps.iter().enumerate().filter(|(_, s)| s.colour.w > 0.0) {
+                if best.is_none_or(|b| better(s.colour.w, self.steps[b].colour.w)) {
+                    best = Some(i);
+                }
+            }
+            at(best)
+        };
+        match self.kind.as_str() {
+            "composite.mip" => best(|a, b| a > b),
+            "composite.minip" => best(|a, b| a < b),
+            "composite.average" => at(self.steps.iter().position(|s| s.colour.w > 0.0)),
+            "composite.first_hit" => self.first_hit,
+            _ => {
+                let last = self.steps.last()?.accumulated?;
+                if last <= 0.0 {
+                    return None;
+                }
+                let half = 0.5 * last;
+                let mut below = true;
+                let mut pick = None;
+                for s in &self.steps {
+                    let a = s.accumulated.unwrap_or(0.0);
+                    if below && a >= half {
+                        pick = Some(s.pos);
+                    }
+                    below = a < half;
+                }
+                pick
+            }
+        }
+    }
+}
+
+impl Composite {
+    /// The opacity accumulated so far (the kinds that accumulate).
+    fn accumulated(&self) -> Option<f32> {
+        match self {
+            Composite::FrontToBack { two, .. } => Some(two.acc.w),
+            Composite::OpacityPeeling(p) => Some(p.alpha()),
+            Composite::SkullPeeling(p) => Some(p.alpha()),
+            Composite::ClippedSkullPeeling(p) => Some(p.alpha()),
+            _ => None,
+        }
+    }
+}
+
+/// Casts every pixel (`only` none) or one pixel, whose samples it then
+/// also traces.
+fn cast(
+    g: &SceneGraph,
+    reg: &Registry,
+    plan: &Plan,
+    volumes: &[&Volume],
+    size: [u32; 2],
+    only: Option<[u32; 2]>,
+) -> Result<(Vec<Vec4>, Trace), String> {
     let frame: FrameData = data::frame_data(g, plan, volumes, size);
     let luts = data::lut_rows(plan, g, reg).map_err(|d| d.to_string())?;
     let params = |id: u32| data::node_params(g, reg, id).map_err(|d| d.to_string());
@@ -585,8 +693,16 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
         let (_, p, args) = &per_ray[&node];
         let Some(PerRayArg::Field(voi)) = args.first() else { return Err("the idvr pre-pass needs its VOI".into()) };
         let mut img = Vec::with_capacity(w * h);
+        // Casting one pixel reads only the texels within `d` of it.
+        let reach = u(p, "d") as i64;
+        let needed =
+            |px: usize, py: usize| only.is_none_or(|[x, y]| (px as i64 - x as i64).abs() <= reach && (py as i64 - y as i64).abs() <= reach);
         for py in 0..h {
             for px in 0..w {
+                if !needed(px, py) {
+                    img.push(Vec4::ZERO);
+                    continue;
+                }
                 let r = camera_ray(px, py);
                 let o = (voi.m * r.origin.extend(1.0)).truncate();
                 let d = (voi.m * r.dir.extend(0.0)).truncate();
@@ -597,250 +713,272 @@ pub fn render(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volume], 
         pass_images.insert(node, img);
     }
     let mut out = Vec::with_capacity(w * h);
+    let mut trace = Trace { kind: composite_kind.clone(), ..Default::default() };
     let bg = Vec4::from(frame.background);
-    for py in 0..h {
-        for px in 0..w {
-            let camera = camera_ray(px, py);
-            let ray = match plan.ray.and_then(|r| per_ray.get(&r)) {
-                Some((k, p, _)) if k == "ray.lens" => cutting::lens_ray(p, camera, &fctx),
-                _ => camera,
-            };
-            let (origin, dir) = (ray.origin, ray.dir);
-            let ray_in = |m: &Mat4| ((*m * origin.extend(1.0)).truncate(), (*m * dir.extend(0.0)).truncate());
-            let rays: Vec<(Vec3, Vec3)> = chains.iter().map(|c| ray_in(&c.m)).collect();
-            let extra_rays: Vec<Vec<Option<(Vec3, Vec3)>>> = chains
-                .iter()
-                .map(|c| c.extras.iter().map(|e| if let ExtraModel::Field { m, .. } = e { Some(ray_in(m)) } else { None }).collect())
-                .collect();
-            // Each chain's intervals: its box in front of the eye, cut by the
-            // interval nodes that apply to it; the loop walks their union.
-            let mut ivs_c: Vec<Ivs> = chains
-                .iter()
-                .zip(&rays)
-                .map(|(c, (o, d))| {
-                    let (t0, t1) = cutting::ray_box(*o, *d, Vec3::splat(-0.5), dims_of(c.slot) - Vec3::splat(0.5));
-                    Ivs::one(t0.max(0.0), t1)
-                })
-                .collect();
-            let mut cut = vec![false; chains.len()];
-            for use_ in &plan.intervals {
-                for &c in &use_.chains {
-                    cut[c] = true;
-                    let px = PixelPasses { fr: &fctx, sample: &sample_dyn, pixel: (px as i32, py as i32), size, passes: &pass_images };
-                    ivs_c[c] = eval_interval(use_.node, &per_ray, &ray, &ivs_c[c], &px, 0)?;
-                }
-            }
-            let union = ivs_c.iter().skip(1).fold(ivs_c[0].clone(), |acc, x| acc.union(x));
-            let step = frame.step_mm;
-            if ray.focal
-                && let Some((_, p, args)) = plan.ray.and_then(|r| per_ray.get(&r))
+    let pixels: Vec<(usize, usize)> = match only {
+        Some([x, y]) => vec![(x as usize, y as usize)],
+        None => (0..h).flat_map(|py| (0..w).map(move |px| (px, py))).collect(),
+    };
+    let tracing = only.is_some();
+    let mut record = |comp: &Composite, pos: Vec3, colour: Vec4| {
+        if tracing {
+            if let Composite::FirstHit { hit, .. } = comp
+                && hit.w > 0.0
+                && trace.first_hit.is_none()
             {
-                let Some(PerRayArg::Field(fr)) = args.first() else { return Err("ray.lens needs its volume".into()) };
-                let row = &luts[lut_row(plan.ray.unwrap_or_default()).unwrap_or(0)];
-                let c = cutting::lens_focal(p, &ray, &union, fr, row, &fctx, &sample_dyn);
-                out.push(c + (1.0 - c.w) * (bg.truncate() * bg.w).extend(bg.w));
-                continue;
+                trace.first_hit = Some(pos);
             }
-            // Sections: (t, straight colour), composited once each, in depth order among the samples.
-            let mut sections: Vec<(f32, Vec4, bool)> = Vec::new();
-            for sec in &plan.sections {
-                let (_, p, args) = &per_ray[sec];
-                let Some(PerRayArg::Field(fr)) = args.first() else { return Err("section.plane needs its volume".into()) };
-                let st = cutting::section_t(p, &ray);
-                let sc =
-                    if st >= 0.0 { cutting::section(p, &ray, st, fr, &luts[lut_row(*sec).unwrap_or(0)], &sample_dyn) } else { Vec4::ZERO };
-                sections.push((st, sc, st < 0.0 || sc.w <= 0.0));
+            trace.steps.push(TraceStep { pos, colour, accumulated: comp.accumulated() });
+        }
+    };
+    for (px, py) in pixels {
+        let camera = camera_ray(px, py);
+        let ray = match plan.ray.and_then(|r| per_ray.get(&r)) {
+            Some((k, p, _)) if k == "ray.lens" => cutting::lens_ray(p, camera, &fctx),
+            _ => camera,
+        };
+        let (origin, dir) = (ray.origin, ray.dir);
+        let ray_in = |m: &Mat4| ((*m * origin.extend(1.0)).truncate(), (*m * dir.extend(0.0)).truncate());
+        let rays: Vec<(Vec3, Vec3)> = chains.iter().map(|c| ray_in(&c.m)).collect();
+        let extra_rays: Vec<Vec<Option<(Vec3, Vec3)>>> = chains
+            .iter()
+            .map(|c| c.extras.iter().map(|e| if let ExtraModel::Field { m, .. } = e { Some(ray_in(m)) } else { None }).collect())
+            .collect();
+        // Each chain's intervals: its box in front of the eye, cut by the
+        // interval nodes that apply to it; the loop walks their union.
+        let mut ivs_c: Vec<Ivs> = chains
+            .iter()
+            .zip(&rays)
+            .map(|(c, (o, d))| {
+                let (t0, t1) = cutting::ray_box(*o, *d, Vec3::splat(-0.5), dims_of(c.slot) - Vec3::splat(0.5));
+                Ivs::one(t0.max(0.0), t1)
+            })
+            .collect();
+        let mut cut = vec![false; chains.len()];
+        for use_ in &plan.intervals {
+            for &c in &use_.chains {
+                cut[c] = true;
+                let px = PixelPasses { fr: &fctx, sample: &sample_dyn, pixel: (px as i32, py as i32), size, passes: &pass_images };
+                ivs_c[c] = eval_interval(use_.node, &per_ray, &ray, &ivs_c[c], &px, 0)?;
             }
-            let mut comp = match composite_kind.as_str() {
-                "composite.front_to_back" => Composite::FrontToBack { two: objects::TwoLevel::default(), ert: f(&composite_p, "ert") },
-                "composite.mip" => Composite::Mip(Vec4::ZERO),
-                "composite.minip" => Composite::Minip(Vec4::ONE, false),
-                "composite.average" => Composite::Average(Vec4::ZERO, 0.0),
-                "composite.opacity_peeling" => Composite::OpacityPeeling(peeling::OpacityPeeling::new(&composite_p)),
-                "composite.skull_peeling" => Composite::SkullPeeling(peeling::SkullPeeling::new(&composite_p)),
-                "composite.clipped_skull_peeling" => Composite::ClippedSkullPeeling(peeling::ClippedSkullPeeling::new(
-                    &composite_p,
-                    Vec2::new(px as f32 + 0.5, py as f32 + 0.5),
-                    Vec2::new(w as f32, h as f32),
-                )),
-                _ => Composite::FirstHit { hit: Vec4::ZERO, threshold: f(&composite_p, "threshold") },
-            };
-            let mut index = 0u32;
-            let mut done = false;
-            for &(a, b) in &union.0 {
+        }
+        let union = ivs_c.iter().skip(1).fold(ivs_c[0].clone(), |acc, x| acc.union(x));
+        let step = frame.step_mm;
+        if ray.focal
+            && let Some((_, p, args)) = plan.ray.and_then(|r| per_ray.get(&r))
+        {
+            let Some(PerRayArg::Field(fr)) = args.first() else { return Err("ray.lens needs its volume".into()) };
+            let row = &luts[lut_row(plan.ray.unwrap_or_default()).unwrap_or(0)];
+            let (c, at) = cutting::lens_focal(p, &ray, &union, fr, row, &fctx, &sample_dyn);
+            trace.lens_hit = at;
+            out.push(c + (1.0 - c.w) * (bg.truncate() * bg.w).extend(bg.w));
+            continue;
+        }
+        // Sections: (t, straight colour), composited once each, in depth order among the samples.
+        let mut sections: Vec<(f32, Vec4, bool)> = Vec::new();
+        for sec in &plan.sections {
+            let (_, p, args) = &per_ray[sec];
+            let Some(PerRayArg::Field(fr)) = args.first() else { return Err("section.plane needs its volume".into()) };
+            let st = cutting::section_t(p, &ray);
+            let sc = if st >= 0.0 { cutting::section(p, &ray, st, fr, &luts[lut_row(*sec).unwrap_or(0)], &sample_dyn) } else { Vec4::ZERO };
+            sections.push((st, sc, st < 0.0 || sc.w <= 0.0));
+        }
+        let mut comp = match composite_kind.as_str() {
+            "composite.front_to_back" => Composite::FrontToBack { two: objects::TwoLevel::default(), ert: f(&composite_p, "ert") },
+            "composite.mip" => Composite::Mip(Vec4::ZERO),
+            "composite.minip" => Composite::Minip(Vec4::ONE, false),
+            "composite.average" => Composite::Average(Vec4::ZERO, 0.0),
+            "composite.opacity_peeling" => Composite::OpacityPeeling(peeling::OpacityPeeling::new(&composite_p)),
+            "composite.skull_peeling" => Composite::SkullPeeling(peeling::SkullPeeling::new(&composite_p)),
+            "composite.clipped_skull_peeling" => Composite::ClippedSkullPeeling(peeling::ClippedSkullPeeling::new(
+                &composite_p,
+                Vec2::new(px as f32 + 0.5, py as f32 + 0.5),
+                Vec2::new(w as f32, h as f32),
+            )),
+            _ => Composite::FirstHit { hit: Vec4::ZERO, threshold: f(&composite_p, "threshold") },
+        };
+        let mut index = 0u32;
+        let mut done = false;
+        for &(a, b) in &union.0 {
+            if done {
+                break;
+            }
+            let mut k = 0u32;
+            let mut t = a + 0.5 * step;
+            while t <= b && index < frame.max_samples {
+                for sec in sections.iter_mut() {
+                    if !sec.2 && !done && t >= sec.0 {
+                        sec.2 = true;
+                        let at = ray.origin + sec.0 * ray.dir;
+                        done = !composite_step(&mut comp, sec.1, &[], 1, index, at, objects::Hit::default());
+                        record(&comp, at, sec.1);
+                    }
+                }
                 if done {
                     break;
                 }
-                let mut k = 0u32;
-                let mut t = a + 0.5 * step;
-                while t <= b && index < frame.max_samples {
-                    for sec in sections.iter_mut() {
-                        if !sec.2 && !done && t >= sec.0 {
-                            sec.2 = true;
-                            done = !composite_step(&mut comp, sec.1, &[], 1, index, ray.origin + sec.0 * ray.dir, objects::Hit::default());
-                        }
-                    }
-                    if done {
-                        break;
-                    }
-                    let pos = origin + t * dir;
-                    let mut inside = 0u32;
-                    let mut hit = objects::Hit::default();
-                    let mut cols = Vec::with_capacity(chains.len());
-                    for (ci, ((c, (o, d)), xr)) in chains.iter().zip(&rays).zip(&extra_rays).enumerate() {
-                        let v = *o + t * *d;
-                        let mut col = Vec4::ZERO;
-                        if inside_box(v, c.slot) && (!cut[ci] || ivs_c[ci].contains(t)) {
-                            let mut s = Sample { value: sample(c.slot, v, c.interpolation), pos, ..Default::default() };
-                            let extras: Vec<Extra> = c
-                                .extras
-                                .iter()
-                                .zip(xr)
-                                .map(|(e, r)| match (e, r) {
-                                    (ExtraModel::Field { slot, interpolation, .. }, Some((xo, xd))) => {
-                                        let xv = *xo + t * *xd;
-                                        let value = if inside_box(xv, *slot) { sample(*slot, xv, *interpolation) } else { 0.0 };
-                                        Extra::Field(Sample { value, pos, ..Default::default() })
-                                    }
-                                    (ExtraModel::Handle(fr), _) => Extra::Handle(*fr),
-                                    (ExtraModel::Plane { normal, point }, _) => Extra::Plane { normal: *normal, point: *point },
-                                    (ExtraModel::Point(p), _) => Extra::Point(*p),
-                                    _ => Extra::Point(Vec3::ZERO),
-                                })
-                                .collect();
-                            let args = |n: &NodeModel| -> Vec<Extra> { n.extras.iter().map(|j| extras[*j]).collect() };
-                            let mut keep = true;
-                            let mut cut: Option<Vec3> = None;
-                            for clip in &c.clips {
-                                let k = clip_eval(&clip.kind, &clip.params, pos, &args(clip));
-                                if !k.keep {
-                                    keep = false;
-                                } else if k.dist < step {
-                                    cut = Some(k.normal);
+                let pos = origin + t * dir;
+                let mut inside = 0u32;
+                let mut hit = objects::Hit::default();
+                let mut cols = Vec::with_capacity(chains.len());
+                for (ci, ((c, (o, d)), xr)) in chains.iter().zip(&rays).zip(&extra_rays).enumerate() {
+                    let v = *o + t * *d;
+                    let mut col = Vec4::ZERO;
+                    if inside_box(v, c.slot) && (!cut[ci] || ivs_c[ci].contains(t)) {
+                        let mut s = Sample { value: sample(c.slot, v, c.interpolation), pos, ..Default::default() };
+                        let extras: Vec<Extra> = c
+                            .extras
+                            .iter()
+                            .zip(xr)
+                            .map(|(e, r)| match (e, r) {
+                                (ExtraModel::Field { slot, interpolation, .. }, Some((xo, xd))) => {
+                                    let xv = *xo + t * *xd;
+                                    let value = if inside_box(xv, *slot) { sample(*slot, xv, *interpolation) } else { 0.0 };
+                                    Extra::Field(Sample { value, pos, ..Default::default() })
                                 }
+                                (ExtraModel::Handle(fr), _) => Extra::Handle(*fr),
+                                (ExtraModel::Plane { normal, point }, _) => Extra::Plane { normal: *normal, point: *point },
+                                (ExtraModel::Point(p), _) => Extra::Point(*p),
+                                _ => Extra::Point(Vec3::ZERO),
+                            })
+                            .collect();
+                        let args = |n: &NodeModel| -> Vec<Extra> { n.extras.iter().map(|j| extras[*j]).collect() };
+                        let mut keep = true;
+                        let mut cut: Option<Vec3> = None;
+                        for clip in &c.clips {
+                            let k = clip_eval(&clip.kind, &clip.params, pos, &args(clip));
+                            if !k.keep {
+                                keep = false;
+                            } else if k.dist < step {
+                                cut = Some(k.normal);
                             }
-                            if keep {
-                                inside += 1;
-                                let gradient = |s: &mut Sample| {
-                                    let gv = if c.precomputed { grad_at(c.slot, v) } else { grids[c.slot].gradient(v) };
-                                    let gw = Mat3::from_mat4(c.m).transpose() * gv;
-                                    let len = gw.length();
-                                    s.gradient = gw;
-                                    let (lo, hi) = frame.volumes[c.slot].range;
-                                    let floor = 1e-5 * lo.abs().max(hi.abs()).max(1e-12);
-                                    s.normal = if len > floor { -gw / len } else { Vec3::ZERO };
-                                    if let Some(n) = cut {
-                                        s.normal = n;
-                                    }
-                                };
-                                if c.classify_gradient {
-                                    gradient(&mut s);
-                                } else if let Some(n) = cut {
+                        }
+                        if keep {
+                            inside += 1;
+                            let gradient = |s: &mut Sample| {
+                                let gv = if c.precomputed { grad_at(c.slot, v) } else { grids[c.slot].gradient(v) };
+                                let gw = Mat3::from_mat4(c.m).transpose() * gv;
+                                let len = gw.length();
+                                s.gradient = gw;
+                                let (lo, hi) = frame.volumes[c.slot].range;
+                                let floor = 1e-5 * lo.abs().max(hi.abs()).max(1e-12);
+                                s.normal = if len > floor { -gw / len } else { Vec3::ZERO };
+                                if let Some(n) = cut {
                                     s.normal = n;
                                 }
-                                let cp = &c.classify.params;
-                                let x = window01(s.value, f(cp, "window_center"), f(cp, "window_width"));
-                                col = if let Some((table, base, light, smooth)) = &c.objects {
-                                    let handles: Vec<FieldRef> = args(&c.classify)
-                                        .into_iter()
-                                        .map(|x| if let Extra::Handle(fr) = x { fr } else { objects::field_none() })
-                                        .collect();
-                                    let model = objects::Objects { table, atlas: &luts, base: *base, light: *light, smooth: *smooth };
-                                    let range = |k: usize| frame.volumes[k].range;
-                                    let env = objects::Env {
-                                        vols: std::array::from_fn(|k| handles.get(k).copied().unwrap_or_else(objects::field_none)),
-                                        labels: FieldRef { nearest: true, ..c.input_ref },
-                                        sample: &sample_dyn,
-                                        range: &range,
-                                        ortho_forward: frame.orthographic.then_some(frame.forward),
-                                        eye: frame.eye,
-                                    };
-                                    let (col, h) = model.classify(pos, &env);
-                                    if hit.id == 0 {
-                                        hit = h;
-                                    }
-                                    col
-                                } else if c.classify.kind == "classify.lut2d" {
-                                    let y = (s.gradient.length() / f(cp, "gradient_max")).clamp(0.0, 1.0);
-                                    let v = y * (data::LUT2D_ROWS - 1) as f32;
-                                    let r0 = (v.floor() as usize).min(data::LUT2D_ROWS - 1);
-                                    let r1 = (r0 + 1).min(data::LUT2D_ROWS - 1);
-                                    let base = c.classify.luts["lut"];
-                                    let lc = lut_lookup(&luts[base + r0], x).lerp(lut_lookup(&luts[base + r1], x), v - r0 as f32);
-                                    lc.truncate().extend(lc.w * f(cp, "opacity"))
-                                } else if c.classify.kind == "classify.masked" {
-                                    let mask = extra_field(&args(&c.classify));
-                                    let (res, op) = if mask.value > f(cp, "threshold") {
-                                        ("lut_inside", "opacity_inside")
-                                    } else {
-                                        ("lut_outside", "opacity_outside")
-                                    };
-                                    let lc = lut_lookup(&luts[c.classify.luts[res]], x);
-                                    lc.truncate().extend(lc.w * f(cp, op))
-                                } else {
-                                    let lc = lut_lookup(&luts[c.classify.luts["lut"]], x);
-                                    lc.truncate().extend(lc.w * f(cp, "opacity"))
+                            };
+                            if c.classify_gradient {
+                                gradient(&mut s);
+                            } else if let Some(n) = cut {
+                                s.normal = n;
+                            }
+                            let cp = &c.classify.params;
+                            let x = window01(s.value, f(cp, "window_center"), f(cp, "window_width"));
+                            col = if let Some((table, base, light, smooth)) = &c.objects {
+                                let handles: Vec<FieldRef> = args(&c.classify)
+                                    .into_iter()
+                                    .map(|x| if let Extra::Handle(fr) = x { fr } else { objects::field_none() })
+                                    .collect();
+                                let model = objects::Objects { table, atlas: &luts, base: *base, light: *light, smooth: *smooth };
+                                let range = |k: usize| frame.volumes[k].range;
+                                let env = objects::Env {
+                                    vols: std::array::from_fn(|k| handles.get(k).copied().unwrap_or_else(objects::field_none)),
+                                    labels: FieldRef { nearest: true, ..c.input_ref },
+                                    sample: &sample_dyn,
+                                    range: &range,
+                                    ortho_forward: frame.orthographic.then_some(frame.forward),
+                                    eye: frame.eye,
                                 };
-                                if !c.ops.is_empty() && col.w > 0.0 {
-                                    if c.ops_gradient && !c.classify_gradient {
-                                        gradient(&mut s);
-                                    }
-                                    for op in &c.ops {
-                                        col = match op.kind.as_str() {
-                                            "shade.phong" => phong(col, &s, -dir, &op.params, frame.light),
-                                            "modulate.probe" => probe(col, &s, &op.params, &luts[op.luts["lut"]]),
-                                            _ => focus(col, &s, &op.params, &args(op)),
-                                        };
-                                    }
+                                let (col, h) = model.classify(pos, &env);
+                                if hit.id == 0 {
+                                    hit = h;
+                                }
+                                col
+                            } else if c.classify.kind == "classify.lut2d" {
+                                let y = (s.gradient.length() / f(cp, "gradient_max")).clamp(0.0, 1.0);
+                                let v = y * (data::LUT2D_ROWS - 1) as f32;
+                                let r0 = (v.floor() as usize).min(data::LUT2D_ROWS - 1);
+                                let r1 = (r0 + 1).min(data::LUT2D_ROWS - 1);
+                                let base = c.classify.luts["lut"];
+                                let lc = lut_lookup(&luts[base + r0], x).lerp(lut_lookup(&luts[base + r1], x), v - r0 as f32);
+                                lc.truncate().extend(lc.w * f(cp, "opacity"))
+                            } else if c.classify.kind == "classify.masked" {
+                                let mask = extra_field(&args(&c.classify));
+                                let (res, op) = if mask.value > f(cp, "threshold") {
+                                    ("lut_inside", "opacity_inside")
+                                } else {
+                                    ("lut_outside", "opacity_outside")
+                                };
+                                let lc = lut_lookup(&luts[c.classify.luts[res]], x);
+                                lc.truncate().extend(lc.w * f(cp, op))
+                            } else {
+                                let lc = lut_lookup(&luts[c.classify.luts["lut"]], x);
+                                lc.truncate().extend(lc.w * f(cp, "opacity"))
+                            };
+                            if !c.ops.is_empty() && col.w > 0.0 {
+                                if c.ops_gradient && !c.classify_gradient {
+                                    gradient(&mut s);
+                                }
+                                for op in &c.ops {
+                                    col = match op.kind.as_str() {
+                                        "shade.phong" => phong(col, &s, -dir, &op.params, frame.light),
+                                        "modulate.probe" => probe(col, &s, &op.params, &luts[op.luts["lut"]]),
+                                        _ => focus(col, &s, &op.params, &args(op)),
+                                    };
                                 }
                             }
                         }
-                        cols.push(col);
                     }
-                    let c = combine(&combine_kind, &combine_p, &cols[..plan.combine_inputs]);
-                    let go = composite_step(&mut comp, c, &cols, inside, index, pos, hit);
-                    if !go {
-                        done = true;
-                        break;
-                    }
-                    index += 1;
-                    k += 1;
-                    t = a + (k as f32 + 0.5) * step;
+                    cols.push(col);
                 }
+                let c = combine(&combine_kind, &combine_p, &cols[..plan.combine_inputs]);
+                let go = composite_step(&mut comp, c, &cols, inside, index, pos, hit);
+                if inside > 0 {
+                    record(&comp, pos, c);
+                }
+                if !go {
+                    done = true;
+                    break;
+                }
+                index += 1;
+                k += 1;
+                t = a + (k as f32 + 0.5) * step;
             }
-            // Sections behind every sample.
-            for sec in sections.iter_mut() {
-                if !sec.2 && !done {
-                    sec.2 = true;
-                    done = !composite_step(&mut comp, sec.1, &[], 1, index, ray.origin + sec.0 * ray.dir, objects::Hit::default());
-                }
-            }
-            let result = match comp {
-                Composite::FrontToBack { two, .. } => two.finish(),
-                Composite::OpacityPeeling(op) => op.finish(),
-                Composite::SkullPeeling(sp) => sp.finish(),
-                Composite::ClippedSkullPeeling(cp) => cp.finish(),
-                Composite::Mip(b) => b,
-                Composite::Minip(l, seen) => {
-                    if seen {
-                        l
-                    } else {
-                        Vec4::ZERO
-                    }
-                }
-                Composite::Average(s, n) => {
-                    if n > 0.0 {
-                        s / n
-                    } else {
-                        Vec4::ZERO
-                    }
-                }
-                Composite::FirstHit { hit, .. } => hit,
-            };
-            out.push(result + (1.0 - result.w) * (bg.truncate() * bg.w).extend(bg.w));
         }
+        // Sections behind every sample.
+        for sec in sections.iter_mut() {
+            if !sec.2 && !done {
+                sec.2 = true;
+                let at = ray.origin + sec.0 * ray.dir;
+                done = !composite_step(&mut comp, sec.1, &[], 1, index, at, objects::Hit::default());
+                record(&comp, at, sec.1);
+            }
+        }
+        let result = match comp {
+            Composite::FrontToBack { two, .. } => two.finish(),
+            Composite::OpacityPeeling(op) => op.finish(),
+            Composite::SkullPeeling(sp) => sp.finish(),
+            Composite::ClippedSkullPeeling(cp) => cp.finish(),
+            Composite::Mip(b) => b,
+            Composite::Minip(l, seen) => {
+                if seen {
+                    l
+                } else {
+                    Vec4::ZERO
+                }
+            }
+            Composite::Average(s, n) => {
+                if n > 0.0 {
+                    s / n
+                } else {
+                    Vec4::ZERO
+                }
+            }
+            Composite::FirstHit { hit, .. } => hit,
+        };
+        out.push(result + (1.0 - result.w) * (bg.truncate() * bg.w).extend(bg.w));
     }
-    Ok(out)
+    Ok((out, trace))
 }
 
 /// A per-ray node's extra input, resolved.

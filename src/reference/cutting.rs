@@ -331,7 +331,16 @@ pub fn lens_ray(p: &Params, r: Ray, fr: &FrameCtx) -> Ray {
 }
 
 /// `ray.lens`: a focal ray's colour (premultiplied): the first visible sample, no compositing.
-pub fn lens_focal(p: &Params, ray: &Ray, ivs: &Ivs, volume: &FieldRef, lut: &[[f32; 4]], fr: &FrameCtx, sample: Sampler) -> Vec4 {
+/// The colour, and where along the ray it was found.
+pub fn lens_focal(
+    p: &Params,
+    ray: &Ray,
+    ivs: &Ivs,
+    volume: &FieldRef,
+    lut: &[[f32; 4]],
+    fr: &FrameCtx,
+    sample: Sampler,
+) -> (Vec4, Option<Vec3>) {
     let mut budget = fr.max_samples;
     for &(a, b) in &ivs.0 {
         let mut k = 0u32;
@@ -341,14 +350,15 @@ pub fn lens_focal(p: &Params, ray: &Ray, ivs: &Ivs, volume: &FieldRef, lut: &[[f
                 break;
             }
             budget -= 1;
-            let c = lut_at(lut, p, field_value(volume, ray.origin + t * ray.dir, sample));
+            let at = ray.origin + t * ray.dir;
+            let c = lut_at(lut, p, field_value(volume, at, sample));
             if c.w >= f(p, "threshold") && c.w > 0.0 {
-                return c.truncate().extend(1.0);
+                return (c.truncate().extend(1.0), Some(at));
             }
             k += 1;
         }
     }
-    Vec4::ZERO
+    (Vec4::ZERO, None)
 }
 
 /// `interval.idvr_frustum`, pass 1: (deepest VOI t, VOI length, first VOI t, hit).

@@ -45,6 +45,10 @@ impl OpacityPeeling {
     pub fn finish(&self) -> Vec4 {
         if self.layer == self.show { self.acc } else { Vec4::ZERO }
     }
+    /// The opacity of the layer being accumulated.
+    pub fn alpha(&self) -> f32 {
+        self.acc.w
+    }
 }
 
 pub struct SkullPeeling {
@@ -230,5 +234,9 @@ impl ClippedSkullPeeling {
     }
     pub fn finish(&self) -> Vec4 {
         if self.region == Region::Brain { self.peel.finish() } else { self.acc }
+    }
+    /// The opacity accumulated so far in this pixel's region.
+    pub fn alpha(&self) -> f32 {
+        if self.region == Region::Brain { self.peel.alpha() } else { self.acc.w }
     }
 }

@@ -995,91 +995,31 @@ impl Viewer {
         }
     }
 
-    /// Double-click on the 3D view: the first sample along the pixel's ray
-    /// whose classified opacity (the chain's lut1d table over its window,
-    /// times its opacity) exceeds 0.1, or where the opacity accumulated front
-    /// to back reaches ½, marched on the CPU through the
-    /// volumes' file affines at half the smallest voxel spacing (clip and
-    /// registration nodes are not applied). The focus point
-    /// (`control.point`) and the crosshair move there.
+    /// Double-click (or Shift + move) on the 3D view: the point the pixel's
+    /// ray makes its colour at, cast by the CPU reference exactly as the
+    /// shader casts it (`reference::pick`: clips, cuts, registration,
+    /// peeling, segmented objects, lenses), at the view's full size in
+    /// points. The crosshair, the focus point (`control.point`) and the
+    /// probe's and lens's centres move there.
     fn pick(&mut self, pos: egui::Pos2, rect: egui::Rect) {
         let Some(g) = self.graph.as_ref() else { return };
-        let reg = self.reg.clone();
-        let chains = scene::chains(g, &reg);
-        let volume_of = |node: u32| {
-            let Some(Value::Str(f)) = scene::param(g, &reg, node, "file") else { return None };
-            self.volumes.get(&g.resolve_path(&f)).cloned().map(|v| (v.world_to_voxel(), v))
-        };
-        let mut layers = Vec::new();
-        // Segmented chains: the label map, and the data volume on each input.
-        let mut segmented = Vec::new();
-        for ch in &chains {
-            let Some((w2v, v)) = volume_of(ch.volume) else { continue };
-            if let Some(seg) = scene::segmented(g, &reg, ch) {
-                let data: Vec<_> = seg.inputs.iter().map(|n| n.and_then(volume_of)).collect();
-                segmented.push((seg, v, w2v, data));
-                continue;
-            }
-            let (Some(l), Some(tf)) = (ch.lut1d, scene::tf_points(g, &reg, ch)) else { continue };
-            let op = scene::param_f64(g, &reg, l, "opacity").unwrap_or(1.0) as f32;
-            layers.push((v.clone(), w2v, scene::window(g, &reg, ch, v.value_range()), tf, op));
-        }
-        let pickers: Vec<_> = segmented.iter().map(|(seg, ..)| seg.picker(&reg)).collect();
-        let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.0.clone()).chain(segmented.iter().map(|(_, v, ..)| v.clone())).collect();
-        if vols.is_empty() {
-            return;
-        }
-        let (lo, hi) = slices::bounds(&vols);
         let size = [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32];
+        let pixel = [(pos.x - rect.left()).max(0.0) as u32, (pos.y - rect.top()).max(0.0) as u32];
+        let (plan, vols) = {
+            let Ok(core) = self.core.lock() else { return };
+            let Some(p) = core.prepared.as_ref() else { return };
+            (p.plan().clone(), p.volumes.clone())
+        };
         let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
-        let Ok(core) = self.core.lock() else { return };
-        let Some(p) = core.prepared.as_ref() else { return };
-        let f = crate::render::data::frame_data(g, p.plan(), &refs, size);
-        drop(core);
-        let (o, d) = camera::pixel_ray(f.world_from_clip, [pos.x - rect.left(), pos.y - rect.top()], [rect.width(), rect.height()]);
-        let (o, d) = (o.as_dvec3(), d.as_dvec3());
-        // Ray–box interval.
-        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-        for a in 0..3 {
-            if d[a].abs() < 1e-12 {
-                if o[a] < lo[a] || o[a] > hi[a] {
-                    self.status = "the ray misses the volumes".into();
-                    return;
-                }
-                continue;
+        match crate::reference::pick(g, &self.reg, &plan, &refs, size, pixel) {
+            Ok(Some(p)) => {
+                let p = p.as_dvec3();
+                self.set_focus(p);
+                self.status = format!("picked [{:.1}, {:.1}, {:.1}] mm", p.x, p.y, p.z);
             }
-            let (u, w) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
-            t0 = t0.max(u.min(w));
-            t1 = t1.min(u.max(w));
+            Ok(None) => self.status = "nothing visible under the pointer".into(),
+            Err(e) => self.status = format!("cannot pick: {e}"),
         }
-        let step = vols.iter().flat_map(|v| v.spacing).fold(f32::INFINITY, f32::min).max(0.1) as f64 * 0.5;
-        let mut t = t0;
-        // Faint context still hides what is behind it once enough of it piles
-        // up: the pick is also taken where the accumulated opacity reaches ½.
-        let mut accumulated = 0.0f32;
-        while t < t1 {
-            let pt = o + d * t;
-            let lut_alphas = layers.iter().map(|(v, w2v, (c, w), tf, op)| {
-                let val = slices::sample(v, w2v, pt)? as f64;
-                let x = ((val - c) / w + 0.5).clamp(0.0, 1.0) as f32;
-                Some(crate::registry::presets::eval_tf(tf, x)[3] * op)
-            });
-            let object_alphas = segmented.iter().zip(&pickers).map(|((_, labels, w2v, data), picker)| {
-                let label = slices::sample(labels, w2v, pt)?;
-                let value = |k: u32| data.get(k as usize)?.as_ref().and_then(|(w2v, v)| slices::sample(v, w2v, pt));
-                Some(picker.alpha(label, pt, value))
-            });
-            for alpha in lut_alphas.chain(object_alphas).flatten() {
-                accumulated += (1.0 - accumulated) * alpha.clamp(0.0, 1.0);
-                if alpha > 0.1 || accumulated >= 0.5 {
-                    self.set_focus(pt);
-                    self.status = format!("picked [{:.1}, {:.1}, {:.1}] mm", pt.x, pt.y, pt.z);
-                    return;
-                }
-            }
-            t += step;
-        }
-        self.status = "nothing visible under the pointer".into();
     }
 
     /// Moves the crosshair, the focus point and the probe's and lens's

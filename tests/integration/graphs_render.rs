@@ -1,6 +1,7 @@
 //! Every graph in graphs/ renders on the GPU (small, coarse) and matches the
-//! CPU reference within 2/255 (bar rare outliers, see below); the images land
-//! in target/test-images/.
+//! CPU reference within 2/255 (bar rare outliers, see below), and picking a
+//! pixel that shows something picks a point; the images land in
+//! target/test-images/.
 
 use crate::common;
 use common::*;
@@ -55,6 +56,20 @@ fn every_graph_renders_and_matches_the_reference() {
         }
         if drawn < 40 * 40 / 10 {
             failures.push(format!("{name}: only {drawn} pixels differ from the corner"));
+        }
+        // Picking casts the same rays: a pixel that shows something picks a point.
+        let p = r.prepare(&g, &reg).unwrap();
+        let vols: Vec<&volgraph::volume::Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
+        let corner = cpu.get_pixel(0, 0).0;
+        for px in [[20, 20], [14, 20], [26, 20], [20, 14], [20, 26]] {
+            let shows = cpu.get_pixel(px[0], px[1]).0.iter().zip(corner).any(|(a, b)| a.abs_diff(b) > 3);
+            match volgraph::reference::pick(&g, &reg, p.plan(), &vols, [40, 40], px) {
+                Err(e) => failures.push(format!("{name}: pick at {px:?}: {e}")),
+                Ok(None) if shows => {
+                    failures.push(format!("{name}: pixel {px:?} shows {:?} but picks nothing", cpu.get_pixel(px[0], px[1])))
+                }
+                Ok(_) => {}
+            }
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

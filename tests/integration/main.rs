@@ -20,6 +20,7 @@ mod graphs_render;
 mod nodes;
 mod objects;
 mod peeling;
+mod pick;
 mod render_gpu;
 mod skull_mask;
 mod time_series;

@@ -220,3 +220,30 @@ fn real_ct_skull_peeling_removes_the_skull_in_front_of_the_brain() {
     assert!(bone_peeled * 4 < bone_plain, "peeling should remove most of the skull: {bone_peeled} of {bone_plain} bone pixels left");
     assert!(tissue_peeled > tissue_plain + 200, "peeling should reveal tissue: {tissue_peeled} vs {tissue_plain}");
 }
+
+/// A click picks what the pixel shows: with the skull peeled, the brain's
+/// surface (radius 16.4 mm; the pick is where the pixel becomes half as
+/// opaque as it ends, a sample or three into the half-transparent brain); in
+/// plain front-to-back rendering, the scalp (21.6 mm). The bone between
+/// (17.3–19.4 mm) is never picked.
+#[test]
+fn picking_through_skull_peeling_lands_on_the_brain() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    write_head(dir.path(), "head", HeadFeatures::default());
+    let eye = [80.0, 0.0, 0.0];
+    let up = [0.0, 0.0, 1.0];
+    let mut picked = Vec::new();
+    for composite in ["composite.skull_peeling", "composite.front_to_back"] {
+        let g = graph_in(dir.path(), "g.toml", &graph("head", eye, up, composite, ""));
+        let p = r.prepare(&g, &reg).unwrap();
+        let vols: Vec<&volgraph::volume::Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
+        // Pixel (20, 20) of 40 over 48 mm: the ray 0.6 mm off the axis.
+        let at = volgraph::reference::pick(&g, &reg, p.plan(), &vols, g.scene.size, [20, 20]).unwrap();
+        picked.push(at.unwrap_or_else(|| panic!("{composite}: nothing picked")));
+    }
+    let (peeled, plain) = (picked[0], picked[1]);
+    assert!((14.4..=16.9).contains(&peeled.x), "peeled: picked {peeled:?}, the brain starts at x = 16.4");
+    assert!((20.5..=22.0).contains(&plain.x), "plain: picked {plain:?}, the scalp starts at x = 21.6");
+}
