@@ -6,11 +6,12 @@ use super::camera::{self, StdView};
 use super::node_editor::NodeEditor;
 use super::scene::{self, StructureKey};
 use super::slices::{self, Axis, Slice};
-use super::tf_editor::{Histogram, TfEditor};
+use super::tf_editor::{Histogram, TfEditor, TfParams};
 use super::view3d::{Core, RayCast};
 use super::widgets::{node_params, wheel};
 use crate::diag::Diagnostics;
 use crate::graph::{Camera, SceneGraph, file as graph_file};
+use crate::objects::{DEFAULT_WINDOW_CENTER, DEFAULT_WINDOW_WIDTH};
 use crate::quicklook::QuickLook;
 use crate::registry::{ParamType, Registry};
 use crate::render::{Gpu, Renderer};
@@ -149,6 +150,8 @@ pub struct Viewer {
     /// visibility): camera moves leave it alone and cost nothing.
     slice_key: String,
     tf_editors: BTreeMap<u32, TfEditor>,
+    /// Editors of segmented objects' tables: (node, entry, component).
+    object_tf_editors: BTreeMap<(u32, usize, usize), TfEditor>,
     node_editor: NodeEditor,
     show_nodes: bool,
     wl_volume: usize,
@@ -200,6 +203,7 @@ impl Viewer {
             slices: vec![None, None, None],
             slice_key: String::new(),
             tf_editors: BTreeMap::new(),
+            object_tf_editors: BTreeMap::new(),
             node_editor: NodeEditor::default(),
             show_nodes: true,
             wl_volume: 0,
@@ -352,6 +356,7 @@ impl Viewer {
         self.pending_key = None;
         self.compile = None;
         self.tf_editors.clear();
+        self.object_tf_editors.clear();
         self.hidden_opacity.clear();
         self.node_editor = NodeEditor::default();
         self.sync_now(l.graph.clone());
@@ -771,6 +776,11 @@ impl Viewer {
                         self.edited = true;
                     }
                 }
+                if let Some(seg) = scene::segmented(&g, &reg, ch)
+                    && self.object_tables(ui, &mut g, &reg, &seg)
+                {
+                    self.edited = true;
+                }
             });
         }
         ui.separator();
@@ -804,6 +814,51 @@ impl Viewer {
             }
         }
         self.graph = Some(g);
+    }
+
+    /// A transfer-function editor per 1D table of a segmented chain's
+    /// objects (a plain object's, each `blend` entry's), over the histogram
+    /// of the data volume it reads; an edit rewrites that entry's `tf` and
+    /// window keys. Returns whether one changed.
+    fn object_tables(&mut self, ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry, seg: &scene::Segmented) -> bool {
+        let Some(Value::List(mut entries)) = scene::param(g, reg, seg.node, &seg.param) else { return false };
+        let mut changed = false;
+        for (k, entry) in entries.iter_mut().enumerate() {
+            let Value::Table(map) = entry else { continue };
+            let name = super::widgets::object_name(map, k);
+            let blended = matches!(map.get("blend"), Some(Value::List(_)));
+            let components: Vec<&mut BTreeMap<String, Value>> = match map.get_mut("blend") {
+                Some(Value::List(items)) => items.iter_mut().filter_map(|c| if let Value::Table(c) = c { Some(c) } else { None }).collect(),
+                _ => vec![map],
+            };
+            for (c, comp) in components.into_iter().enumerate() {
+                // 2D tables (`tf2d`) have no editor here.
+                if comp.contains_key("tf2d") {
+                    continue;
+                }
+                let input = comp.get("volume").and_then(|v| v.as_f64()).unwrap_or(0.0) as usize;
+                let Some(node) = seg.inputs.get(input).copied().flatten() else { continue };
+                let Some(Value::Str(f)) = scene::param(g, reg, node, "file") else { continue };
+                let Some(vol) = self.volumes.get(&g.resolve_path(&f)).cloned() else { continue };
+                let title = if blended { format!("{name}: table {c} (volume{input})") } else { format!("{name}: table") };
+                egui::CollapsingHeader::new(title).id_salt(("object table", seg.node, k, c)).show(ui, |ui| {
+                    let mut p = TfParams {
+                        tf: comp.get("tf").cloned().unwrap_or_else(|| Value::Str("gray".into())),
+                        window_center: comp.get("window_center").and_then(|v| v.as_f64()).unwrap_or(DEFAULT_WINDOW_CENTER as f64),
+                        window_width: comp.get("window_width").and_then(|v| v.as_f64()).unwrap_or(DEFAULT_WINDOW_WIDTH as f64),
+                    };
+                    let hist = self.hists.entry(vol.source.clone()).or_insert_with(|| Histogram::of(&vol));
+                    let editor = self.object_tf_editors.entry((seg.node, k, c)).or_default();
+                    if editor.edit(ui, reg, egui::Id::new(("object tf", seg.node, k, c)), &mut p, &vol, hist) {
+                        comp.insert("tf".into(), p.tf);
+                        comp.insert("window_center".into(), Value::Float(p.window_center));
+                        comp.insert("window_width".into(), Value::Float(p.window_width));
+                        changed = true;
+                    }
+                });
+            }
+        }
+        changed && scene::set_param(g, seg.node, &seg.param, Value::List(entries))
     }
 
     fn central(&mut self, ui: &mut egui::Ui, now: f64) {

@@ -132,12 +132,15 @@ pub fn window(g: &SceneGraph, reg: &Registry, chain: &Chain, range: (f32, f32)) 
 
 /// The chain's transfer-function points (its lut1d's `tf`), if it has any.
 pub fn tf_points(g: &SceneGraph, reg: &Registry, chain: &Chain) -> Option<Vec<crate::registry::presets::TfPoint>> {
-    let v = param(g, reg, chain.lut1d?, "tf")?;
-    let src = match v {
-        Value::Str(s) => crate::registry::presets::TfSource::Named(s),
-        other => crate::registry::presets::TfSource::Points(crate::value::tf_points(&other).ok()?),
-    };
-    reg.resolve_tf(&src)
+    reg.resolve_tf(&tf_source(&param(g, reg, chain.lut1d?, "tf")?)?)
+}
+
+/// A `tf` value as a table source: a colour map or preset name, or points.
+pub fn tf_source(v: &Value) -> Option<crate::registry::presets::TfSource> {
+    Some(match v {
+        Value::Str(s) => crate::registry::presets::TfSource::Named(s.clone()),
+        other => crate::registry::presets::TfSource::Points(crate::value::tf_points(other).ok()?),
+    })
 }
 
 /// A segmented chain: its classify node holds an object list (`type =
@@ -145,6 +148,8 @@ pub fn tf_points(g: &SceneGraph, reg: &Registry, chain: &Chain) -> Option<Vec<cr
 /// to objects, each drawn from one of the node's data volumes.
 pub struct Segmented {
     pub node: u32,
+    /// The node's `objects` parameter.
+    pub param: String,
     pub table: crate::objects::ObjectTable,
     /// The volume node on each `volume{k}` input, if one is connected.
     pub inputs: Vec<Option<u32>>,
@@ -157,7 +162,7 @@ pub fn segmented(g: &SceneGraph, reg: &Registry, chain: &Chain) -> Option<Segmen
         let spec = reg.kind(&g.node(id)?.kind)?.objects_param()?;
         let table = crate::objects::ObjectTable::parse(&param(g, reg, id, &spec.name)?).ok()?;
         let inputs = (0..crate::objects::MAX_VOLUMES).map(|k| g.inputs(id, &format!("volume{k}")).first().copied()).collect();
-        Some(Segmented { node: id, table, inputs })
+        Some(Segmented { node: id, param: spec.name.clone(), table, inputs })
     })
 }
 

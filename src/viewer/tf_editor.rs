@@ -1,9 +1,10 @@
-//! The transfer-function editor of a `classify.lut1d` node: control points
-//! (x across the window, opacity up) over the volume's histogram, a colour
-//! per point, presets from the modality files and colour maps, and the
-//! Gaussian-mixture auto TF ([`crate::autotf`]). Edits write the node's `tf`,
-//! `window_center` and `window_width` parameters: LUT rows and uniforms,
-//! never a new pipeline.
+//! The transfer-function editor of a `classify.lut1d` node or of one
+//! segmented object's table: control points (x across the window, opacity
+//! up) over the volume's histogram, a colour per point, presets from the
+//! modality files and colour maps, and the Gaussian-mixture auto TF
+//! ([`crate::autotf`]). Edits write a table and its window (the node's `tf`,
+//! `window_center` and `window_width` parameters, or the object entry's
+//! keys of the same names): LUT rows and uniforms, never a new pipeline.
 
 use super::scene;
 use crate::graph::SceneGraph;
@@ -62,17 +63,42 @@ pub fn points_value(points: &[TfPoint]) -> Value {
     )
 }
 
+/// What the editor edits: a table (a colour map or preset name, or points)
+/// and the window of data values it spans.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TfParams {
+    pub tf: Value,
+    pub window_center: f64,
+    pub window_width: f64,
+}
+
 impl TfEditor {
     /// Shows the editor for node `id` (a classify.lut1d); returns whether a parameter changed.
     pub fn show(&mut self, ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry, id: u32, vol: &Volume, hist: &Histogram) -> bool {
+        let mut p = TfParams {
+            tf: scene::param(g, reg, id, "tf").unwrap_or_else(|| Value::Str("gray".into())),
+            window_center: scene::param_f64(g, reg, id, "window_center").unwrap_or(0.5),
+            window_width: scene::param_f64(g, reg, id, "window_width").unwrap_or(1.0),
+        };
+        if !self.edit(ui, reg, egui::Id::new(("lut1d", id)), &mut p, vol, hist) {
+            return false;
+        }
+        scene::set_param(g, id, "tf", p.tf);
+        scene::set_param(g, id, "window_center", Value::Float(p.window_center));
+        scene::set_param(g, id, "window_width", Value::Float(p.window_width));
+        true
+    }
+
+    /// Shows the editor for the table `p` of volume `vol`; `salt` keeps its
+    /// widgets apart from other editors'. Returns whether `p` changed.
+    pub fn edit(&mut self, ui: &mut egui::Ui, reg: &Registry, salt: egui::Id, p: &mut TfParams, vol: &Volume, hist: &Histogram) -> bool {
         let mut changed = false;
-        let chain = scene::Chain { volume: 0, nodes: vec![id], lut1d: Some(id) };
-        let Some(mut points) = scene::tf_points(g, reg, &chain) else {
+        let Some(mut points) = scene::tf_source(&p.tf).and_then(|src| reg.resolve_tf(&src)) else {
             ui.colored_label(egui::Color32::LIGHT_RED, "the transfer function does not resolve");
             return false;
         };
-        let c = scene::param_f64(g, reg, id, "window_center").unwrap_or(0.5);
-        let w = scene::param_f64(g, reg, id, "window_width").unwrap_or(1.0).max(1e-9);
+        let c = p.window_center;
+        let w = p.window_width.max(1e-9);
 
         let (rect, resp) = ui.allocate_exact_size(egui::vec2(ui.available_width().max(120.0), 90.0), egui::Sense::click_and_drag());
         let painter = ui.painter_at(rect);
@@ -161,29 +187,27 @@ impl TfEditor {
             }
         });
         if changed {
-            scene::set_param(g, id, "tf", points_value(&points));
+            p.tf = points_value(&points);
         }
         ui.horizontal(|ui| {
-            egui::ComboBox::from_id_salt(("tf preset", id)).selected_text("preset…").show_ui(ui, |ui| {
-                for p in reg.presets() {
-                    if ui.selectable_label(false, format!("{} (modality)", p.name)).clicked() {
-                        scene::set_param(g, id, "tf", Value::Str(p.name.clone()));
-                        let (pc, pw) = match p.auto_window {
+            egui::ComboBox::from_id_salt(salt.with("tf preset")).selected_text("preset…").show_ui(ui, |ui| {
+                for preset in reg.presets() {
+                    if ui.selectable_label(false, format!("{} (modality)", preset.name)).clicked() {
+                        p.tf = Value::Str(preset.name.clone());
+                        (p.window_center, p.window_width) = match preset.auto_window {
                             Some((a, b)) => {
                                 let q = crate::quicklook::percentiles(vol, &[a, b]);
                                 ((q[0] + q[1]) / 2.0, (q[1] - q[0]).max(1e-6))
                             }
-                            None => p.window,
+                            None => preset.window,
                         };
-                        scene::set_param(g, id, "window_center", Value::Float(pc));
-                        scene::set_param(g, id, "window_width", Value::Float(pw));
                         self.selected = None;
                         changed = true;
                     }
                 }
                 for m in reg.colormaps() {
                     if ui.selectable_label(false, &m.name).clicked() {
-                        scene::set_param(g, id, "tf", Value::Str(m.name.clone()));
+                        p.tf = Value::Str(m.name.clone());
                         self.selected = None;
                         changed = true;
                     }
@@ -199,9 +223,8 @@ impl TfEditor {
                 {
                     Ok(gmm) => {
                         let tf = crate::autotf::derive_tf(&gmm);
-                        scene::set_param(g, id, "tf", points_value(&tf.points));
-                        scene::set_param(g, id, "window_center", Value::Float(tf.window_center));
-                        scene::set_param(g, id, "window_width", Value::Float(tf.window_width));
+                        p.tf = points_value(&tf.points);
+                        (p.window_center, p.window_width) = (tf.window_center, tf.window_width);
                         self.message = Some(format!("{} classes, thresholds {:?}", gmm.components.len(), tf.thresholds));
                         self.selected = None;
                         changed = true;

@@ -152,7 +152,7 @@ fn objects_editor(ui: &mut egui::Ui, node: u32, p: &ParamSpec, v: Option<Value>)
 
 /// An entry's name as the viewer shows it: its `name`, "background", or
 /// its object number (entries are objects 1, 2, …).
-fn object_name(map: &BTreeMap<String, Value>, k: usize) -> String {
+pub(crate) fn object_name(map: &BTreeMap<String, Value>, k: usize) -> String {
     match (map.get("name"), map.get("background")) {
         (Some(Value::Str(n)), _) => n.clone(),
         (_, Some(Value::Bool(true))) => "background".into(),

@@ -590,3 +590,45 @@ fn double_click_picks_segmented_objects_and_sees_through_hidden_ones() {
     assert!(second.distance(eye) > first.distance(eye) + 1.0, "{name} hidden, the pick went deeper: {first:?} then {second:?}");
     eprintln!("picked {name} at {first:?}; with it hidden, {} at {second:?}", names[&l2]);
 }
+
+/// Each segmented object's table has the transfer-function editor: picking
+/// the "hot" colour map for the arteries rewrites that entry's `tf` (and
+/// nothing else of the list), builds no pipeline, and the view then matches
+/// the CPU reference of the edited case.
+#[test]
+fn an_object_table_takes_a_colour_map_from_its_editor() {
+    let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/segmented_multivolume.toml"))) else { return };
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let objects = |h: &Harness<'static, Viewer>| match h.state().graph().unwrap().node(10).unwrap().params.get("objects") {
+        Some(volgraph::value::Value::List(v)) => v.clone(),
+        other => panic!("objects: {other:?}"),
+    };
+    let original = objects(&h);
+    let builds = h.state().pipeline_builds();
+    let before = h.state().render_image([48, 48]).expect("render");
+    h.get_by_label("arteries: table").click_accesskit();
+    h.run_steps(2);
+    h.get_by_value("preset…").click_accesskit();
+    h.run_steps(2);
+    h.get_by_label("hot").click_accesskit();
+    settle(&mut h);
+    let edited = objects(&h);
+    let volgraph::value::Value::Table(arteries) = &edited[3] else { panic!("entry 3: {:?}", edited[3]) };
+    assert_eq!(arteries.get("tf"), Some(&volgraph::value::Value::Str("hot".into())), "{arteries:?}");
+    for (k, (a, b)) in original.iter().zip(&edited).enumerate() {
+        if k != 3 {
+            assert_eq!(a, b, "entry {k} is untouched");
+        }
+    }
+    assert_eq!(h.state().pipeline_builds(), builds, "a table edit built a pipeline");
+    let after = h.state().render_image([48, 48]).expect("render");
+    common::keep(&after, "viewer_objects_arteries_hot.png");
+    assert!(differing(&before, &after) > 10, "the arteries' colour changed ({} pixels)", differing(&before, &after));
+    let Some(mut r) = common::renderer() else { return };
+    let mut g = h.state().graph().unwrap().clone();
+    g.scene.size = [48, 48];
+    let (gpu, cpu) = common::gpu_and_reference(&mut r, &g, &common::registry());
+    assert_eq!(common::max_diff(&gpu, &after), 0, "the viewer renders the edited case");
+    let over: Vec<u8> = gpu.as_raw().iter().zip(cpu.as_raw()).map(|(a, b)| a.abs_diff(*b)).filter(|d| *d > 2).collect();
+    assert!(over.len() * 200 <= gpu.as_raw().len() && over.iter().all(|d| *d <= 8), "GPU vs reference: {over:?}");
+}
