@@ -1073,8 +1073,78 @@ impl Viewer {
                 self.status = format!("picked [{:.1}, {:.1}, {:.1}] mm", p.x, p.y, p.z);
             }
             Ok(None) => self.status = "nothing visible under the pointer".into(),
-            Err(e) => self.status = format!("cannot pick: {e}"),
+            // A kind the reference does not model (one from `--nodes`): an
+            // approximate pick through the lut1d tables, said as such.
+            Err(e) => match self.pick_by_tables(pos, rect) {
+                Some(p) => {
+                    self.set_focus(p);
+                    self.status = format!("picked [{:.1}, {:.1}, {:.1}] mm (approximate: {e})", p.x, p.y, p.z);
+                }
+                None => self.status = format!("nothing visible under the pointer (approximate: {e})"),
+            },
         }
+    }
+
+    /// The approximate pick for graphs the reference cannot cast: along the
+    /// pixel's ray through the volumes' file affines (no clips, cuts or
+    /// registration), the first sample whose lut1d opacity exceeds 0.1, or
+    /// where the opacity accumulated front to back reaches ½.
+    fn pick_by_tables(&self, pos: egui::Pos2, rect: egui::Rect) -> Option<DVec3> {
+        let g = self.graph.as_ref()?;
+        let mut layers = Vec::new();
+        for ch in &scene::chains(g, &self.reg) {
+            let Some(Value::Str(f)) = scene::param(g, &self.reg, ch.volume, "file") else { continue };
+            let Some(v) = self.volumes.get(&g.resolve_path(&f)).cloned() else { continue };
+            let (Some(l), Some(tf)) = (ch.lut1d, scene::tf_points(g, &self.reg, ch)) else { continue };
+            let op = scene::param_f64(g, &self.reg, l, "opacity").unwrap_or(1.0) as f32;
+            layers.push((v.clone(), v.world_to_voxel(), scene::window(g, &self.reg, ch, v.value_range()), tf, op));
+        }
+        let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.0.clone()).collect();
+        if vols.is_empty() {
+            return None;
+        }
+        let (lo, hi) = slices::bounds(&vols);
+        let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
+        let f = {
+            let core = self.core.lock().ok()?;
+            crate::render::data::frame_data(
+                g,
+                core.prepared.as_ref()?.plan(),
+                &refs,
+                [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32],
+            )
+        };
+        let (o, d) = camera::pixel_ray(f.world_from_clip, [pos.x - rect.left(), pos.y - rect.top()], [rect.width(), rect.height()]);
+        let (o, d) = (o.as_dvec3(), d.as_dvec3());
+        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+        for a in 0..3 {
+            if d[a].abs() < 1e-12 {
+                if o[a] < lo[a] || o[a] > hi[a] {
+                    return None;
+                }
+                continue;
+            }
+            let (u, w) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
+            t0 = t0.max(u.min(w));
+            t1 = t1.min(u.max(w));
+        }
+        let step = vols.iter().flat_map(|v| v.spacing).fold(f32::INFINITY, f32::min).max(0.1) as f64 * 0.5;
+        let mut accumulated = 0.0f32;
+        let mut t = t0;
+        while t < t1 {
+            let pt = o + d * t;
+            for (v, w2v, (c, w), tf, op) in &layers {
+                let Some(val) = slices::sample(v, w2v, pt) else { continue };
+                let x = ((val as f64 - c) / w + 0.5).clamp(0.0, 1.0) as f32;
+                let alpha = crate::registry::presets::eval_tf(tf, x)[3] * op;
+                accumulated += (1.0 - accumulated) * alpha.clamp(0.0, 1.0);
+                if alpha > 0.1 || accumulated >= 0.5 {
+                    return Some(pt);
+                }
+            }
+            t += step;
+        }
+        None
     }
 
     /// Moves the crosshair, the focus point and the probe's and lens's

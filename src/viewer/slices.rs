@@ -126,7 +126,7 @@ impl Slice {
 }
 
 /// Volume `v`'s value at world point `p` (nearest voxel; none outside).
-fn sample(v: &Volume, w2v: &glam::DMat4, p: DVec3) -> Option<f32> {
+pub(crate) fn sample(v: &Volume, w2v: &glam::DMat4, p: DVec3) -> Option<f32> {
     let ijk = w2v.transform_point3(p);
     let (i, j, k) = (ijk.x.round(), ijk.y.round(), ijk.z.round());
     if i < 0.0 || j < 0.0 || k < 0.0 || i >= v.dims[0] as f64 || j >= v.dims[1] as f64 || k >= v.dims[2] as f64 {

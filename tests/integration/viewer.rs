@@ -17,13 +17,17 @@ fn harness() -> Option<Harness<'static, Viewer>> {
 }
 
 fn harness_on(source: Source) -> Option<Harness<'static, Viewer>> {
+    harness_with(source, common::registry())
+}
+
+fn harness_with(source: Source, reg: volgraph::registry::Registry) -> Option<Harness<'static, Viewer>> {
     if std::env::var_os("VOLGRAPH_SKIP_GPU").is_some() {
         eprintln!("skipping viewer test (VOLGRAPH_SKIP_GPU is set)");
         return None;
     }
     let rs = egui_kittest::wgpu::create_render_state(egui_kittest::wgpu::default_wgpu_setup(), egui_wgpu::RendererOptions::PREDICTABLE);
     let opts = ViewerOptions { max_res: 96, ..Default::default() };
-    let viewer = Viewer::new(rs.clone(), common::registry(), source, opts);
+    let viewer = Viewer::new(rs.clone(), reg, source, opts);
     let mut h = Harness::builder()
         .with_size(egui::vec2(800.0, 600.0))
         // 0.1 s per step: two clicks one step apart make a double-click (egui: < 0.3 s).
@@ -631,4 +635,53 @@ fn an_object_table_takes_a_colour_map_from_its_editor() {
     assert_eq!(common::max_diff(&gpu, &after), 0, "the viewer renders the edited case");
     let over: Vec<u8> = gpu.as_raw().iter().zip(cpu.as_raw()).map(|(a, b)| a.abs_diff(*b)).filter(|d| *d > 2).collect();
     assert!(over.len() * 200 <= gpu.as_raw().len() && over.iter().all(|d| *d <= 8), "GPU vs reference: {over:?}");
+}
+
+/// A kind the CPU reference does not model (a user's, from `--nodes`):
+/// picking falls back to the lut1d tables along the ray and says that it
+/// is approximate, instead of failing.
+#[test]
+fn picking_a_user_kind_falls_back_to_an_approximate_pick() {
+    let dir = tempfile::tempdir().unwrap();
+    let nodes = dir.path().join("nodes/classify");
+    std::fs::create_dir_all(&nodes).unwrap();
+    std::fs::write(
+        nodes.join("ramp.toml"),
+        "kind = \"classify.ramp\"\nstage = \"classify\"\ndoc = \"A faint grey ramp.\"\nbody = \"ramp.wgsl\"\n",
+    )
+    .unwrap();
+    std::fs::write(
+        nodes.join("ramp.wgsl"),
+        "fn classify(s: Sample, p: Params) -> vec4f { return vec4f(vec3f(s.value), 0.02 * s.value); }\n",
+    )
+    .unwrap();
+    let reg = volgraph::registry::Registry::with_dirs(&[dir.path().join("nodes")]).unwrap_or_else(|d| panic!("{d}"));
+    common::blob_and_tube(dir.path());
+    let text = common::G::new(48, "perspective", common::PERSP, common::UPZ, "")
+        .node(1, "volume", "", "file = \"blob.nii\"")
+        .node(2, "classify.ramp", "in = 1", "")
+        .node(3, "volume", "", "file = \"tube.nii\"")
+        .node(4, "classify.lut1d", "in = 3", "tf = \"hot\", window_center = 0.5, window_width = 0.2")
+        .node(5, "combine.linear", "in = [2, 4]", "")
+        .node(6, "composite.front_to_back", "in = 5", "");
+    let case = dir.path().join("case.toml");
+    std::fs::write(&case, &text.text).unwrap();
+    let Some(mut h) = harness_with(Source::Graph(case), reg) else { return };
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let before = h.state().crosshair();
+    // The tube runs along z at x = 3, y = −2: the view's centre looks at the origin, past it;
+    // pick where the tube is drawn instead, found in the rendered view.
+    let img = view3d(&mut h);
+    let r = h.state().view3d_rect();
+    let (w, hgt) = (img.width() as f32, img.height() as f32);
+    let hot = img.enumerate_pixels().find(|(_, _, p)| p[0] > 150 && p[2] < 80).map(|(x, y, _)| (x as f32, y as f32));
+    let (x, y) = hot.expect("the tube shows in hot colours");
+    double_click(&mut h, r.min + egui::vec2(x / w * r.width(), y / hgt * r.height()));
+    let status = h.state().status().to_string();
+    assert!(status.starts_with("picked") && status.contains("approximate") && status.contains("classify.ramp"), "{status}");
+    let p = h.state().crosshair();
+    assert!(p.distance(before) > 1.0, "the crosshair moved: {p:?}");
+    // On the tube: within its 3 mm radius of the axis (x = 3, y = −2), give or take a voxel.
+    let off_axis = ((p.x - 3.0).powi(2) + (p.y + 2.0).powi(2)).sqrt();
+    assert!(off_axis < 4.5, "picked {p:?}, {off_axis:.1} mm from the tube's axis");
 }
