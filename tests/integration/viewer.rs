@@ -462,6 +462,27 @@ fn capture_mask_from_this_view_copies_the_camera() {
     assert_eq!(saved.node(3).unwrap().params.get("eye"), g.node(3).unwrap().params.get("eye"), "the capture view is saved with the case");
 }
 
+/// The object list of the segmented case's `classify.objects` (node 10).
+fn segmented_objects(h: &Harness<'static, Viewer>) -> Vec<volgraph::value::Value> {
+    match h.state().graph().unwrap().node(10).unwrap().params.get("objects") {
+        Some(volgraph::value::Value::List(v)) => v.clone(),
+        other => panic!("objects: {other:?}"),
+    }
+}
+
+/// `img` (the viewer's 48² render) is the renderer's image of the viewer's
+/// case, and that is the CPU reference's within the real-data tolerance of
+/// graphs_render (≤ 0.5 % of channels over 2/255, none over 8).
+fn matches_the_reference(h: &Harness<'static, Viewer>, img: &image::RgbaImage) {
+    let Some(mut r) = common::renderer() else { return };
+    let mut g = h.state().graph().unwrap().clone();
+    g.scene.size = [48, 48];
+    let (gpu, cpu) = common::gpu_and_reference(&mut r, &g, &common::registry());
+    assert_eq!(common::max_diff(&gpu, img), 0, "the viewer renders the edited case");
+    let over: Vec<u8> = gpu.as_raw().iter().zip(cpu.as_raw()).map(|(a, b)| a.abs_diff(*b)).filter(|d| *d > 2).collect();
+    assert!(over.len() * 200 <= gpu.as_raw().len() && over.iter().all(|d| *d <= 8), "GPU vs reference: {over:?}");
+}
+
 /// The side panel's object list for `classify.objects`: unticking an object
 /// (its checkbox is named after it) hides it — a uniform write, no pipeline
 /// — the 3D view then matches the CPU reference of the edited case, and the
@@ -471,17 +492,13 @@ fn capture_mask_from_this_view_copies_the_camera() {
 fn the_object_list_hides_an_object_without_a_pipeline() {
     let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/segmented_multivolume.toml"))) else { return };
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
-    let objects = |h: &Harness<'static, Viewer>| match h.state().graph().unwrap().node(10).unwrap().params.get("objects") {
-        Some(volgraph::value::Value::List(v)) => v.clone(),
-        other => panic!("objects: {other:?}"),
-    };
-    let original = objects(&h);
+    let original = segmented_objects(&h);
     let builds = h.state().pipeline_builds();
     let shown = h.state().render_image([48, 48]).expect("render");
     let slices_shown = slice(&mut h, Axis::Axial);
     h.get_by_label("white matter").click_accesskit();
     settle(&mut h);
-    let edited = objects(&h);
+    let edited = segmented_objects(&h);
     let volgraph::value::Value::Table(wm) = &edited[1] else { panic!("entry 1: {:?}", edited[1]) };
     assert_eq!(wm.get("visible"), Some(&volgraph::value::Value::Bool(false)), "white matter is hidden");
     let volgraph::value::Value::Table(wm0) = &original[1] else { unreachable!() };
@@ -509,13 +526,7 @@ fn the_object_list_hides_an_object_without_a_pipeline() {
     );
     assert!(differing(&shown, &hidden) > 20, "hiding white matter changed {} pixels", differing(&shown, &hidden));
     // Against the CPU reference of the edited case (real data: graphs_render's tolerance).
-    let Some(mut r) = common::renderer() else { return };
-    let mut g = h.state().graph().unwrap().clone();
-    g.scene.size = [48, 48];
-    let (gpu, cpu) = common::gpu_and_reference(&mut r, &g, &common::registry());
-    assert_eq!(common::max_diff(&gpu, &hidden), 0, "the viewer renders the edited case");
-    let over: Vec<u8> = gpu.as_raw().iter().zip(cpu.as_raw()).map(|(a, b)| a.abs_diff(*b)).filter(|d| *d > 2).collect();
-    assert!(over.len() * 200 <= gpu.as_raw().len() && over.iter().all(|d| *d <= 8), "GPU vs reference: {over:?}");
+    matches_the_reference(&h, &hidden);
     // Ticking it again restores the image exactly.
     h.get_by_label("white matter").click_accesskit();
     settle(&mut h);
@@ -526,7 +537,11 @@ fn the_object_list_hides_an_object_without_a_pipeline() {
     settle(&mut h);
     h.state_mut().save_case(&case).expect("save");
     let saved = volgraph::graph::file::load(&case).unwrap_or_else(|d| panic!("{}", d.render(&[])));
-    assert_eq!(saved.node(10).unwrap().params.get("objects"), Some(&volgraph::value::Value::List(objects(&h))), "the object list is saved");
+    assert_eq!(
+        saved.node(10).unwrap().params.get("objects"),
+        Some(&volgraph::value::Value::List(segmented_objects(&h))),
+        "the object list is saved"
+    );
 }
 
 /// Two clicks a step apart at `pos`: a double-click.
@@ -603,11 +618,7 @@ fn double_click_picks_segmented_objects_and_sees_through_hidden_ones() {
 fn an_object_table_takes_a_colour_map_from_its_editor() {
     let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/segmented_multivolume.toml"))) else { return };
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
-    let objects = |h: &Harness<'static, Viewer>| match h.state().graph().unwrap().node(10).unwrap().params.get("objects") {
-        Some(volgraph::value::Value::List(v)) => v.clone(),
-        other => panic!("objects: {other:?}"),
-    };
-    let original = objects(&h);
+    let original = segmented_objects(&h);
     let builds = h.state().pipeline_builds();
     let before = h.state().render_image([48, 48]).expect("render");
     h.get_by_label("arteries: table").click_accesskit();
@@ -616,7 +627,7 @@ fn an_object_table_takes_a_colour_map_from_its_editor() {
     h.run_steps(2);
     h.get_by_label("hot").click_accesskit();
     settle(&mut h);
-    let edited = objects(&h);
+    let edited = segmented_objects(&h);
     let volgraph::value::Value::Table(arteries) = &edited[3] else { panic!("entry 3: {:?}", edited[3]) };
     assert_eq!(arteries.get("tf"), Some(&volgraph::value::Value::Str("hot".into())), "{arteries:?}");
     for (k, (a, b)) in original.iter().zip(&edited).enumerate() {
@@ -628,13 +639,7 @@ fn an_object_table_takes_a_colour_map_from_its_editor() {
     let after = h.state().render_image([48, 48]).expect("render");
     common::keep(&after, "viewer_objects_arteries_hot.png");
     assert!(differing(&before, &after) > 10, "the arteries' colour changed ({} pixels)", differing(&before, &after));
-    let Some(mut r) = common::renderer() else { return };
-    let mut g = h.state().graph().unwrap().clone();
-    g.scene.size = [48, 48];
-    let (gpu, cpu) = common::gpu_and_reference(&mut r, &g, &common::registry());
-    assert_eq!(common::max_diff(&gpu, &after), 0, "the viewer renders the edited case");
-    let over: Vec<u8> = gpu.as_raw().iter().zip(cpu.as_raw()).map(|(a, b)| a.abs_diff(*b)).filter(|d| *d > 2).collect();
-    assert!(over.len() * 200 <= gpu.as_raw().len() && over.iter().all(|d| *d <= 8), "GPU vs reference: {over:?}");
+    matches_the_reference(&h, &after);
 }
 
 /// A kind the CPU reference does not model (a user's, from `--nodes`):
