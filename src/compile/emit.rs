@@ -379,7 +379,7 @@ fn emit_pre_pass(o: &mut Out, plan: &Plan, node: u32) {
 /// sampled there (0 outside its grid), as a `Sample`; each rgba input as its
 /// chain's colour at the sample (`in_loop`), or clear for a section, which
 /// is no sample of any chain.
-fn composite_extras(plan: &Plan, comp: u32, pos: &str, in_loop: bool) -> String {
+fn composite_extras(plan: &Plan, comp: u32, pos: &str, in_loop: bool, reg: &Registry) -> String {
     let Some(r) = plan.per_ray.iter().find(|r| r.node == comp) else { return String::new() };
     let mut s = String::new();
     for (j, e) in r.extras.iter().enumerate() {
@@ -391,14 +391,15 @@ fn composite_extras(plan: &Plan, comp: u32, pos: &str, in_loop: bool) -> String 
             ExtraSource::Chain { .. } => s.push_str(", vec4f(0.0)"),
             // An optional field left open reads as value 0 everywhere.
             ExtraSource::Unconnected => s.push_str(&format!(", Sample(0.0, vec3f(0.0), vec3f(0.0), {pos}, vec3f(0.0), 0u, 0u)")),
-            ExtraSource::Control { .. } | ExtraSource::Intervals { .. } => {}
+            ExtraSource::Control { node: ctl, ty } => s.push_str(&format!(", {}", control_value(*ctl, ty, reg))),
+            ExtraSource::Intervals { .. } => {}
         }
     }
     s
 }
 
 /// Composites section `sec` once, when `when` first holds.
-fn emit_section_composite(o: &mut Out, plan: &Plan, sec: u32, comp: u32, when: &str, indent: usize) {
+fn emit_section_composite(o: &mut Out, plan: &Plan, sec: u32, comp: u32, when: &str, indent: usize, reg: &Registry) {
     o.line(indent, &format!("if (!sdone{sec} && !done && {when}) {{"), Some(sec));
     o.line(indent + 1, &format!("sdone{sec} = true;"), Some(sec));
     o.line(
@@ -406,7 +407,7 @@ fn emit_section_composite(o: &mut Out, plan: &Plan, sec: u32, comp: u32, when: &
         &format!("let sctx{sec} = SampleCtx(st{sec}, step, ray.origin + st{sec} * ray.dir, -ray.dir, index, 1u, ObjectHit(0u, 0u, 0.0));"),
         Some(sec),
     );
-    let cx = composite_extras(plan, comp, &format!("sctx{sec}.pos"), false);
+    let cx = composite_extras(plan, comp, &format!("sctx{sec}.pos"), false, reg);
     o.line(indent + 1, &format!("if (!n{comp}_composite(&st, sc{sec}, sctx{sec}, params.n{comp}{cx})) {{ done = true; }}"), Some(sec));
     o.line(indent, "}", Some(sec));
 }
@@ -666,7 +667,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(3, "if (t > t_end || index >= max_samples) { break; }", None);
     o.line(3, "let pos = ray.origin + t * ray.dir;", None);
     for sec in &plan.sections {
-        emit_section_composite(o, plan, *sec, comp, &format!("t >= st{sec}"), 3);
+        emit_section_composite(o, plan, *sec, comp, &format!("t >= st{sec}"), 3, reg);
     }
     o.line(3, "var inside = 0u;", None);
     o.line(3, "var obj = ObjectHit(0u, 0u, 0.0);", None);
@@ -687,7 +688,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     let ss = (0..m).map(|c| format!("s{c}")).collect::<Vec<_>>().join(", ");
     o.line(3, &format!("let c = n{comb}_combine(array<vec4f, {m}>({cs}), array<Sample, {m}>({ss}), params.n{comb});"), Some(comb));
     o.line(3, "let ctx = SampleCtx(t, step, pos, -ray.dir, index, inside, obj);", None);
-    let cx = composite_extras(plan, comp, "pos", true);
+    let cx = composite_extras(plan, comp, "pos", true, reg);
     o.line(3, &format!("if (!n{comp}_composite(&st, c, ctx, params.n{comp}{cx})) {{ done = true; break; }}"), Some(comp));
     o.line(3, "k += 1u;", None);
     o.line(3, "index += 1u;", None);
@@ -695,7 +696,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(1, "}", None);
     // Sections behind every sample still show (unless the ray is already opaque).
     for sec in &plan.sections {
-        emit_section_composite(o, plan, *sec, comp, "true", 1);
+        emit_section_composite(o, plan, *sec, comp, "true", 1, reg);
     }
     o.line(1, &format!("let result = n{comp}_composite_finish(st, params.n{comp});"), Some(comp));
     o.line(1, "let bg = frame.background;", None);

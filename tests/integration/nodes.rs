@@ -148,3 +148,64 @@ fn broken_node_files_name_the_file() {
         assert!(text.contains(&dir.path().display().to_string()), "{what}: the error does not name the file:\n{text}");
     }
 }
+
+/// A user composite may take a control input: `composite.planar` is
+/// front-to-back compositing that skips samples in front of a plane
+/// (`composite(st, c, ctx, p, plane)`). The plane reaches it with its
+/// values, and moving it is a uniform write: beyond the data it renders
+/// exactly as `composite.front_to_back`; before the data, nothing; through
+/// the middle, half.
+#[test]
+fn a_user_composite_receives_its_control_plane() {
+    let Some(mut r) = renderer() else { return };
+    let body = std::fs::read_to_string(root().join("nodes/composite/front_to_back.wgsl")).unwrap();
+    let head = "fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params) -> bool {";
+    assert!(body.contains(head), "front_to_back.wgsl's composite() changed: update this test");
+    let body = body.replace(
+        head,
+        "fn composite(st: ptr<function, State>, c: vec4f, ctx: SampleCtx, p: Params, plane: Plane) -> bool {\n    if (dot(ctx.pos - plane.point, plane.normal) > 0.0) { return true; }",
+    );
+    let manifest = std::fs::read_to_string(root().join("nodes/composite/front_to_back.toml"))
+        .unwrap()
+        .replace("composite.front_to_back", "composite.planar")
+        .replace("front_to_back.wgsl", "planar.wgsl")
+        + "\n[inputs.plane]\ntype = \"plane\"\ndoc = \"Samples on its normal's side are skipped.\"\n";
+    let nodes = user_dir(&[("composite/planar.toml", &manifest), ("composite/planar.wgsl", &body)]);
+    let reg = Registry::with_dirs(&[nodes.path().to_path_buf()]).unwrap_or_else(|d| panic!("{d}"));
+    let dir = tempfile::tempdir().unwrap();
+    blob_and_tube(dir.path());
+    let graph = |composite: &str, inputs: &str| {
+        G::new(32, "perspective", PERSP, UPZ, "")
+            .node(1, "volume", "", "file = \"blob.nii\"")
+            .node(2, "classify.lut1d", "in = 1", "tf = \"hot\", window_center = 0.4, window_width = 0.8, opacity = 0.6")
+            .node(3, "combine.linear", "in = [2]", "")
+            .node(9, "control.plane", "", "normal = [0.0, 0.0, 1.0], point = [0.0, 0.0, 100.0]")
+            .node(4, composite, inputs, "")
+            .text
+    };
+    let plain = graph_in(dir.path(), "plain.toml", &graph("composite.front_to_back", "in = 3"));
+    let mut planar = graph_in(dir.path(), "planar.toml", &graph("composite.planar", "in = 3, plane = 9"));
+    let mut prepared = None;
+    r.sync(&mut prepared, &plain, &reg).unwrap();
+    let expected = r.render_image(prepared.as_ref().unwrap(), &plain, [32, 32]).unwrap();
+    let mut prepared = None;
+    r.sync(&mut prepared, &planar, &reg).unwrap_or_else(|d| panic!("{d}"));
+    let builds = r.pipeline_builds();
+    let mut render_with_plane_at = |z: f64| {
+        let point = volgraph::value::Value::List(vec![0.0, 0.0, z].into_iter().map(volgraph::value::Value::Float).collect());
+        planar.node_mut(9).unwrap().params.insert("point".into(), point);
+        r.sync(&mut prepared, &planar, &reg).unwrap();
+        r.render_image(prepared.as_ref().unwrap(), &planar, [32, 32]).unwrap()
+    };
+    let beyond = render_with_plane_at(100.0);
+    assert_eq!(max_diff(&beyond, &expected), 0, "with the plane beyond the data, planar is front_to_back");
+    let before = render_with_plane_at(-100.0);
+    let bg = before.get_pixel(0, 0).0;
+    assert!(before.pixels().all(|p| p.0 == bg), "with the plane before the data, every sample is skipped");
+    let half = render_with_plane_at(0.0);
+    keep(&half, "user_composite_planar_half.png");
+    let changed = half.pixels().zip(expected.pixels()).filter(|(a, b)| a != b).count();
+    let drawn = half.pixels().filter(|p| p.0 != bg).count();
+    assert!(changed > 50 && drawn > 50, "through the middle: {changed} pixels changed, {drawn} drawn");
+    assert_eq!(r.pipeline_builds(), builds, "moving the plane built a pipeline");
+}
