@@ -771,15 +771,17 @@ impl Viewer {
                         }
                     }
                 }
+                let seg = scene::segmented(&g, &reg, ch);
                 for id in ch.nodes.iter().copied().chain([ch.volume]) {
                     if node_params(ui, &mut g, &reg, id, &mut self.polygon_tool) {
                         self.edited = true;
                     }
-                }
-                if let Some(seg) = scene::segmented(&g, &reg, ch)
-                    && self.object_tables(ui, &mut g, &reg, &seg)
-                {
-                    self.edited = true;
+                    // The objects' tables right below their list.
+                    if let Some(seg) = seg.as_ref().filter(|s| s.node == id)
+                        && self.object_tables(ui, &mut g, &reg, seg)
+                    {
+                        self.edited = true;
+                    }
                 }
             });
         }
