@@ -690,3 +690,50 @@ fn picking_a_user_kind_falls_back_to_an_approximate_pick() {
     let off_axis = ((p.x - 3.0).powi(2) + (p.y + 2.0).powi(2)).sqrt();
     assert!(off_axis < 4.5, "picked {p:?}, {off_axis:.1} mm from the tube's axis");
 }
+
+/// Smooth boundaries (Beyer §5.5) are switched off while the view is
+/// dragged, as the paper does to keep rotation interactive, and back on
+/// when it is still: mid-drag the view is exactly the case with
+/// `enabled = false` at the dragged camera, after it the case as written —
+/// and neither switch builds a pipeline.
+#[test]
+fn smooth_boundaries_switch_off_while_the_view_is_dragged() {
+    let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/smooth_boundaries.toml"))) else { return };
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let Some(mut r) = common::renderer() else { return };
+    let reg = common::registry();
+    let builds = h.state().pipeline_builds();
+    let render = |r: &mut volgraph::render::Renderer, g: &volgraph::graph::SceneGraph| {
+        let p = r.prepare(g, &reg).unwrap();
+        r.render_image(&p, g, [48, 48]).unwrap()
+    };
+    let eye0 = h.state().graph().unwrap().camera.eye;
+    let c = h.state().view3d_rect().center();
+    h.hover_at(c);
+    h.step();
+    h.event(egui::Event::PointerButton { pos: c, button: egui::PointerButton::Primary, pressed: true, modifiers: egui::Modifiers::NONE });
+    for k in 1..=4 {
+        h.hover_at(c + egui::vec2(6.0 * k as f32, 0.0));
+        h.step();
+    }
+    // Mid-drag: the button is still down.
+    let mut off = h.state().graph().unwrap().clone();
+    off.node_mut(10).unwrap().params.insert("enabled".into(), volgraph::value::Value::Bool(false));
+    let dragging = h.state().render_image([48, 48]).expect("render");
+    assert_eq!(common::max_diff(&dragging, &render(&mut r, &off)), 0, "mid-drag the view is the case with smooth boundaries off");
+    let on = h.state().graph().unwrap().clone();
+    assert_ne!(on.camera.eye, eye0, "the drag orbits the camera");
+    let smooth = render(&mut r, &on);
+    assert!(differing(&dragging, &smooth) > 5, "smooth boundaries change the view ({} pixels)", differing(&dragging, &smooth));
+    h.event(egui::Event::PointerButton {
+        pos: c + egui::vec2(24.0, 0.0),
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
+    settle(&mut h);
+    assert_eq!(h.state().graph().unwrap().camera.eye, on.camera.eye, "the camera did not move after the release");
+    let still = h.state().render_image([48, 48]).expect("render");
+    assert_eq!(common::max_diff(&still, &smooth), 0, "still again, smooth boundaries are back on");
+    assert_eq!(h.state().pipeline_builds(), builds, "switching smooth boundaries built a pipeline");
+}
