@@ -169,13 +169,13 @@ pub fn segmented(g: &SceneGraph, reg: &Registry, chain: &Chain) -> Option<Segmen
 impl Segmented {
     /// The slice colour of each visible object's labels: its (first)
     /// table's colour where that table is most opaque, filled at half the
-    /// object's opacity, as 3D Slicer fills segments. The background object
-    /// (every label not listed) is not drawn.
+    /// object's opacity, as 3D Slicer fills segments. Hidden objects and the
+    /// background object (every label not listed) are not drawn; objects
+    /// never share a label (`ObjectTable::parse` refuses it).
     pub fn label_colours(&self, reg: &Registry) -> Vec<crate::viewer::slices::LabelColour> {
         let mut out = Vec::new();
         for o in self.table.objects.iter().skip(1).filter(|o| o.visible && o.opacity > 0.0) {
-            let Some(c) = o.components.first() else { continue };
-            let Some(rgba) = most_opaque(reg, &c.tf) else { continue };
+            let Some(rgba) = o.components.first().and_then(|c| most_opaque(reg, &c.tf)) else { continue };
             for &(lo, hi) in &o.labels {
                 out.push(crate::viewer::slices::LabelColour { lo, hi, rgba: [rgba[0], rgba[1], rgba[2], 0.5 * o.opacity] });
             }
@@ -210,4 +210,28 @@ pub fn polygon(g: &SceneGraph, reg: &Registry, id: u32, name: &str) -> Vec<[f64;
 
 pub fn polygon_value(pts: &[[f64; 2]]) -> Value {
     Value::List(pts.iter().map(|p| Value::List(vec![Value::Float(p[0]), Value::Float(p[1])])).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Slice fills: a visible object's labels in its table's most opaque
+    /// colour at half its opacity; a hidden object's and unlisted labels
+    /// not at all.
+    #[test]
+    fn label_fills_follow_visibility_and_opacity() {
+        let reg = Registry::builtin().expect("registry");
+        let text = r#"objects = [
+            { name = "a", labels = [[1, 3]], tf = [[0.0, 1.0, 0.0, 0.0, 0.2], [1.0, 0.0, 0.0, 1.0, 0.9]], opacity = 0.8 },
+            { name = "b", labels = [7], tf = "green", visible = false },
+        ]"#;
+        let v = Value::from_toml(&toml::from_str::<toml::Table>(text).unwrap()["objects"]).unwrap();
+        let seg = Segmented { node: 1, param: "objects".into(), table: crate::objects::ObjectTable::parse(&v).unwrap(), inputs: vec![] };
+        let colours = seg.label_colours(&reg);
+        assert_eq!(colours.len(), 1, "{colours:?}");
+        let c = colours[0];
+        assert_eq!((c.lo, c.hi), (1, 3));
+        assert_eq!(c.rgba, [0.0, 0.0, 1.0, 0.4], "blue (the table's most opaque point) at half of 0.8");
+    }
 }
