@@ -53,7 +53,7 @@ impl Out {
 }
 
 pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) {
-    let kind_of = |id: u32| reg.kind(&g.node(id).expect("planned node").kind).expect("planned kind");
+    let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     let mut o = Out { text: String::new(), map: SourceMap::default() };
     o.push(
         &format!(
@@ -118,7 +118,7 @@ pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) 
 /// Per-instance parameter structs, then the `Params` uniform holding them all
 /// (the same in every module of a graph, so one buffer serves them all).
 fn emit_params(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
-    let kind_of = |id: u32| reg.kind(&g.node(id).expect("planned node").kind).expect("planned kind");
+    let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     o.push("\n// ---- node parameters ----\n", Origin::Generated { node: None });
     for inst in &plan.instances {
         let kind = kind_of(inst.node);
@@ -151,7 +151,7 @@ pub const VOXEL_WORKGROUP: [u32; 3] = [4, 4, 4];
 /// `vg_pass.bias`, 0 there and outside the image (shadow mapping), stored
 /// into `vg_mask` (the volume slot's own 3D texture).
 pub fn emit_volume_pass(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &super::plan::VolumePass) -> (String, SourceMap) {
-    let kind_of = |id: u32| reg.kind(&g.node(id).expect("planned node").kind).expect("planned kind");
+    let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     let node = vp.node;
     let mut o = Out { text: String::new(), map: SourceMap::default() };
     o.push(
@@ -421,7 +421,7 @@ fn emit_ray_setup(o: &mut Out, name: &str, k: usize, transforms: &[u32], node: u
 }
 
 fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, reg: &Registry) {
-    let kind_of = |id: u32| reg.kind(&g.node(id).expect("planned node").kind).expect("planned kind");
+    let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     let v = chain.volume;
     let k = chain.volume_slot;
     o.line(2, &format!("// chain {c}: volume {v} (slot {k})"), Some(v));
@@ -541,7 +541,7 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, r
 }
 
 fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
-    let kind_of = |id: u32| reg.kind(&g.node(id).expect("planned node").kind).expect("planned kind");
+    let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     let n = plan.chains.len();
     let comb = plan.combine;
     let comp = plan.composite;
@@ -591,7 +591,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
         // bounds its kept part along the ray, widened by a step for safety.
         o.line(1, &format!("var r{c} = b{c};"), Some(v));
         for clip in &chain.clips {
-            if reg.kind(&g.node(*clip).expect("planned node").kind).is_some_and(|k| k.has_clip_range) {
+            if super::plan::kind_of(g, reg, *clip).has_clip_range {
                 o.line(
                     1,
                     &format!("let cr{clip}_{c} = n{clip}_clip_range(ray, params.n{clip}{});", extra_args(chain, c, *clip, reg)),

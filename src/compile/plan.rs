@@ -244,9 +244,16 @@ pub fn align_size(wgsl: &str) -> (u64, u64) {
 /// Plans a graph that has passed `check`. Shapes the compiler cannot build
 /// (a combine that does not feed the composite, a classify whose input does
 /// not lead back to one volume…) are reported on the offending node.
+/// The kind of node `id` of a graph `check` passed, `id` taken from the
+/// graph or its plan: the node exists and names a kind of `reg` (`check`
+/// reports E001 otherwise), so neither lookup can fail.
+pub(crate) fn kind_of<'r>(g: &SceneGraph, reg: &'r Registry, id: u32) -> &'r NodeKind {
+    reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind")
+}
+
 pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
     let mut d = Diagnostics::default();
-    let kind_of = |id: u32| -> &NodeKind { reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind") };
+    let kind_of = |id: u32| kind_of(g, reg, id);
     let err = |id: u32, code: &'static str, msg: String| {
         Diagnostic::new(code, &g.path, msg).at(g.node(id).and_then(|n| n.spans.node.clone()), "here").node(id)
     };
@@ -526,7 +533,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
 /// colour operations back to the classify, its clips and transforms back to
 /// the volume.
 fn build_chain(g: &SceneGraph, reg: &Registry, src: u32, volumes: &mut Vec<VolumeSlot>, d: &mut Diagnostics) -> Option<Chain> {
-    let kind_of = |id: u32| -> &NodeKind { reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind") };
+    let kind_of = |id: u32| kind_of(g, reg, id);
     // Walk up the colour part: shade/modulate … back to classify.
     let mut colour_ops = Vec::new();
     let mut cur = src;
@@ -595,7 +602,7 @@ fn build_chain(g: &SceneGraph, reg: &Registry, src: u32, volumes: &mut Vec<Volum
 /// The volume a field edge reads, through any transforms (or the first node
 /// that is neither, for the caller to report).
 fn field_volume(g: &SceneGraph, reg: &Registry, mut cur: u32) -> u32 {
-    let stage = |id: u32| reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind").stage;
+    let stage = |id: u32| kind_of(g, reg, id).stage;
     while stage(cur) == Stage::Transform {
         cur = g.inputs(cur, "in")[0];
     }
@@ -626,7 +633,7 @@ fn extra_inputs(
     colour: &[ColourExtra],
     d: &mut Diagnostics,
 ) -> Vec<ExtraInput> {
-    let kind_of = |id: u32| -> &NodeKind { reg.kind(&g.node(id).expect("checked node").kind).expect("checked kind") };
+    let kind_of = |id: u32| kind_of(g, reg, id);
     let kind = kind_of(id);
     let mut out = Vec::new();
     for port in kind.extra_inputs() {
