@@ -412,6 +412,12 @@ impl Viewer {
         }
     }
 
+    /// The loaded volume of volume node `node` of `g` (its `file`), if any.
+    fn loaded_volume(&self, g: &SceneGraph, node: u32) -> Option<Arc<Volume>> {
+        let Some(Value::Str(f)) = scene::param(g, &self.reg, node, "file") else { return None };
+        self.volumes.get(&g.resolve_path(&f)).cloned()
+    }
+
     /// Volumes the renderer loaded for the current graph (a new `volume`
     /// node or `file`), for the slice views, histograms and picking.
     fn refresh_volumes(&mut self) {
@@ -760,15 +766,12 @@ impl Viewer {
                     }
                     ui.radio_value(&mut self.wl_volume, i, "W/L in slices");
                 });
-                if let Some(l) = ch.lut1d {
-                    let vol = scene::param(&g, &reg, ch.volume, "file")
-                        .and_then(|f| if let Value::Str(f) = f { Some(g.resolve_path(&f)) } else { None })
-                        .and_then(|p| self.volumes.get(&p).cloned());
-                    if let Some(vol) = vol {
-                        let hist = self.hists.entry(vol.source.clone()).or_insert_with(|| Histogram::of(&vol));
-                        if self.tf_editors.entry(l).or_default().show(ui, &mut g, &reg, l, &vol, hist) {
-                            self.edited = true;
-                        }
+                if let Some(l) = ch.lut1d
+                    && let Some(vol) = self.loaded_volume(&g, ch.volume)
+                {
+                    let hist = self.hists.entry(vol.source.clone()).or_insert_with(|| Histogram::of(&vol));
+                    if self.tf_editors.entry(l).or_default().show(ui, &mut g, &reg, l, &vol, hist) {
+                        self.edited = true;
                     }
                 }
                 let seg = scene::segmented(&g, &reg, ch);
@@ -840,8 +843,7 @@ impl Viewer {
                 }
                 let input = comp.get("volume").and_then(|v| v.as_f64()).unwrap_or(0.0) as usize;
                 let Some(node) = seg.inputs.get(input).copied().flatten() else { continue };
-                let Some(Value::Str(f)) = scene::param(g, reg, node, "file") else { continue };
-                let Some(vol) = self.volumes.get(&g.resolve_path(&f)).cloned() else { continue };
+                let Some(vol) = self.loaded_volume(g, node) else { continue };
                 let title = if blended { format!("{name}: table {c} (volume{input})") } else { format!("{name}: table") };
                 egui::CollapsingHeader::new(title).id_salt(("object table", seg.node, k, c)).show(ui, |ui| {
                     let mut p = TfParams {
@@ -1095,8 +1097,7 @@ impl Viewer {
         let g = self.graph.as_ref()?;
         let mut layers = Vec::new();
         for ch in &scene::chains(g, &self.reg) {
-            let Some(Value::Str(f)) = scene::param(g, &self.reg, ch.volume, "file") else { continue };
-            let Some(v) = self.volumes.get(&g.resolve_path(&f)).cloned() else { continue };
+            let Some(v) = self.loaded_volume(g, ch.volume) else { continue };
             let (Some(l), Some(tf)) = (ch.lut1d, scene::tf_points(g, &self.reg, ch)) else { continue };
             let op = scene::param_f64(g, &self.reg, l, "opacity").unwrap_or(1.0) as f32;
             layers.push((v.clone(), v.world_to_voxel(), scene::window(g, &self.reg, ch, v.value_range()), tf, op));
@@ -1165,21 +1166,16 @@ impl Viewer {
     fn slice_layers(&self) -> Vec<slices::Layer> {
         let Some(g) = self.graph.as_ref() else { return Vec::new() };
         let mut out = Vec::new();
-        let volume_of = |node: u32| {
-            let Some(Value::Str(f)) = scene::param(g, &self.reg, node, "file") else { return None };
-            self.volumes.get(&g.resolve_path(&f)).cloned()
-        };
         for ch in scene::chains(g, &self.reg) {
-            let Some(v) = volume_of(ch.volume) else { continue };
+            let Some(v) = self.loaded_volume(g, ch.volume) else { continue };
             // A label map: its objects' anatomy below, its objects' colours over it.
             if let Some(seg) = scene::segmented(g, &self.reg, &ch) {
                 // In grey with the volume's own window (its modality's, else its
                 // range): object windows are made for 3D tables, not for slices.
                 if let Some(node) = seg.base()
-                    && let Some(volume) = volume_of(node)
+                    && let Some(volume) = self.loaded_volume(g, node)
                 {
-                    let bare = scene::Chain { volume: node, nodes: Vec::new(), lut1d: None };
-                    let window = scene::window(g, &self.reg, &bare, volume.value_range());
+                    let window = scene::volume_window(g, &self.reg, node, volume.value_range());
                     out.push(slices::Layer { volume, window, tf: None, visible: true, labels: None });
                 }
                 let labels = Some(seg.label_colours(&self.reg));

@@ -120,7 +120,13 @@ pub fn window(g: &SceneGraph, reg: &Registry, chain: &Chain, range: (f32, f32)) 
     {
         return (c, w.max(1e-9));
     }
-    if let Some(Value::Str(m)) = param(g, reg, chain.volume, "modality")
+    volume_window(g, reg, chain.volume, range)
+}
+
+/// The (centre, width) window of volume node `volume` with data range
+/// `range`: its modality preset's (a fixed one), else the data range.
+pub fn volume_window(g: &SceneGraph, reg: &Registry, volume: u32, range: (f32, f32)) -> (f64, f64) {
+    if let Some(Value::Str(m)) = param(g, reg, volume, "modality")
         && let Some(p) = reg.preset(&m)
         && p.auto_window.is_none()
     {
