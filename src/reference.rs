@@ -400,7 +400,24 @@ struct Trace {
     first_hit: Option<Vec3>,
     /// Inside a lens: where its focal ray found the sample it shows.
     lens_hit: Option<Vec3>,
-    kind: String,
+    /// How the composite makes the pixel (set as steps are recorded).
+    rule: PickRule,
+}
+
+/// Which sample makes a pixel's colour, by composite kind.
+#[derive(Default, Clone, Copy)]
+enum PickRule {
+    /// Accumulating kinds: where the opacity rises through half its final value.
+    #[default]
+    HalfOpacity,
+    /// MIP: the most opaque sample.
+    Brightest,
+    /// MinIP: the least opaque sample.
+    Darkest,
+    /// Average: the first sample with any opacity.
+    FirstOpaque,
+    /// First hit: the sample it stopped at.
+    FirstHit,
 }
 
 impl Trace {
@@ -418,12 +435,12 @@ impl Trace {
             }
             at(best)
         };
-        match self.kind.as_str() {
-            "composite.mip" => best(|a, b| a > b),
-            "composite.minip" => best(|a, b| a < b),
-            "composite.average" => at(self.steps.iter().position(|s| s.colour.w > 0.0)),
-            "composite.first_hit" => self.first_hit,
-            _ => {
+        match self.rule {
+            PickRule::Brightest => best(|a, b| a > b),
+            PickRule::Darkest => best(|a, b| a < b),
+            PickRule::FirstOpaque => at(self.steps.iter().position(|s| s.colour.w > 0.0)),
+            PickRule::FirstHit => self.first_hit,
+            PickRule::HalfOpacity => {
                 let last = self.steps.last()?.accumulated?;
                 if last <= 0.0 {
                     return None;
@@ -445,6 +462,16 @@ impl Trace {
 }
 
 impl Composite {
+    fn pick_rule(&self) -> PickRule {
+        match self {
+            Composite::Mip(_) => PickRule::Brightest,
+            Composite::Minip(..) => PickRule::Darkest,
+            Composite::Average(..) => PickRule::FirstOpaque,
+            Composite::FirstHit { .. } => PickRule::FirstHit,
+            _ => PickRule::HalfOpacity,
+        }
+    }
+
     /// The opacity accumulated so far (the kinds that accumulate).
     fn accumulated(&self) -> Option<f32> {
         match self {
@@ -713,7 +740,7 @@ fn cast(
         pass_images.insert(node, img);
     }
     let mut out = Vec::with_capacity(w * h);
-    let mut trace = Trace { kind: composite_kind.clone(), ..Default::default() };
+    let mut trace = Trace::default();
     let bg = Vec4::from(frame.background);
     let pixels: Vec<(usize, usize)> = match only {
         Some([x, y]) => vec![(x as usize, y as usize)],
@@ -728,6 +755,7 @@ fn cast(
             {
                 trace.first_hit = Some(pos);
             }
+            trace.rule = comp.pick_rule();
             trace.steps.push(TraceStep { pos, colour, accumulated: comp.accumulated() });
         }
     };
