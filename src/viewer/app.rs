@@ -11,7 +11,6 @@ use super::view3d::{Core, RayCast};
 use super::widgets::{node_params, wheel};
 use crate::diag::Diagnostics;
 use crate::graph::{Camera, SceneGraph, file as graph_file};
-use crate::objects::{DEFAULT_WINDOW_CENTER, DEFAULT_WINDOW_WIDTH};
 use crate::quicklook::QuickLook;
 use crate::registry::{ParamType, Registry};
 use crate::render::{Gpu, Renderer};
@@ -831,11 +830,7 @@ impl Viewer {
         for (k, entry) in entries.iter_mut().enumerate() {
             let Value::Table(map) = entry else { continue };
             let name = super::widgets::object_name(map, k);
-            let blended = matches!(map.get("blend"), Some(Value::List(_)));
-            let components: Vec<&mut BTreeMap<String, Value>> = match map.get_mut("blend") {
-                Some(Value::List(items)) => items.iter_mut().filter_map(|c| if let Value::Table(c) = c { Some(c) } else { None }).collect(),
-                _ => vec![map],
-            };
+            let (blended, components) = super::widgets::components_mut(map);
             for (c, comp) in components.into_iter().enumerate() {
                 // 2D tables (`tf2d`) have no editor here.
                 if comp.contains_key("tf2d") {
@@ -846,11 +841,9 @@ impl Viewer {
                 let Some(vol) = self.loaded_volume(g, node) else { continue };
                 let title = if blended { format!("{name}: table {c} (volume{input})") } else { format!("{name}: table") };
                 egui::CollapsingHeader::new(title).id_salt(("object table", seg.node, k, c)).show(ui, |ui| {
-                    let mut p = TfParams {
-                        tf: comp.get("tf").cloned().unwrap_or_else(|| Value::Str("gray".into())),
-                        window_center: comp.get("window_center").and_then(|v| v.as_f64()).unwrap_or(DEFAULT_WINDOW_CENTER as f64),
-                        window_width: comp.get("window_width").and_then(|v| v.as_f64()).unwrap_or(DEFAULT_WINDOW_WIDTH as f64),
-                    };
+                    let (window_center, window_width) = super::widgets::component_window(comp);
+                    let tf = comp.get("tf").cloned().unwrap_or_else(|| Value::Str("gray".into()));
+                    let mut p = TfParams { tf, window_center, window_width };
                     let hist = self.hists.entry(vol.source.clone()).or_insert_with(|| Histogram::of(&vol));
                     let editor = self.object_tf_editors.entry((seg.node, k, c)).or_default();
                     if editor.edit(ui, reg, egui::Id::new(("object tf", seg.node, k, c)), &mut p, &vol, hist) {

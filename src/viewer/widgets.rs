@@ -130,20 +130,19 @@ fn objects_editor(ui: &mut egui::Ui, node: u32, p: &ParamSpec, v: Option<Value>)
                     changed = true;
                 }
             }
-            match map.get_mut("blend") {
-                Some(Value::List(components)) => {
-                    for (c, comp) in components.iter_mut().enumerate() {
-                        let Value::Table(comp) = comp else { continue };
-                        ui.label(format!("component {c} (volume{})", comp.get("volume").map(|v| v.to_string()).unwrap_or_default()));
-                        changed |= window_editor(ui, comp);
-                        let mut w = comp.get("weight").and_then(|v| v.as_f64()).unwrap_or(1.0);
-                        if ui.add(egui::DragValue::new(&mut w).speed(0.01).range(0.0..=f64::MAX).prefix("weight ")).changed() {
-                            comp.insert("weight".into(), Value::Float(w));
-                            changed = true;
-                        }
+            let (blended, components) = components_mut(map);
+            for (c, comp) in components.into_iter().enumerate() {
+                if blended {
+                    ui.label(format!("component {c} (volume{})", comp.get("volume").map(|v| v.to_string()).unwrap_or_default()));
+                }
+                changed |= window_editor(ui, comp);
+                if blended {
+                    let mut w = comp.get("weight").and_then(|v| v.as_f64()).unwrap_or(1.0);
+                    if ui.add(egui::DragValue::new(&mut w).speed(0.01).range(0.0..=f64::MAX).prefix("weight ")).changed() {
+                        comp.insert("weight".into(), Value::Float(w));
+                        changed = true;
                     }
                 }
-                _ => changed |= window_editor(ui, map),
             }
         });
     }
@@ -160,11 +159,29 @@ pub(crate) fn object_name(map: &BTreeMap<String, Value>, k: usize) -> String {
     }
 }
 
+/// An object entry's components (volume, table, window): its `blend`
+/// entries for a blending object (`true`), else the entry itself.
+pub(crate) fn components_mut(map: &mut BTreeMap<String, Value>) -> (bool, Vec<&mut BTreeMap<String, Value>>) {
+    if !matches!(map.get("blend"), Some(Value::List(_))) {
+        return (false, vec![map]);
+    }
+    match map.get_mut("blend") {
+        Some(Value::List(items)) => (true, items.iter_mut().filter_map(|c| if let Value::Table(c) = c { Some(c) } else { None }).collect()),
+        _ => (true, Vec::new()),
+    }
+}
+
+/// A component's window (centre, width), with `crate::objects`' defaults
+/// where the file gives none.
+pub(crate) fn component_window(map: &BTreeMap<String, Value>) -> (f64, f64) {
+    let get = |key: &str, default: f32| map.get(key).and_then(|v| v.as_f64()).unwrap_or(default as f64);
+    (get("window_center", DEFAULT_WINDOW_CENTER), get("window_width", DEFAULT_WINDOW_WIDTH))
+}
+
 /// Window centre and width of one component (a plain object or one `blend`
-/// entry), with `crate::objects`' defaults where the file gives none.
+/// entry).
 fn window_editor(ui: &mut egui::Ui, map: &mut BTreeMap<String, Value>) -> bool {
-    let mut center = map.get("window_center").and_then(|v| v.as_f64()).unwrap_or(DEFAULT_WINDOW_CENTER as f64);
-    let mut width = map.get("window_width").and_then(|v| v.as_f64()).unwrap_or(DEFAULT_WINDOW_WIDTH as f64);
+    let (mut center, mut width) = component_window(map);
     let speed = (width.abs() * 0.01).max(1e-3);
     let mut changed = false;
     ui.horizontal(|ui| {
