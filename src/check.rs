@@ -2,7 +2,7 @@
 //! reports every problem at once, each naming the node and the place in the
 //! graph file. Codes (`E001`…) are listed in `docs/diagnostics.md`.
 
-use crate::diag::{Diagnostic, Diagnostics};
+use crate::diag::{Code, Diagnostic, Diagnostics};
 use crate::graph::SceneGraph;
 use crate::registry::{ParamType, Registry, Stage};
 use petgraph::visit::EdgeRef;
@@ -17,7 +17,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
         let Some(kind) = reg.kind(&n.kind) else {
             let mut known: Vec<&str> = reg.kinds().map(|k| k.name.as_str()).collect();
             known.retain(|k| k.split('.').next() == n.kind.split('.').next());
-            let mut diag = Diagnostic::new("E001", path, format!("unknown node kind `{}`", n.kind))
+            let mut diag = Diagnostic::new(Code::UnknownKind, path, format!("unknown node kind `{}`", n.kind))
                 .at(n.spans.kind.clone(), "not a registered kind")
                 .node(n.id);
             if !known.is_empty() {
@@ -34,7 +34,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
             let Some(spec) = kind.param(name) else {
                 let names: Vec<&str> = kind.params.iter().map(|p| p.name.as_str()).collect();
                 d.push(
-                    Diagnostic::new("E002", path, format!("`{}` has no parameter `{name}`", kind.name))
+                    Diagnostic::new(Code::UnknownParam, path, format!("`{}` has no parameter `{name}`", kind.name))
                         .at(span.or(n.spans.node.clone()), "unknown parameter")
                         .node(n.id)
                         .note(format!("its parameters: {}", if names.is_empty() { "none".into() } else { names.join(", ") })),
@@ -46,11 +46,11 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
                 // Reported by check_objects, on the object's own line.
                 Err(_) if spec.ty == ParamType::Objects => {}
                 Err((false, e)) => {
-                    d.push(Diagnostic::new("E004", path, format!("parameter `{name}`: {e}")).at(span, "wrong type").node(n.id))
+                    d.push(Diagnostic::new(Code::BadParamValue, path, format!("parameter `{name}`: {e}")).at(span, "wrong type").node(n.id))
                 }
-                Err((true, e)) => {
-                    d.push(Diagnostic::new("E005", path, format!("parameter `{name}`: {e}")).at(span, "out of range").node(n.id))
-                }
+                Err((true, e)) => d.push(
+                    Diagnostic::new(Code::ParamOutOfRange, path, format!("parameter `{name}`: {e}")).at(span, "out of range").node(n.id),
+                ),
             }
             if spec.ty == ParamType::Path
                 && let crate::value::Value::Str(p) = v
@@ -58,7 +58,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
                 let full = g.resolve_path(p);
                 if !full.exists() {
                     d.push(
-                        Diagnostic::new("E015", path, format!("parameter `{name}`: file `{}` does not exist", full.display()))
+                        Diagnostic::new(Code::FileMissing, path, format!("parameter `{name}`: file `{}` does not exist", full.display()))
                             .at(n.spans.params.get(name).cloned(), "missing file")
                             .node(n.id)
                             .note("paths are relative to the graph file's folder"),
@@ -73,7 +73,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
             {
                 let names: Vec<&str> = reg.presets().map(|p| p.name.as_str()).collect();
                 d.push(
-                    Diagnostic::new("E004", path, format!("parameter `modality`: no modality preset is called \"{m}\""))
+                    Diagnostic::new(Code::BadParamValue, path, format!("parameter `modality`: no modality preset is called \"{m}\""))
                         .at(n.spans.params.get(name).cloned(), "unknown modality")
                         .node(n.id)
                         .note(format!("known: auto, {}", names.join(", "))),
@@ -88,19 +88,27 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
             {
                 let names: Vec<&str> = reg.colormaps().map(|c| c.name.as_str()).chain(reg.presets().map(|p| p.name.as_str())).collect();
                 d.push(
-                    Diagnostic::new("E004", path, format!("parameter `{name}`: no colour map or modality preset is called {v}"))
-                        .at(n.spans.params.get(name).cloned(), "unknown transfer function")
-                        .node(n.id)
-                        .note(format!("known: {}", names.join(", "))),
+                    Diagnostic::new(
+                        Code::BadParamValue,
+                        path,
+                        format!("parameter `{name}`: no colour map or modality preset is called {v}"),
+                    )
+                    .at(n.spans.params.get(name).cloned(), "unknown transfer function")
+                    .node(n.id)
+                    .note(format!("known: {}", names.join(", "))),
                 );
             }
         }
         for spec in &kind.params {
             if spec.default.is_none() && !n.params.contains_key(&spec.name) {
                 d.push(
-                    Diagnostic::new("E003", path, format!("`{}` needs parameter `{}` ({})", kind.name, spec.name, spec.ty.describe()))
-                        .at(n.spans.node.clone(), "missing parameter")
-                        .node(n.id),
+                    Diagnostic::new(
+                        Code::MissingParam,
+                        path,
+                        format!("`{}` needs parameter `{}` ({})", kind.name, spec.name, spec.ty.describe()),
+                    )
+                    .at(n.spans.node.clone(), "missing parameter")
+                    .node(n.id),
                 );
             }
         }
@@ -110,7 +118,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
             let Some(pspec) = kind.input(port) else {
                 let ports: Vec<&str> = kind.inputs.iter().map(|p| p.name.as_str()).collect();
                 d.push(
-                    Diagnostic::new("E009", path, format!("`{}` has no input `{port}`", kind.name))
+                    Diagnostic::new(Code::UnknownPort, path, format!("`{}` has no input `{port}`", kind.name))
                         .at(span, "unknown input")
                         .node(n.id)
                         .note(format!("its inputs: {}", if ports.is_empty() { "none".into() } else { ports.join(", ") })),
@@ -122,7 +130,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
             {
                 d.push(
                     Diagnostic::new(
-                        "E018",
+                        Code::CombineArity,
                         path,
                         format!(
                             "`{}` takes {} inputs, but {} {} connected",
@@ -139,7 +147,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
             if !pspec.multi && sources.len() > 1 {
                 d.push(
                     Diagnostic::new(
-                        "E007",
+                        Code::InputTakesOne,
                         path,
                         format!(
                             "input `{port}` of `{}` takes one source, but {} are connected ({})",
@@ -158,7 +166,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
                     Some(t) if t == pspec.ty => {}
                     out => d.push(
                         Diagnostic::new(
-                            "E008",
+                            Code::PortTypeMismatch,
                             path,
                             format!(
                                 "input `{port}` of `{}` expects {}, but node {src} (`{}`) outputs {}",
@@ -178,7 +186,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
             if pspec.required && !inputs.contains_key(&pspec.name) {
                 d.push(
                     Diagnostic::new(
-                        "E006",
+                        Code::InputNotConnected,
                         path,
                         format!("input `{}` of `{}` is not connected (it needs {})", pspec.name, kind.name, pspec.ty.name()),
                     )
@@ -197,20 +205,22 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
             ids.sort();
             let first = g.node(ids[0]).expect("scc node exists");
             d.push(
-                Diagnostic::new("E011", path, format!("the graph has a cycle through nodes {}", join_ids(&ids)))
+                Diagnostic::new(Code::Cycle, path, format!("the graph has a cycle through nodes {}", join_ids(&ids)))
                     .at(first.spans.node.clone(), "on a cycle")
                     .node(ids[0]),
             );
         }
     }
     match composites.len() {
-        0 => d.push(Diagnostic::new("E012", path, "the graph has no composite node (e.g. `composite.front_to_back`)").at(Some(0..0), "")),
+        0 => d.push(
+            Diagnostic::new(Code::NoComposite, path, "the graph has no composite node (e.g. `composite.front_to_back`)").at(Some(0..0), ""),
+        ),
         1 => {}
         _ => {
             for n in &composites[1..] {
                 d.push(
                     Diagnostic::new(
-                        "E013",
+                        Code::SeveralComposites,
                         path,
                         format!(
                             "the graph has {} composite nodes ({}); it needs exactly one",
@@ -246,15 +256,25 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
         }
         if !reaches {
             d.push(
-                Diagnostic::new("E014", path, "this volume's subtree does not reach a combine node, so it would never be drawn")
-                    .at(n.spans.node.clone(), "volume not combined")
-                    .node(n.id)
-                    .note("connect its classify/shade chain to a `combine.*` node's `in` input"),
+                Diagnostic::new(
+                    Code::VolumeNotCombined,
+                    path,
+                    "this volume's subtree does not reach a combine node, so it would never be drawn",
+                )
+                .at(n.spans.node.clone(), "volume not combined")
+                .node(n.id)
+                .note("connect its classify/shade chain to a `combine.*` node's `in` input"),
             );
         }
     }
     // Diagnostics in file order, then by code, so output never flaps.
-    d.0.sort_by(|a, b| (a.span.as_ref().map(|s| s.start), a.code, &a.message).cmp(&(b.span.as_ref().map(|s| s.start), b.code, &b.message)));
+    d.0.sort_by(|a, b| {
+        (a.span.as_ref().map(|s| s.start), a.code.as_str(), &a.message).cmp(&(
+            b.span.as_ref().map(|s| s.start),
+            b.code.as_str(),
+            &b.message,
+        ))
+    });
     if d.is_empty() { Ok(()) } else { Err(d) }
 }
 
@@ -266,7 +286,11 @@ fn check_objects(g: &SceneGraph, reg: &Registry, n: &crate::graph::Node, name: &
     let table = match crate::objects::ObjectTable::parse_entries(v) {
         Ok(t) => t,
         Err((entry, e)) => {
-            d.push(Diagnostic::new("E004", &g.path, format!("parameter `{name}`: {e}")).at(entry_span(entry), "bad object").node(n.id));
+            d.push(
+                Diagnostic::new(Code::BadParamValue, &g.path, format!("parameter `{name}`: {e}"))
+                    .at(entry_span(entry), "bad object")
+                    .node(n.id),
+            );
             return;
         }
     };
@@ -282,7 +306,7 @@ fn check_objects(g: &SceneGraph, reg: &Registry, n: &crate::graph::Node, name: &
                 };
                 d.push(
                     Diagnostic::new(
-                        "E004",
+                        Code::BadParamValue,
                         &g.path,
                         format!(
                             "parameter `{name}`: {}: no colour map or modality preset is called \"{tf}\"",
@@ -298,7 +322,7 @@ fn check_objects(g: &SceneGraph, reg: &Registry, n: &crate::graph::Node, name: &
     }
     for (i, msg) in table.unconnected_volumes(|k| !g.inputs(n.id, &format!("volume{k}")).is_empty()) {
         d.push(
-            Diagnostic::new("E019", &g.path, format!("parameter `{name}`: {msg}"))
+            Diagnostic::new(Code::ObjectVolumeNotConnected, &g.path, format!("parameter `{name}`: {msg}"))
                 .at(entry_span(table.objects[i].entry), "volume not connected")
                 .node(n.id)
                 .note("connect the data volume to the node's matching `volume<k>` input"),

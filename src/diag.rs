@@ -10,11 +10,146 @@ use std::fmt;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+/// Declares [`Code`]: each variant with its stable code text and its one-line
+/// meaning, which is also the variant's doc and the row of
+/// `docs/diagnostics.md` (a test holds the two equal).
+macro_rules! codes {
+    ($( #[doc = $doc:literal] $name:ident = $code:literal, )*) => {
+        /// Every kind of problem volgraph reports, with its stable code.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+        pub enum Code {
+            $( #[doc = $doc] $name, )*
+        }
+
+        impl Code {
+            /// Every code, in the order `docs/diagnostics.md` lists them.
+            pub const ALL: &'static [Code] = &[$(Code::$name),*];
+
+            /// The stable code text, e.g. `E004`.
+            pub fn as_str(self) -> &'static str {
+                match self { $(Code::$name => $code,)* }
+            }
+
+            /// What the code means: one line, as in `docs/diagnostics.md`.
+            pub fn meaning(self) -> &'static str {
+                match self { $(Code::$name => $doc.trim_start(),)* }
+            }
+        }
+    };
+}
+
+codes! {
+    /// the graph file cannot be read or is not UTF-8
+    GraphUnreadable = "G001",
+    /// the graph file is not valid TOML, or has an unknown top-level key or node field
+    GraphSyntax = "G002",
+    /// a node id is negative or too large
+    BadNodeId = "G003",
+    /// unknown node kind
+    UnknownKind = "E001",
+    /// a parameter the kind does not have
+    UnknownParam = "E002",
+    /// a required parameter (one without a default) is missing
+    MissingParam = "E003",
+    /// a parameter value of the wrong type (or an unknown transfer-function name, or a bad polygon: more than 32 vertices, fewer than 3 but not none, a vertex that is not two numbers)
+    BadParamValue = "E004",
+    /// a parameter value outside its range, or not finite
+    ParamOutOfRange = "E005",
+    /// a required input is not connected
+    InputNotConnected = "E006",
+    /// two outputs into an input that takes one
+    InputTakesOne = "E007",
+    /// port type mismatch (e.g. a colour into a field input)
+    PortTypeMismatch = "E008",
+    /// an input port the kind does not have
+    UnknownPort = "E009",
+    /// an input names a node that does not exist
+    MissingNode = "E010",
+    /// the graph has a cycle
+    Cycle = "E011",
+    /// no composite node
+    NoComposite = "E012",
+    /// more than one composite node
+    SeveralComposites = "E013",
+    /// a volume's subtree does not reach a combine node
+    VolumeNotCombined = "E014",
+    /// a file parameter names a file that does not exist
+    FileMissing = "E015",
+    /// duplicate node id
+    DuplicateNodeId = "E016",
+    /// a bad scene or camera setting
+    BadSetting = "E017",
+    /// a combine node with the wrong number of inputs for its arity
+    CombineArity = "E018",
+    /// an object of an `objects` parameter names a data volume (`volume = k`) whose input `volume<k>` is not connected
+    ObjectVolumeNotConnected = "E019",
+    /// the composite's input is not a combine node
+    CompositeNotFromCombine = "P001",
+    /// a colour chain does not start at a classify node
+    ChainNotFromClassify = "P002",
+    /// an extra field input (e.g. a mask) does not come from a volume through transforms
+    FieldNotFromVolume = "P003",
+    /// an interval node's `apply_to` names a volume that no chain of the combine node renders
+    ApplyToNotRendered = "P004",
+    /// a composite's rgba input (e.g. clipped skull peeling's `outside`) is not the end of a colour chain (a classify, shade or modulate node)
+    RgbaNotChainEnd = "P005",
+    /// a pass node's volume used where it cannot be: as a chain's volume (read it through an extra input such as `clip.mask`'s `mask`), or as another pass's input
+    PassVolumeMisused = "P006",
+    /// a pass's mask `file` cannot be read, or exists but is not a volgraph mask (it is never overwritten)
+    MaskFileUnreadable = "M001",
+    /// a pass's mask `file` is a volgraph mask on another grid than the mask's
+    MaskFileOtherGrid = "M002",
+    /// a pass's mask `file` cannot be written
+    MaskFileUnwritable = "M003",
+    /// naga rejected the composed shader; reported on the node whose code (or generated code) failed, with the node file's line
+    ShaderRejected = "C001",
+    /// internal: the plan's uniform layout disagrees with naga's
+    LayoutMismatch = "C002",
+    /// a node directory or file cannot be read
+    NodeFileUnreadable = "N001",
+    /// a node file is not UTF-8
+    NodeFileNotUtf8 = "N002",
+    /// a manifest, preset or colour map is not valid TOML for its schema
+    NodeFileSchema = "N003",
+    /// unknown stage, or a kind name that does not match its stage
+    BadStage = "N004",
+    /// a bad parameter declaration (name, type, default)
+    BadParamDecl = "N005",
+    /// a bad resource declaration
+    BadResourceDecl = "N006",
+    /// an unknown `needs` entry
+    UnknownNeeds = "N007",
+    /// a missing or misplaced body file
+    BodyFile = "N008",
+    /// a kind, preset or colour map defined twice
+    DefinedTwice = "N009",
+    /// a preset names a colour map that does not exist
+    PresetColormapMissing = "N010",
+    /// a bad transfer function or window in a preset or colour map
+    BadPresetTf = "N011",
+    /// a bad extra input declaration
+    BadInputDecl = "N012",
+    /// a bad control-node output, or a control node missing the parameters its output needs
+    BadControlOutput = "N013",
+    /// a bad arity declaration
+    BadArityDecl = "N014",
+    /// a pass kind without a `grid` naming one of its field inputs, or a `grid` on another stage
+    BadPassGrid = "N015",
+    /// the body does not match its stage contract (naga's message, with the body line)
+    ContractMismatch = "N020",
+}
+
+impl fmt::Display for Code {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// One problem, with where it is and which node it concerns.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Diagnostic {
-    /// Stable code, e.g. `E004`; listed in `docs/diagnostics.md`.
-    pub code: &'static str,
+    /// What kind of problem it is; its text (e.g. `E004`) is stable.
+    pub code: Code,
     pub message: String,
     /// The file the span points into (graph file or node file).
     pub file: PathBuf,
@@ -28,7 +163,7 @@ pub struct Diagnostic {
 }
 
 impl Diagnostic {
-    pub fn new(code: &'static str, file: &Path, message: impl Into<String>) -> Self {
+    pub fn new(code: Code, file: &Path, message: impl Into<String>) -> Self {
         Diagnostic {
             code,
             message: message.into(),
@@ -102,7 +237,7 @@ impl Diagnostics {
             if let Some(n) = d.node {
                 message = format!("node {n}: {message}");
             }
-            let mut cs = CsDiagnostic::error().with_code(d.code).with_message(message);
+            let mut cs = CsDiagnostic::error().with_code(d.code.as_str()).with_message(message);
             match (file, &d.span) {
                 (Some((id, len)), Some(span)) if span.end <= len => {
                     cs = cs.with_labels(vec![Label::primary(id, span.clone()).with_message(d.label.clone())]);

@@ -31,6 +31,7 @@
 //! case's volume changed): both are reported on the node's `file` parameter.
 
 use crate::compile::plan::{ExtraSource, Plan, VolumePass};
+use crate::diag::Code;
 use crate::diag::Diagnostic;
 use crate::graph::{Camera, Projection, SceneGraph};
 use crate::registry::{Registry, Stage};
@@ -189,7 +190,7 @@ pub enum Stored {
 }
 
 /// A diagnostic on pass node `id`'s `file` parameter.
-fn file_error(g: &SceneGraph, id: u32, code: &'static str, msg: String) -> Diagnostic {
+fn file_error(g: &SceneGraph, id: u32, code: Code, msg: String) -> Diagnostic {
     let span = g.node(id).and_then(|n| n.spans.params.get("file").cloned().or(n.spans.node.clone()));
     Diagnostic::new(code, &g.path, msg).at(span, "the mask file").node(id)
 }
@@ -221,23 +222,25 @@ pub fn read_stored(g: &SceneGraph, id: u32, path: &Path, grid: &Volume, key: &st
     if !path.exists() {
         return Ok(Stored::Missing);
     }
-    let h = read_header(path).map_err(|e| file_error(g, id, "M001", format!("cannot read the mask file `{}`: {e}", path.display())))?;
+    let h = read_header(path)
+        .map_err(|e| file_error(g, id, Code::MaskFileUnreadable, format!("cannot read the mask file `{}`: {e}", path.display())))?;
     let Some(stored) = stored_key(&h) else {
         return Err(file_error(
             g,
             id,
-            "M001",
+            Code::MaskFileUnreadable,
             format!("`{}` exists but is not a volgraph mask (no `{DESCRIP_TAG}…` descrip): it is not overwritten", path.display()),
         ));
     };
-    let v = crate::volume::load(path).map_err(|e| file_error(g, id, "M001", format!("cannot load the mask file: {e}")))?;
+    let v =
+        crate::volume::load(path).map_err(|e| file_error(g, id, Code::MaskFileUnreadable, format!("cannot load the mask file: {e}")))?;
     let same_affine =
         v.affine.to_cols_array().iter().zip(grid.affine.to_cols_array()).all(|(a, b)| (a - b).abs() <= 1e-3 * b.abs().max(1.0));
     if v.dims != grid.dims || !same_affine || v.frames != 1 {
         return Err(file_error(
             g,
             id,
-            "M002",
+            Code::MaskFileOtherGrid,
             format!(
                 "the mask file `{}` is on a {}×{}×{} grid{}, but the mask's grid (`{}`) is {}×{}×{}: delete the file to recompute it",
                 path.display(),
@@ -262,7 +265,8 @@ pub fn read_stored(g: &SceneGraph, id: u32, path: &Path, grid: &Volume, key: &st
 /// descrip, gzip-compressed for a `.gz` name: into a temporary file in the
 /// same folder first, then renamed over `path`, so a reader never sees half a file.
 pub fn write_stored(g: &SceneGraph, id: u32, path: &Path, mask: &Volume, key: &str) -> Result<(), Diagnostic> {
-    let fail = |e: std::io::Error| file_error(g, id, "M003", format!("cannot write the mask file `{}`: {e}", path.display()));
+    let fail =
+        |e: std::io::Error| file_error(g, id, Code::MaskFileUnwritable, format!("cannot write the mask file `{}`: {e}", path.display()));
     let mut h = vec![0u8; 352];
     let put_i16 = |h: &mut Vec<u8>, at: usize, v: i16| h[at..at + 2].copy_from_slice(&v.to_le_bytes());
     let put_f32 = |h: &mut Vec<u8>, at: usize, v: f32| h[at..at + 4].copy_from_slice(&v.to_le_bytes());

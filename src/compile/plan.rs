@@ -4,7 +4,7 @@
 //! rows, the bindings, and a hash of the structure for pipeline caching.
 //! Parameter values play no part in any of it.
 
-use crate::diag::{Diagnostic, Diagnostics};
+use crate::diag::{Code, Diagnostic, Diagnostics};
 use crate::graph::SceneGraph;
 use crate::registry::{NodeKind, ParamType, Registry, Stage};
 use serde::Serialize;
@@ -254,7 +254,7 @@ pub(crate) fn kind_of<'r>(g: &SceneGraph, reg: &'r Registry, id: u32) -> &'r Nod
 pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
     let mut d = Diagnostics::default();
     let kind_of = |id: u32| kind_of(g, reg, id);
-    let err = |id: u32, code: &'static str, msg: String| {
+    let err = |id: u32, code: Code, msg: String| {
         Diagnostic::new(code, &g.path, msg).at(g.node(id).and_then(|n| n.spans.node.clone()), "here").node(id)
     };
     let composite = g.nodes().find(|n| kind_of(n.id).stage == Stage::Composite).map(|n| n.id).expect("check ensures one composite");
@@ -263,7 +263,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
     if kind_of(combine).stage != Stage::Combine {
         return Err(Diagnostics(vec![err(
             composite,
-            "P001",
+            Code::CompositeNotFromCombine,
             format!("the composite's input must come straight from a combine node; node {combine} is `{}`", kind_of(combine).name),
         )]));
     }
@@ -286,7 +286,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         if !matches!(kind_of(src).stage, Stage::Classify | Stage::Shade | Stage::Modulate) {
             d.push(err(
                 composite,
-                "P005",
+                Code::RgbaNotChainEnd,
                 format!(
                     "input `{}` must be the end of a colour chain (a classify, shade or modulate node); node {src} is `{}`",
                     port.name,
@@ -317,14 +317,18 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
             if kind_of(volume).stage != Stage::Volume {
                 d.push(err(
                     node,
-                    "P003",
+                    Code::FieldNotFromVolume,
                     format!("`apply_to` must name volumes (through transforms only); node {volume} is `{}`", kind_of(volume).name),
                 ));
                 continue;
             }
             let hits: Vec<usize> = chains.iter().enumerate().filter(|(_, c)| c.volume == volume).map(|(i, _)| i).collect();
             if hits.is_empty() {
-                d.push(err(node, "P004", format!("`apply_to` names volume {volume}, which no chain of the combine node renders")));
+                d.push(err(
+                    node,
+                    Code::ApplyToNotRendered,
+                    format!("`apply_to` names volume {volume}, which no chain of the combine node renders"),
+                ));
             }
             targets.extend(hits);
         }
@@ -543,9 +547,13 @@ fn build_chain(g: &SceneGraph, reg: &Registry, src: u32, volumes: &mut Vec<Volum
     }
     if kind_of(cur).stage != Stage::Classify {
         d.push(
-            Diagnostic::new("P002", &g.path, format!("`{}` feeds a colour chain, which must start at a classify node", kind_of(cur).name))
-                .at(g.node(cur).and_then(|n| n.spans.node.clone()), "here")
-                .node(cur),
+            Diagnostic::new(
+                Code::ChainNotFromClassify,
+                &g.path,
+                format!("`{}` feeds a colour chain, which must start at a classify node", kind_of(cur).name),
+            )
+            .at(g.node(cur).and_then(|n| n.spans.node.clone()), "here")
+            .node(cur),
         );
         return None;
     }
@@ -569,7 +577,7 @@ fn build_chain(g: &SceneGraph, reg: &Registry, src: u32, volumes: &mut Vec<Volum
     if kind_of(volume).stage == Stage::Pass {
         d.push(
             Diagnostic::new(
-                "P006",
+                Code::PassVolumeMisused,
                 &g.path,
                 format!(
                     "node {volume} (`{}`) computes a mask: read it through an extra input (`clip.mask`'s or `classify.masked`'s `mask`), not as a chain's volume",
@@ -649,14 +657,17 @@ fn extra_inputs(
             }
             continue;
         }
-        let here = |code: &'static str, msg: String| {
+        let here = |code: Code, msg: String| {
             Diagnostic::new(code, &g.path, msg).at(g.node(id).and_then(|n| n.spans.node.clone()), "here").node(id)
         };
         let source = match kind_of(src).stage {
             Stage::Control => ExtraSource::Control { node: src, ty: port.ty.arg_type(Stage::Classify).unwrap_or_default().to_string() },
             Stage::Interval => ExtraSource::Intervals { node: src },
             Stage::Pass if kind.stage == Stage::Pass => {
-                d.push(here("P006", format!("input `{}`: a pass reads volumes, not another pass's output (node {src})", port.name)));
+                d.push(here(
+                    Code::PassVolumeMisused,
+                    format!("input `{}`: a pass reads volumes, not another pass's output (node {src})", port.name),
+                ));
                 continue;
             }
             Stage::Pass => {
@@ -667,7 +678,7 @@ fn extra_inputs(
                 let volume = field_volume(g, reg, grid_src);
                 if kind_of(volume).stage != Stage::Volume {
                     d.push(here(
-                        "P003",
+                        Code::FieldNotFromVolume,
                         format!(
                             "input `{}` reads pass node {src}, whose `{grid_port}` must come from a volume (through transforms only); node {volume} is `{}`",
                             port.name,
@@ -684,7 +695,7 @@ fn extra_inputs(
                 if kind_of(volume).stage != Stage::Volume {
                     d.push(
                         Diagnostic::new(
-                            "P003",
+                            Code::FieldNotFromVolume,
                             &g.path,
                             format!(
                                 "input `{}` must come from a volume (through transforms only); node {volume} is `{}`",

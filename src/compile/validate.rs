@@ -5,12 +5,12 @@
 
 use super::emit::{Origin, SourceMap};
 use super::plan::Plan;
-use crate::diag::{Diagnostic, Diagnostics, line_col};
+use crate::diag::{Code, Diagnostic, Diagnostics, line_col};
 use crate::graph::SceneGraph;
 use crate::registry::contract::error_chain;
 
 fn located(wgsl: &str, map: &SourceMap, g: &SceneGraph, offset: Option<usize>, message: String) -> Diagnostic {
-    let Some(off) = offset else { return Diagnostic::new("C001", &g.path, message) };
+    let Some(off) = offset else { return Diagnostic::new(Code::ShaderRejected, &g.path, message) };
     let (wl, wc) = line_col(wgsl, off);
     match map.origin(off) {
         Some(Origin::Body { node, file, body_line }) => {
@@ -19,15 +19,17 @@ fn located(wgsl: &str, map: &SourceMap, g: &SceneGraph, offset: Option<usize>, m
             let (start_line, _) = line_col(wgsl, start);
             let line = body_line + wl - start_line;
             let node_span = g.node(*node).and_then(|n| n.spans.node.clone());
-            Diagnostic::new("C001", &g.path, format!("{message} (in {} line {line}, column {wc})", file.display()))
+            Diagnostic::new(Code::ShaderRejected, &g.path, format!("{message} (in {} line {line}, column {wc})", file.display()))
                 .at(node_span, "the node whose code failed")
                 .node(*node)
         }
         Some(Origin::Generated { node: Some(node) }) => {
             let node_span = g.node(*node).and_then(|n| n.spans.node.clone());
-            Diagnostic::new("C001", &g.path, format!("{message} (in code generated for this node)")).at(node_span, "here").node(*node)
+            Diagnostic::new(Code::ShaderRejected, &g.path, format!("{message} (in code generated for this node)"))
+                .at(node_span, "here")
+                .node(*node)
         }
-        _ => Diagnostic::new("C001", &g.path, format!("{message} (generated line {wl}: internal compiler error)")),
+        _ => Diagnostic::new(Code::ShaderRejected, &g.path, format!("{message} (generated line {wl}: internal compiler error)")),
     }
 }
 
@@ -42,7 +44,7 @@ pub fn validate(wgsl: &str, map: &SourceMap, plan: &Plan, g: &SceneGraph) -> Res
         let off = e.spans().filter_map(|(s, _)| s.to_range()).min_by_key(|r| r.len()).map(|r| r.start);
         Diagnostics(vec![located(wgsl, map, g, off, format!("WGSL does not validate: {}", error_chain(e.as_inner())))])
     })?;
-    check_layout(&module, plan).map_err(|m| Diagnostics(vec![Diagnostic::new("C002", &g.path, m)]))?;
+    check_layout(&module, plan).map_err(|m| Diagnostics(vec![Diagnostic::new(Code::LayoutMismatch, &g.path, m)]))?;
     Ok((module, info))
 }
 

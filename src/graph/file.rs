@@ -37,7 +37,7 @@
 //! Saves go to a temporary file that is then renamed over the target.
 
 use super::{Camera, Node, NodeSpans, Projection, SceneGraph, SettingSpans, StepUnit};
-use crate::diag::{Diagnostic, Diagnostics};
+use crate::diag::{Code, Diagnostic, Diagnostics};
 use crate::value::Value;
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -71,19 +71,21 @@ struct RawNode {
 /// Reads and parses a graph file. Syntax errors fail here; everything else
 /// (unknown kinds, bad values, missing inputs…) is found by `check`.
 pub fn load(path: &Path) -> Result<SceneGraph, Diagnostics> {
-    let bytes = std::fs::read(path).map_err(|e| one("G001", path, format!("cannot read graph file: {e}")))?;
-    let text = String::from_utf8(bytes).map_err(|_| one("G001", path, "graph file is not UTF-8 text".into()))?;
+    let bytes = std::fs::read(path).map_err(|e| one(Code::GraphUnreadable, path, format!("cannot read graph file: {e}")))?;
+    let text = String::from_utf8(bytes).map_err(|_| one(Code::GraphUnreadable, path, "graph file is not UTF-8 text".into()))?;
     parse(path, &text)
 }
 
-fn one(code: &'static str, path: &Path, msg: String) -> Diagnostics {
+fn one(code: Code, path: &Path, msg: String) -> Diagnostics {
     Diagnostics(vec![Diagnostic::new(code, path, msg)])
 }
 
 /// Parses graph-file text; `path` names it in diagnostics and anchors relative paths.
 pub fn parse(path: &Path, text: &str) -> Result<SceneGraph, Diagnostics> {
     let raw: RawGraph = toml::from_str(text).map_err(|e| {
-        Diagnostics(vec![Diagnostic::new("G002", path, format!("invalid graph file: {}", e.message().trim())).at(e.span(), "here")])
+        Diagnostics(vec![
+            Diagnostic::new(Code::GraphSyntax, path, format!("invalid graph file: {}", e.message().trim())).at(e.span(), "here"),
+        ])
     })?;
     let mut g = SceneGraph::new(path);
     g.source = Some(text.to_string());
@@ -101,8 +103,12 @@ pub fn parse(path: &Path, text: &str) -> Result<SceneGraph, Diagnostics> {
             Ok(id) => id,
             Err(_) => {
                 problems.push(
-                    Diagnostic::new("G003", path, format!("node id {} must be a non-negative integer below 2^32", rn.id.get_ref()))
-                        .at(Some(rn.id.span()), "bad id"),
+                    Diagnostic::new(
+                        Code::BadNodeId,
+                        path,
+                        format!("node id {} must be a non-negative integer below 2^32", rn.id.get_ref()),
+                    )
+                    .at(Some(rn.id.span()), "bad id"),
                 );
                 continue;
             }
@@ -119,7 +125,9 @@ pub fn parse(path: &Path, text: &str) -> Result<SceneGraph, Diagnostics> {
                     params.insert(name.clone(), val);
                 }
                 Err(e) => problems.push(
-                    Diagnostic::new("E004", path, format!("parameter `{name}`: {e}")).at(Some(v.span()), "not a parameter value").node(id),
+                    Diagnostic::new(Code::BadParamValue, path, format!("parameter `{name}`: {e}"))
+                        .at(Some(v.span()), "not a parameter value")
+                        .node(id),
                 ),
             }
         }
@@ -138,7 +146,7 @@ pub fn parse(path: &Path, text: &str) -> Result<SceneGraph, Diagnostics> {
                     }
                 }
                 None => problems.push(
-                    Diagnostic::new("E010", path, format!("input `{port}` must be a node id or a list of node ids"))
+                    Diagnostic::new(Code::MissingNode, path, format!("input `{port}` must be a node id or a list of node ids"))
                         .at(Some(v.span()), "expected node ids")
                         .node(id),
                 ),
@@ -149,7 +157,7 @@ pub fn parse(path: &Path, text: &str) -> Result<SceneGraph, Diagnostics> {
             Ok(_) => pending_edges.extend(node_edges),
             Err(dup) => {
                 let first = g.node(id).and_then(|n| n.spans.node.clone());
-                let mut d = Diagnostic::new("E016", path, format!("duplicate node id {id}"))
+                let mut d = Diagnostic::new(Code::DuplicateNodeId, path, format!("duplicate node id {id}"))
                     .at(Some(rn.id.span()), "this id is already used")
                     .node(dup.id);
                 if let (Some(first), Some(src)) = (first, g.source.as_deref()) {
@@ -168,7 +176,7 @@ pub fn parse(path: &Path, text: &str) -> Result<SceneGraph, Diagnostics> {
                 g.graph.add_edge(a, b, super::Edge { port, slot });
             }
             None => problems.push(
-                Diagnostic::new("E010", path, format!("input `{port}` names node {src}, which does not exist"))
+                Diagnostic::new(Code::MissingNode, path, format!("input `{port}` names node {src}, which does not exist"))
                     .at(Some(span), "no such node")
                     .node(to),
             ),
@@ -206,7 +214,7 @@ fn apply_settings(
             spans.0.insert(name.clone(), v.span());
             let result = Value::from_toml(v.get_ref()).and_then(|val| set_setting(g, &name, &val));
             if let Err(e) = result {
-                problems.push(Diagnostic::new("E017", path, format!("`{name}`: {e}")).at(Some(v.span()), "bad setting"));
+                problems.push(Diagnostic::new(Code::BadSetting, path, format!("`{name}`: {e}")).at(Some(v.span()), "bad setting"));
             }
         }
     }

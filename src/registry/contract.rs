@@ -29,7 +29,7 @@
 //! The `volume` stage has no body: its sampling code is generated per volume.
 
 use super::manifest::{NodeKind, PortSpec, PortType, is_ident};
-use crate::diag::{Diagnostic, Diagnostics, line_col};
+use crate::diag::{Code, Diagnostic, Diagnostics, line_col};
 use std::collections::BTreeSet;
 
 /// The fixed prelude (types and helpers) every compiled shader starts with.
@@ -332,7 +332,7 @@ pub fn check_body(kind: &NodeKind) -> Result<(), Diagnostics> {
     }
     let file = &kind.body_path;
     let fail = |msg: String, span: Option<std::ops::Range<usize>>| {
-        Diagnostics(vec![Diagnostic::new("N020", file, msg).at(span, "here").note(format!(
+        Diagnostics(vec![Diagnostic::new(Code::ContractMismatch, file, msg).at(span, "here").note(format!(
             "the {} contract is `{}`",
             kind.stage.name(),
             kind.stage.signature()

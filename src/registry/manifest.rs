@@ -38,7 +38,7 @@
 
 use super::contract::Stage;
 use super::presets::TfSource;
-use crate::diag::{Diagnostic, Diagnostics};
+use crate::diag::{Code, Diagnostic, Diagnostics};
 use crate::value::{Typed, Value, tf_points};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -495,35 +495,40 @@ struct RawResource {
 pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -> Result<NodeKind, Diagnostics> {
     let err = |code, msg: String| Diagnostics(vec![Diagnostic::new(code, path, msg)]);
     let raw: RawManifest = toml::from_str(text).map_err(|e| {
-        Diagnostics(vec![Diagnostic::new("N003", path, format!("invalid node manifest: {}", e.message())).at(e.span(), "here")])
+        Diagnostics(vec![
+            Diagnostic::new(Code::NodeFileSchema, path, format!("invalid node manifest: {}", e.message())).at(e.span(), "here"),
+        ])
     })?;
     let stage = Stage::parse(&raw.stage).ok_or_else(|| {
-        err("N004", format!("unknown stage `{}` (expected one of {})", raw.stage, Stage::ALL.map(|s| s.name()).join(", ")))
+        err(Code::BadStage, format!("unknown stage `{}` (expected one of {})", raw.stage, Stage::ALL.map(|s| s.name()).join(", ")))
     })?;
     if !raw.kind.starts_with(stage.name()) {
-        return Err(err("N004", format!("kind `{}` must be named after its stage (`{}` or `{}.…`)", raw.kind, stage.name(), stage.name())));
+        return Err(err(
+            Code::BadStage,
+            format!("kind `{}` must be named after its stage (`{}` or `{}.…`)", raw.kind, stage.name(), stage.name()),
+        ));
     }
     if !raw.kind.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.') {
-        return Err(err("N004", format!("kind name `{}` may hold only letters, digits, `_` and `.`", raw.kind)));
+        return Err(err(Code::BadStage, format!("kind name `{}` may hold only letters, digits, `_` and `.`", raw.kind)));
     }
     let mut diags = Diagnostics::default();
     let mut params = Vec::new();
     for (name, rp) in raw.params {
         if !is_ident(&name) {
-            diags.push(Diagnostic::new("N005", path, format!("parameter name `{name}` is not a WGSL identifier")));
+            diags.push(Diagnostic::new(Code::BadParamDecl, path, format!("parameter name `{name}` is not a WGSL identifier")));
             continue;
         }
         let ty = match ParamType::parse(&rp.ty, rp.choices) {
             Ok(t) => t,
             Err(e) => {
-                diags.push(Diagnostic::new("N005", path, format!("parameter `{name}`: {e}")));
+                diags.push(Diagnostic::new(Code::BadParamDecl, path, format!("parameter `{name}`: {e}")));
                 continue;
             }
         };
         let default = match rp.default.as_ref().map(Value::from_toml).transpose() {
             Ok(d) => d,
             Err(e) => {
-                diags.push(Diagnostic::new("N005", path, format!("parameter `{name}`: default: {e}")));
+                diags.push(Diagnostic::new(Code::BadParamDecl, path, format!("parameter `{name}`: default: {e}")));
                 continue;
             }
         };
@@ -531,7 +536,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
         if let Some(d) = &spec.default
             && let Err((_, e)) = spec.check(d)
         {
-            diags.push(Diagnostic::new("N005", path, format!("parameter `{name}`: default: {e}")));
+            diags.push(Diagnostic::new(Code::BadParamDecl, path, format!("parameter `{name}`: default: {e}")));
             continue;
         }
         params.push(spec);
@@ -544,7 +549,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
             "objects" => ResourceType::Objects,
             other => {
                 diags.push(Diagnostic::new(
-                    "N006",
+                    Code::BadResourceDecl,
                     path,
                     format!("resource `{name}`: unknown type `{other}` (expected lut1d, lut2d or objects)"),
                 ));
@@ -563,12 +568,12 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
                 ResourceType::Lut2d => "a lut2d needs `param` naming a tf2d",
                 ResourceType::Objects => "an objects resource needs `param` naming an objects",
             };
-            diags.push(Diagnostic::new("N006", path, format!("resource `{name}`: {what} parameter of this kind")));
+            diags.push(Diagnostic::new(Code::BadResourceDecl, path, format!("resource `{name}`: {what} parameter of this kind")));
             continue;
         }
         if params.iter().any(|p| p.name == name) || !is_ident(&name) {
             diags.push(Diagnostic::new(
-                "N006",
+                Code::BadResourceDecl,
                 path,
                 format!("resource name `{name}` must be a WGSL identifier unlike any parameter name"),
             ));
@@ -577,7 +582,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
         resources.push(ResourceSpec { name, ty, param: rr.param, doc: rr.doc });
     }
     if params.iter().filter(|p| p.ty == ParamType::Objects).count() > 1 {
-        diags.push(Diagnostic::new("N005", path, "a kind takes at most one `objects` parameter"));
+        diags.push(Diagnostic::new(Code::BadParamDecl, path, "a kind takes at most one `objects` parameter"));
     }
     let mut needs_gradient = false;
     let mut input_handle = false;
@@ -586,7 +591,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
             "gradient" => needs_gradient = true,
             "input_handle" if stage == Stage::Classify => input_handle = true,
             other => diags.push(Diagnostic::new(
-                "N007",
+                Code::UnknownNeeds,
                 path,
                 format!("unknown need `{other}` (expected gradient, or input_handle for classify kinds)"),
             )),
@@ -595,11 +600,11 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
     let (body, body_path) = match (&raw.body, stage) {
         (None, Stage::Volume | Stage::Control) => (String::new(), path.to_path_buf()),
         (Some(_), Stage::Volume | Stage::Control) => {
-            diags.push(Diagnostic::new("N008", path, "volume and control kinds have no body: their code is generated"));
+            diags.push(Diagnostic::new(Code::BodyFile, path, "volume and control kinds have no body: their code is generated"));
             (String::new(), path.to_path_buf())
         }
         (None, _) => {
-            diags.push(Diagnostic::new("N008", path, "missing `body = \"file.wgsl\"`"));
+            diags.push(Diagnostic::new(Code::BodyFile, path, "missing `body = \"file.wgsl\"`"));
             (String::new(), path.to_path_buf())
         }
         (Some(b), _) => {
@@ -612,7 +617,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
             let mut text = String::new();
             let mut body_path = path.to_path_buf();
             if files.is_empty() {
-                diags.push(Diagnostic::new("N008", path, "`body` lists no file"));
+                diags.push(Diagnostic::new(Code::BodyFile, path, "`body` lists no file"));
             }
             for f in &files {
                 body_path = path.parent().unwrap_or(Path::new("")).join(f);
@@ -624,7 +629,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
                         }
                     }
                     None => diags.push(Diagnostic::new(
-                        "N008",
+                        Code::BodyFile,
                         path,
                         format!("body file `{}` not found next to the manifest", body_path.display()),
                     )),
@@ -645,7 +650,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
             Some(t) if t.arg_type(stage).is_some() => t,
             _ => {
                 diags.push(Diagnostic::new(
-                    "N012",
+                    Code::BadInputDecl,
                     path,
                     format!("input `{name}`: type `{}` cannot be an extra input here (expected field, plane or point; intervals for interval kinds; rgba for composite kinds)", ri.ty),
                 ));
@@ -665,7 +670,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
                 | Stage::Pass
         ) {
             diags.push(Diagnostic::new(
-                "N012",
+                Code::BadInputDecl,
                 path,
                 format!(
                     "input `{name}`: only clip, classify, shade, modulate, composite, interval, ray, section and pass kinds take extra inputs"
@@ -674,13 +679,17 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
             continue;
         }
         if !is_ident(&name) || inputs.iter().any(|p| p.name == name) {
-            diags.push(Diagnostic::new("N012", path, format!("input `{name}` must be a WGSL identifier unlike the stage's own ports")));
+            diags.push(Diagnostic::new(
+                Code::BadInputDecl,
+                path,
+                format!("input `{name}` must be a WGSL identifier unlike the stage's own ports"),
+            ));
             continue;
         }
         let per_sample = matches!(stage, Stage::Clip | Stage::Classify | Stage::Shade | Stage::Modulate);
         if ri.handle && !(per_sample && ty == PortType::Field) {
             diags.push(Diagnostic::new(
-                "N012",
+                Code::BadInputDecl,
                 path,
                 format!("input `{name}`: `handle = true` is for field inputs of clip, classify, shade and modulate kinds (per-ray kinds always get a FieldRef)"),
             ));
@@ -688,7 +697,7 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
         }
         if ri.optional && !ri.handle {
             diags.push(Diagnostic::new(
-                "N012",
+                Code::BadInputDecl,
                 path,
                 format!(
                     "input `{name}`: only `handle = true` field inputs may be optional (an unconnected one arrives as a null FieldRef)"
@@ -703,38 +712,56 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
             Some((t, (_, fields))) => {
                 for (f, ty) in fields {
                     if !params.iter().any(|p| p.name == *f && p.ty.wgsl() == Some(*ty)) {
-                        diags.push(Diagnostic::new("N013", path, format!("a control node providing `{o}` needs a `{ty}` parameter `{f}`")));
+                        diags.push(Diagnostic::new(
+                            Code::BadControlOutput,
+                            path,
+                            format!("a control node providing `{o}` needs a `{ty}` parameter `{f}`"),
+                        ));
                     }
                 }
                 output = Some(t);
             }
-            None => diags.push(Diagnostic::new("N013", path, format!("a control node provides `plane` or `point`, not `{o}`"))),
+            None => {
+                diags.push(Diagnostic::new(Code::BadControlOutput, path, format!("a control node provides `plane` or `point`, not `{o}`")))
+            }
         },
-        (Stage::Control, None) => diags.push(Diagnostic::new("N013", path, "a control node needs `output = \"plane\"` or `\"point\"`")),
-        (_, Some(_)) => diags.push(Diagnostic::new("N013", path, "only control nodes declare `output`; other stages' outputs are fixed")),
+        (Stage::Control, None) => {
+            diags.push(Diagnostic::new(Code::BadControlOutput, path, "a control node needs `output = \"plane\"` or `\"point\"`"))
+        }
+        (_, Some(_)) => diags.push(Diagnostic::new(
+            Code::BadControlOutput,
+            path,
+            "only control nodes declare `output`; other stages' outputs are fixed",
+        )),
         (_, None) => {}
     }
     match (stage, &raw.grid) {
         (Stage::Pass, Some(gname)) => {
             if !inputs.iter().any(|p| &p.name == gname && p.ty == PortType::Field) {
-                diags.push(Diagnostic::new("N015", path, format!("`grid = \"{gname}\"` must name one of this kind's field inputs")));
+                diags.push(Diagnostic::new(
+                    Code::BadPassGrid,
+                    path,
+                    format!("`grid = \"{gname}\"` must name one of this kind's field inputs"),
+                ));
             }
         }
-        (Stage::Pass, None) => {
-            diags.push(Diagnostic::new("N015", path, "a pass kind needs `grid = \"<input>\"`: the field input whose grid its volume takes"))
-        }
-        (_, Some(_)) => diags.push(Diagnostic::new("N015", path, "only pass kinds declare a `grid`")),
+        (Stage::Pass, None) => diags.push(Diagnostic::new(
+            Code::BadPassGrid,
+            path,
+            "a pass kind needs `grid = \"<input>\"`: the field input whose grid its volume takes",
+        )),
+        (_, Some(_)) => diags.push(Diagnostic::new(Code::BadPassGrid, path, "only pass kinds declare a `grid`")),
         (_, None) => {}
     }
     let arity = match (raw.arity, stage) {
         (None, _) => None,
         (Some([lo, hi]), Stage::Combine) if lo >= 1 && lo <= hi => Some((lo, hi)),
         (Some(_), Stage::Combine) => {
-            diags.push(Diagnostic::new("N014", path, "arity must be [min, max] with 1 <= min <= max"));
+            diags.push(Diagnostic::new(Code::BadArityDecl, path, "arity must be [min, max] with 1 <= min <= max"));
             None
         }
         (Some(_), _) => {
-            diags.push(Diagnostic::new("N014", path, "only combine kinds declare an arity"));
+            diags.push(Diagnostic::new(Code::BadArityDecl, path, "only combine kinds declare an arity"));
             None
         }
     };

@@ -11,7 +11,7 @@ pub mod contract;
 mod manifest;
 pub mod presets;
 
-use crate::diag::{Diagnostic, Diagnostics};
+use crate::diag::{Code, Diagnostic, Diagnostics};
 pub use contract::Stage;
 pub use manifest::{NodeKind, POLYGON_MAX, ParamSpec, ParamType, PortSpec, PortType, ResourceSpec, ResourceType};
 pub use presets::{Colormap, Preset, TfPoint};
@@ -57,11 +57,15 @@ impl Registry {
     /// folders, presets under `modalities/`, colour maps under `colormaps/`.
     pub fn load_dir(&mut self, dir: &Path) -> Result<(), Diagnostics> {
         if !dir.is_dir() {
-            return Err(Diagnostics(vec![Diagnostic::new("N001", dir, "node directory does not exist or is not a directory")]));
+            return Err(Diagnostics(vec![Diagnostic::new(
+                Code::NodeFileUnreadable,
+                dir,
+                "node directory does not exist or is not a directory",
+            )]));
         }
         let mut files = Vec::new();
         collect_files(dir, &mut files)
-            .map_err(|e| Diagnostics(vec![Diagnostic::new("N001", dir, format!("cannot read node directory: {e}"))]))?;
+            .map_err(|e| Diagnostics(vec![Diagnostic::new(Code::NodeFileUnreadable, dir, format!("cannot read node directory: {e}"))]))?;
         files.sort();
         let mut texts = Vec::new();
         let mut diags = Diagnostics::default();
@@ -69,9 +73,9 @@ impl Registry {
             match std::fs::read(&f) {
                 Ok(bytes) => match String::from_utf8(bytes) {
                     Ok(t) => texts.push((f, t)),
-                    Err(_) => diags.push(Diagnostic::new("N002", &f, "file is not UTF-8 text")),
+                    Err(_) => diags.push(Diagnostic::new(Code::NodeFileNotUtf8, &f, "file is not UTF-8 text")),
                 },
-                Err(e) => diags.push(Diagnostic::new("N001", &f, format!("cannot read file: {e}"))),
+                Err(e) => diags.push(Diagnostic::new(Code::NodeFileUnreadable, &f, format!("cannot read file: {e}"))),
             }
         }
         if !diags.is_empty() {
@@ -118,7 +122,7 @@ impl Registry {
                 && !self.colormaps.contains_key(name)
             {
                 diags.push(Diagnostic::new(
-                    "N010",
+                    Code::PresetColormapMissing,
                     &p.path,
                     format!("modality preset `{}` names colour map `{name}`, which does not exist", p.name),
                 ));
@@ -161,7 +165,7 @@ impl Registry {
 fn insert_unique<T>(map: &mut BTreeMap<String, T>, name: String, value: T, path: &Path, what: &str, diags: &mut Diagnostics) {
     match map.entry(name) {
         std::collections::btree_map::Entry::Occupied(e) => {
-            diags.push(Diagnostic::new("N009", path, format!("{what} `{}` is defined twice", e.key())));
+            diags.push(Diagnostic::new(Code::DefinedTwice, path, format!("{what} `{}` is defined twice", e.key())));
         }
         std::collections::btree_map::Entry::Vacant(e) => {
             e.insert(value);

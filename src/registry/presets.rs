@@ -14,6 +14,7 @@
 //! bone = [400.0, 1800.0]
 //! ```
 
+use crate::diag::Code;
 use crate::diag::Diagnostic;
 use crate::value::{Value, tf_points};
 use serde::Deserialize;
@@ -84,11 +85,11 @@ struct RawColormap {
 }
 
 fn toml_error(path: &Path, what: &str, e: toml::de::Error) -> Diagnostic {
-    Diagnostic::new("N003", path, format!("invalid {what}: {}", e.message())).at(e.span(), "here")
+    Diagnostic::new(Code::NodeFileSchema, path, format!("invalid {what}: {}", e.message())).at(e.span(), "here")
 }
 
 fn tf_from(path: &Path, v: &toml::Value) -> Result<TfSource, Diagnostic> {
-    let bad = |e: String| Diagnostic::new("N011", path, format!("invalid transfer function: {e}"));
+    let bad = |e: String| Diagnostic::new(Code::BadPresetTf, path, format!("invalid transfer function: {e}"));
     match Value::from_toml(v).map_err(bad)? {
         Value::Str(s) => Ok(TfSource::Named(s)),
         other => tf_points(&other).map(TfSource::Points).map_err(bad),
@@ -99,7 +100,7 @@ fn check_window(path: &Path, name: &str, [c, w]: [f64; 2]) -> Result<(f64, f64),
     if c.is_finite() && w.is_finite() && w > 0.0 {
         Ok((c, w))
     } else {
-        Err(Diagnostic::new("N011", path, format!("window `{name}` must be [centre, width] with a positive width")))
+        Err(Diagnostic::new(Code::BadPresetTf, path, format!("window `{name}` must be [centre, width] with a positive width")))
     }
 }
 
@@ -111,7 +112,7 @@ pub fn parse_preset(path: &Path, text: &str) -> Result<Preset, Diagnostic> {
     }
     let auto_window = match raw.auto_window {
         Some([lo, hi]) if (0.0..=100.0).contains(&lo) && (0.0..=100.0).contains(&hi) && lo < hi => Some((lo, hi)),
-        Some(_) => return Err(Diagnostic::new("N011", path, "auto_window must be two increasing percentiles in [0, 100]")),
+        Some(_) => return Err(Diagnostic::new(Code::BadPresetTf, path, "auto_window must be two increasing percentiles in [0, 100]")),
         None => None,
     };
     Ok(Preset {
@@ -132,7 +133,7 @@ pub fn parse_colormap(path: &Path, text: &str) -> Result<Colormap, Diagnostic> {
     let points = match tf_from(path, &raw.points)? {
         TfSource::Points(p) => p,
         TfSource::Named(_) => {
-            return Err(Diagnostic::new("N011", path, "a colour map's `points` must be a list of [x, r, g, b, a]"));
+            return Err(Diagnostic::new(Code::BadPresetTf, path, "a colour map's `points` must be a list of [x, r, g, b, a]"));
         }
     };
     Ok(Colormap { name: raw.name, doc: raw.doc, points, path: path.to_path_buf() })

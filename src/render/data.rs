@@ -6,7 +6,7 @@
 //! directly, so both see exactly the same numbers.
 
 use crate::compile::plan::{FieldSource, Plan};
-use crate::diag::{Diagnostic, Diagnostics};
+use crate::diag::{Code, Diagnostic, Diagnostics};
 use crate::graph::{Camera, Projection, Scene, SceneGraph, StepUnit};
 use crate::registry::{Registry, presets};
 use crate::value::Typed;
@@ -293,16 +293,17 @@ pub fn frame_bytes(f: &FrameData) -> Vec<u8> {
 
 /// Every parameter of node `id`, checked, with defaults filled in.
 pub fn node_params(g: &SceneGraph, reg: &Registry, id: u32) -> Result<BTreeMap<String, Typed>, Diagnostic> {
-    let node = g.node(id).ok_or_else(|| Diagnostic::new("E010", &g.path, format!("node {id} does not exist")))?;
-    let kind =
-        reg.kind(&node.kind).ok_or_else(|| Diagnostic::new("E001", &g.path, format!("unknown node kind `{}`", node.kind)).node(id))?;
+    let node = g.node(id).ok_or_else(|| Diagnostic::new(Code::MissingNode, &g.path, format!("node {id} does not exist")))?;
+    let kind = reg
+        .kind(&node.kind)
+        .ok_or_else(|| Diagnostic::new(Code::UnknownKind, &g.path, format!("unknown node kind `{}`", node.kind)).node(id))?;
     let mut out = BTreeMap::new();
     for spec in &kind.params {
         let Some(v) = node.params.get(&spec.name).or(spec.default.as_ref()) else {
-            return Err(Diagnostic::new("E003", &g.path, format!("missing parameter `{}`", spec.name)).node(id));
+            return Err(Diagnostic::new(Code::MissingParam, &g.path, format!("missing parameter `{}`", spec.name)).node(id));
         };
         let typed = spec.check(v).map_err(|(_, e)| {
-            Diagnostic::new("E004", &g.path, format!("parameter `{}`: {e}", spec.name))
+            Diagnostic::new(Code::BadParamValue, &g.path, format!("parameter `{}`: {e}", spec.name))
                 .at(node.spans.params.get(&spec.name).cloned(), "bad value")
                 .node(id)
         })?;
@@ -379,15 +380,19 @@ pub fn lut_rows(plan: &Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<Vec<[
             Some(Typed::Tf2d(boxes)) => rows.extend(rasterize_2d(boxes)),
             Some(Typed::Objects(t)) => match t.atlas_rows(|src| reg.resolve_tf(src)) {
                 Ok(r) => rows.extend(r),
-                Err(e) => d.push(Diagnostic::new("E004", &g.path, format!("parameter `{}`: {e}", slot.param)).node(slot.node)),
+                Err(e) => d.push(Diagnostic::new(Code::BadParamValue, &g.path, format!("parameter `{}`: {e}", slot.param)).node(slot.node)),
             },
             Some(Typed::Tf(src)) => match reg.resolve_tf(src) {
                 Some(points) => rows.push(presets::rasterize(&points, LUT_WIDTH)),
                 None => d.push(
-                    Diagnostic::new("E004", &g.path, format!("parameter `{}`: unknown transfer function", slot.param)).node(slot.node),
+                    Diagnostic::new(Code::BadParamValue, &g.path, format!("parameter `{}`: unknown transfer function", slot.param))
+                        .node(slot.node),
                 ),
             },
-            _ => d.push(Diagnostic::new("E004", &g.path, format!("parameter `{}` is not a transfer function", slot.param)).node(slot.node)),
+            _ => d.push(
+                Diagnostic::new(Code::BadParamValue, &g.path, format!("parameter `{}` is not a transfer function", slot.param))
+                    .node(slot.node),
+            ),
         }
     }
     if d.is_empty() { Ok(rows) } else { Err(d) }

@@ -9,6 +9,7 @@
 
 use crate::common;
 use common::*;
+use volgraph::diag::Code;
 use volgraph::phantom::{HeadFeatures, head};
 use volgraph::value::Value;
 
@@ -215,11 +216,11 @@ fn bad_polygons_and_colour_inputs_are_typed_errors_naming_the_node() {
     };
     let many: Vec<[f64; 2]> = (0..33).map(|i| [0.5 + 0.3 * (i as f64 * 0.19).cos(), 0.5 + 0.3 * (i as f64 * 0.19).sin()]).collect();
     for (pts, code, words) in [
-        (poly(&many), "E004", "at most 32 vertices, found 33"),
-        (poly(&INCISION[..2]), "E004", "at least 3 vertices"),
-        ("[[0.1, 0.2], [0.3, \"x\"], [0.5, 0.5]]".to_string(), "E004", "vertex 1 must be [x, y]"),
-        ("[[0.1, 0.2, 0.3], [0.3, 0.1], [0.5, 0.5]]".to_string(), "E004", "vertex 0 must be [x, y]"),
-        ("0.5".to_string(), "E004", "expected a polygon"),
+        (poly(&many), Code::BadParamValue, "at most 32 vertices, found 33"),
+        (poly(&INCISION[..2]), Code::BadParamValue, "at least 3 vertices"),
+        ("[[0.1, 0.2], [0.3, \"x\"], [0.5, 0.5]]".to_string(), Code::BadParamValue, "vertex 1 must be [x, y]"),
+        ("[[0.1, 0.2, 0.3], [0.3, 0.1], [0.5, 0.5]]".to_string(), Code::BadParamValue, "vertex 0 must be [x, y]"),
+        ("0.5".to_string(), Code::BadParamValue, "expected a polygon"),
     ] {
         let text = clipped(&INCISION, &[]).replace(&format!("incision = {}", poly(&INCISION)), &format!("incision = {pts}"));
         let d = check(&text);
@@ -230,10 +231,10 @@ fn bad_polygons_and_colour_inputs_are_typed_errors_naming_the_node() {
     // An rgba input must be a chain's end, not a combine.
     let text = clipped(&INCISION, &[]).replace("outside = 4", "outside = 3");
     let d = check(&text);
-    let e = d.iter().find(|e| e.code == "P005").unwrap_or_else(|| panic!("{d:?}"));
+    let e = d.iter().find(|e| e.code == Code::RgbaNotChainEnd).unwrap_or_else(|| panic!("{d:?}"));
     assert!(e.message.contains("`outside`") && e.message.contains("node 3 is `combine.linear`"), "{}", e.message);
     assert_eq!(e.node, Some(9));
     // A field is not a colour.
     let d = check(&clipped(&INCISION, &[]).replace("skull = 7", "skull = 2"));
-    assert!(d.iter().any(|e| e.code == "E008" && e.node == Some(9)), "{d:?}");
+    assert!(d.iter().any(|e| e.code == Code::PortTypeMismatch && e.node == Some(9)), "{d:?}");
 }

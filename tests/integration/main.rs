@@ -7,6 +7,8 @@
 
 mod common;
 
+mod architecture;
+
 mod autotf;
 mod avm_nodes;
 mod bench_against;

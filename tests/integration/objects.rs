@@ -7,6 +7,7 @@
 use crate::common;
 use common::*;
 use std::path::Path;
+use volgraph::diag::Code;
 use volgraph::phantom::Phantom;
 
 const N: usize = 40;
@@ -287,25 +288,25 @@ fn bad_objects_give_typed_errors_with_file_line_and_node() {
         (
             r#"  { labels = [1] },
   { name = "lesion", labels = [5], volume = 2 },"#,
-            "E019",
+            Code::ObjectVolumeNotConnected,
             "object 2 (\"lesion\") names volume2, which is not connected",
         ),
         (
             r#"  { labels = [1] },
   { labels = [5], mode = "glow" },"#,
-            "E004",
+            Code::BadParamValue,
             "object 2: `mode` = \"glow\"",
         ),
         (
             r#"  { labels = [[1, 9]] },
   { labels = [40000, 4] },"#,
-            "E004",
+            Code::BadParamValue,
             "object 2: label 4 is also listed by object 1",
         ),
         (
             r#"  { labels = [1] },
   { labels = [2], tf = "no_such_map" },"#,
-            "E004",
+            Code::BadParamValue,
             "no colour map or modality preset is called \"no_such_map\"",
         ),
     ];
@@ -326,7 +327,7 @@ fn bad_objects_give_typed_errors_with_file_line_and_node() {
     // Values that are not objects at all.
     let g = graph_in(dir.path(), "bad.toml", &graph("classify.objects", "  3,", FRONT.0, FRONT.1, ""));
     let d = volgraph::check::check(&g, &reg).unwrap_err();
-    assert!(d.iter().any(|x| x.code == "E004" && x.message.contains("object 1 must be a table")), "{d}");
+    assert!(d.iter().any(|x| x.code == Code::BadParamValue && x.message.contains("object 1 must be a table")), "{d}");
 }
 
 #[test]

@@ -9,6 +9,7 @@
 
 use crate::common;
 use common::*;
+use volgraph::diag::Code;
 use volgraph::phantom::{HeadFeatures, head};
 use volgraph::value::Value;
 use volgraph::volume::Volume;
@@ -274,7 +275,7 @@ fn bad_capture_sizes_and_mask_files_are_typed_errors() {
     write_head(dir.path());
     let zero = graph_in(dir.path(), "z.toml", &graph([0.0, -80.0, 0.0], [0.0, 0.0, 1.0], "width = 0, height = 40"));
     let Err(volgraph::render::RenderError::Graph(d)) = r.prepare(&zero, &reg) else { panic!("a capture width of 0 was accepted") };
-    assert!(d.0.iter().any(|x| x.code == "E005" && x.node == Some(3) && x.message.contains("width")), "{d}");
+    assert!(d.0.iter().any(|x| x.code == Code::ParamOutOfRange && x.node == Some(3) && x.message.contains("width")), "{d}");
 
     // A volgraph mask of a 32³ grid where the 48³ MR's should be.
     let small = volgraph::phantom::Phantom::centred([32, 32, 32], [1.0; 3]);
@@ -284,14 +285,14 @@ fn bad_capture_sizes_and_mask_files_are_typed_errors() {
     volgraph::mask::write_stored(&g, 3, &dir.path().join("wrong.nii"), &grid, "0123").unwrap();
     let Err(volgraph::render::RenderError::Graph(d)) = r.prepare(&g, &reg) else { panic!("a mask of the wrong grid was accepted") };
     let e = &d.0[0];
-    assert_eq!((e.code, e.node), ("M002", Some(3)), "{d}");
+    assert_eq!((e.code, e.node), (Code::MaskFileOtherGrid, Some(3)), "{d}");
     assert!(e.message.contains("wrong.nii") && e.message.contains("32×32×32") && e.message.contains("48×48×48"), "{}", e.message);
 
     // Not a volgraph mask: refused, and not overwritten.
     let g = graph_in(dir.path(), "h.toml", &graph([0.0, -80.0, 0.0], [0.0, 0.0, 1.0], &format!("{LATERAL}, file = \"head_ct.nii\"")));
     let before = std::fs::read(dir.path().join("head_ct.nii")).unwrap();
     let Err(volgraph::render::RenderError::Graph(d)) = r.prepare(&g, &reg) else { panic!("a CT was taken for a mask") };
-    assert_eq!((d.0[0].code, d.0[0].node), ("M001", Some(3)), "{d}");
+    assert_eq!((d.0[0].code, d.0[0].node), (Code::MaskFileUnreadable, Some(3)), "{d}");
     assert!(d.0[0].message.contains("head_ct.nii"), "{}", d.0[0].message);
     assert_eq!(std::fs::read(dir.path().join("head_ct.nii")).unwrap(), before, "the CT was overwritten");
 
@@ -300,5 +301,5 @@ fn bad_capture_sizes_and_mask_files_are_typed_errors() {
         .replace("kind = \"clip.mask\"\ninputs = { in = 1, mask = 3 }", "kind = \"clip.mask\"\ninputs = { in = 3, mask = 3 }");
     let bad = graph_in(dir.path(), "p.toml", &text);
     let Err(volgraph::render::RenderError::Graph(d)) = r.prepare(&bad, &reg) else { panic!("a mask as a chain volume was accepted") };
-    assert!(d.0.iter().any(|x| x.code == "P006"), "{d}");
+    assert!(d.0.iter().any(|x| x.code == Code::PassVolumeMisused), "{d}");
 }

@@ -3,6 +3,7 @@
 //! ≤ 96 pixels (software Vulkan).
 
 use crate::common;
+use volgraph::diag::Code;
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, wgpu::WgpuTestRenderer};
@@ -245,7 +246,11 @@ fn viewer_opens_a_broken_graph_and_recovers_when_it_is_fixed() {
     std::fs::write(&path, text).unwrap();
     let Some(mut h) = harness_on(Source::Graph(path)) else { return };
     assert!(h.state().graph().is_some(), "a graph that fails the check still opens");
-    assert!(h.state().node_errors().get(&8).is_some_and(|e| e.contains("E006")), "the error is on node 8: {:?}", h.state().node_errors());
+    assert!(
+        h.state().node_errors().get(&8).is_some_and(|e| e.contains(Code::InputNotConnected.as_str())),
+        "the error is on node 8: {:?}",
+        h.state().node_errors()
+    );
     assert!(h.state().structure_hash().is_none(), "nothing drawable yet");
     let _ = h.render().expect("the UI renders without a pipeline");
     h.state_mut().edit(|g, reg| node_editor::connect(g, reg, 7, 8, "in"));
