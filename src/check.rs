@@ -283,7 +283,7 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
 fn check_objects(g: &SceneGraph, reg: &Registry, n: &crate::graph::Node, name: &str, v: &crate::value::Value, d: &mut Diagnostics) {
     let span = n.spans.params.get(name).cloned();
     let entry_span = |entry: Option<usize>| entry.and_then(|e| n.spans.items.get(name).and_then(|s| s.get(e)).cloned()).or(span.clone());
-    let table = match crate::objects::ObjectTable::parse_entries(v) {
+    let table = match crate::value::objects::ObjectTable::parse_entries(v) {
         Ok(t) => t,
         Err((entry, e)) => {
             d.push(
@@ -296,7 +296,7 @@ fn check_objects(g: &SceneGraph, reg: &Registry, n: &crate::graph::Node, name: &
     };
     for (i, o) in table.objects.iter().enumerate() {
         for c in &o.components {
-            if let crate::objects::ObjectTf::D1(src) = &c.tf
+            if let crate::value::objects::ObjectTf::D1(src) = &c.tf
                 && reg.resolve_tf(src).is_none()
             {
                 let names: Vec<&str> = reg.colormaps().map(|c| c.name.as_str()).chain(reg.presets().map(|p| p.name.as_str())).collect();
@@ -310,7 +310,7 @@ fn check_objects(g: &SceneGraph, reg: &Registry, n: &crate::graph::Node, name: &
                         &g.path,
                         format!(
                             "parameter `{name}`: {}: no colour map or modality preset is called \"{tf}\"",
-                            crate::objects::describe(o, i)
+                            crate::value::objects::describe(o, i)
                         ),
                     )
                     .at(entry_span(o.entry), "unknown transfer function")

@@ -31,25 +31,16 @@
 //! whenever [`Key`] changes: the threshold, the region, the source's time,
 //! and — for a `rect` region — the camera. `crop_depth` is a uniform.
 
-use crate::render::data::FrameData;
+use crate::encoding::FrameData;
 use crate::value::Typed;
 use crate::volume::{Volume, Voxels};
 use glam::{Mat4, Vec2, Vec3, Vec4};
 use std::collections::BTreeMap;
 
-/// The kind that derives a depth volume from its `volume` input.
-pub const KIND: &str = "interval.curvilinear_crop";
-/// Its port whose volume is replaced by the derived depth volume.
-pub const PORT: &str = "volume";
 /// Depth of every voxel when the region holds no surface voxel: never hidden.
 pub const FAR: f32 = 1.0e4;
 /// Rays per image width (and height, at the image's aspect) for a `rect` region.
 pub const REGION_RAYS: u32 = 512;
-
-/// Whether input `port` of kind `kind` reads a derived volume.
-pub fn derives(kind: &str, port: &str) -> bool {
-    kind == KIND && port == PORT
-}
 
 /// Everything the depth volume depends on: equal keys, equal volumes.
 #[derive(Debug, Clone, PartialEq)]
@@ -94,16 +85,16 @@ pub fn key_for(
     node: u32,
     time: f32,
 ) -> Result<Key, crate::diag::Diagnostic> {
-    let p = crate::render::data::node_params(g, reg, node)?;
-    let frame = crate::render::data::frame_data(g, plan, volumes, g.scene.size);
+    let p = crate::encoding::node_params(g, reg, node)?;
+    let frame = crate::encoding::frame_data(g, plan, volumes, g.scene.size);
     Ok(Key::new(&p, &frame, time))
 }
 
 /// The `source` a derived volume carries: its source's path with
-/// `#curvilinear_crop.{node}` appended, so that caches keyed by path (the
+/// `#surface_depth.{node}` appended, so that caches keyed by path (the
 /// renderer's textures, the viewer's slice volumes) never take it for the anatomy.
 pub fn derived_source(source: &std::path::Path, node: u32) -> std::path::PathBuf {
-    format!("{}#{KIND}.{node}", source.display()).into()
+    format!("{}#{}.{node}", source.display(), crate::registry::Derivation::SurfaceDepth.name()).into()
 }
 
 /// The depth volume crop node `node` derives from `source` (at `key.time`),

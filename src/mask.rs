@@ -33,9 +33,9 @@
 use crate::compile::plan::{ExtraSource, Plan, VolumePass};
 use crate::diag::Code;
 use crate::diag::Diagnostic;
+use crate::encoding::{self, FrameData};
 use crate::graph::{Camera, Projection, SceneGraph};
 use crate::registry::{Registry, Stage};
-use crate::render::data::{self, FrameData};
 use crate::value::{Typed, Value};
 use crate::volume::{Volume, Voxels};
 use glam::Mat4;
@@ -96,13 +96,13 @@ pub fn capture(p: &Params) -> (Camera, [u32; 2]) {
 /// scene's sampling settings, and every slot's geometry (`volumes`, per slot).
 pub fn capture_frame(g: &SceneGraph, p: &Params, volumes: &[&Volume]) -> FrameData {
     let (cam, size) = capture(p);
-    data::frame_data_with(&cam, &g.scene, volumes, size)
+    encoding::frame_data_with(&cam, &g.scene, volumes, size)
 }
 
 /// The capture camera's view-projection (clip ← world).
 pub fn clip_from_world(p: &Params) -> Mat4 {
     let (cam, size) = capture(p);
-    data::camera_matrices(&cam, size).clip_from_world
+    encoding::camera_matrices(&cam, size).clip_from_world
 }
 
 /// The shadow-map bias (mm) of pass node parameters `p` (0 for a kind without one).
@@ -113,7 +113,7 @@ pub fn bias(p: &Params) -> f32 {
 /// Everything volume pass `vp`'s volume depends on, hashed (hex): equal
 /// keys, equal volumes. `volumes` and `times` are per slot of `plan`.
 pub fn key(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &VolumePass, volumes: &[&Volume], times: &[f32]) -> Result<String, Diagnostic> {
-    let mut p = data::node_params(g, reg, vp.node)?;
+    let mut p = encoding::node_params(g, reg, vp.node)?;
     p.remove("file");
     let kind = reg.kind(&g.node(vp.node).map(|n| n.kind.clone()).unwrap_or_default()).map(|k| (k.name.clone(), k.body.clone()));
     let mut s = format!(
@@ -129,7 +129,7 @@ pub fn key(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &VolumePass, volumes
     for e in &vp.extras {
         if let ExtraSource::Field { volume_slot, volume, transforms: ts } = &e.source {
             let v = volumes[*volume_slot];
-            let interpolation = data::node_params(g, reg, *volume)?.get("interpolation").cloned();
+            let interpolation = encoding::node_params(g, reg, *volume)?.get("interpolation").cloned();
             s.push_str(&format!(
                 "{}: {} t={:?} {:?} {:?} {interpolation:?}\n",
                 e.port,
@@ -142,7 +142,7 @@ pub fn key(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &VolumePass, volumes
         }
     }
     for t in transforms {
-        s.push_str(&format!("transform {t}: {:?}\n", data::node_params(g, reg, t)?));
+        s.push_str(&format!("transform {t}: {:?}\n", encoding::node_params(g, reg, t)?));
     }
     let _ = plan;
     Ok(blake3::hash(s.as_bytes()).to_hex()[..32].to_string())

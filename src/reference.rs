@@ -17,9 +17,9 @@ mod peeling;
 pub use mask::volume_pass;
 
 use crate::compile::plan::{ExtraSource, Plan};
+use crate::encoding::{self, FrameData};
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
-use crate::render::data::{self, FrameData};
 use crate::value::Typed;
 use crate::volume::Volume;
 use cutting::{FieldRef, FrameCtx, IntervalArg, Ivs, Ray};
@@ -354,7 +354,7 @@ struct ChainModel {
     /// The chain's own field as a handle (kinds with `needs = ["input_handle"]`).
     input_ref: FieldRef,
     /// A segmented classify's object table, first atlas row, light and smoothing.
-    objects: Option<(crate::objects::ObjectTable, usize, Vec4, bool)>,
+    objects: Option<(crate::value::objects::ObjectTable, usize, Vec4, bool)>,
 }
 
 /// Renders `g` on the CPU; straight-alpha float RGBA per pixel, row by row.
@@ -494,9 +494,9 @@ fn cast(
     size: [u32; 2],
     only: Option<[u32; 2]>,
 ) -> Result<(Vec<Vec4>, Trace), String> {
-    let frame: FrameData = data::frame_data(g, plan, volumes, size);
-    let luts = data::lut_rows(plan, g, reg).map_err(|d| d.to_string())?;
-    let params = |id: u32| data::node_params(g, reg, id).map_err(|d| d.to_string());
+    let frame: FrameData = encoding::frame_data(g, plan, volumes, size);
+    let luts = encoding::lut_rows(plan, g, reg).map_err(|d| d.to_string())?;
+    let params = |id: u32| encoding::node_params(g, reg, id).map_err(|d| d.to_string());
     let kind = |id: u32| g.node(id).map(|n| n.kind.clone()).unwrap_or_default();
     for inst in &plan.instances {
         if !MODELLED.contains(&inst.kind.as_str()) && !cutting::INTERVAL_KINDS.contains(&inst.kind.as_str()) {
@@ -513,7 +513,7 @@ fn cast(
     };
     // Each volume at its node's `time` (a blend of two frames for a 4D file),
     // exactly the values the renderer uploads.
-    let times = data::volume_times(plan, g, reg).map_err(|d| d.to_string())?;
+    let times = encoding::volume_times(plan, g, reg).map_err(|d| d.to_string())?;
     let frames: Vec<Vec<f32>> = volumes.iter().zip(&times).map(|(v, t)| v.time_f32(*t)).collect();
     let grids: Vec<Grid> = volumes
         .iter()
@@ -629,7 +629,7 @@ fn cast(
     let composite_p = params(plan.composite)?;
     // Precomputed gradient grids, for the slots that use them.
     let grad_grids: Vec<Option<Vec<[f32; 4]>>> = (0..volumes.len())
-        .map(|k| chains.iter().any(|c| c.slot == k && c.precomputed).then(|| data::central_gradients_at(volumes[k], times[k], |_| {})))
+        .map(|k| chains.iter().any(|c| c.slot == k && c.precomputed).then(|| encoding::central_gradients_at(volumes[k], times[k], |_| {})))
         .collect();
     let grad_at = |slot: usize, v: Vec3| -> Vec3 {
         let grid = grad_grids[slot].as_ref().expect("precomputed gradients exist for this slot");
@@ -711,7 +711,7 @@ fn cast(
     let fctx = FrameCtx { step: frame.step_mm, max_samples: frame.max_samples, forward: frame.forward };
     let (w, h) = (size[0] as usize, size[1] as usize);
     let camera_ray = |px: usize, py: usize| -> Ray {
-        let (origin, dir) = data::camera_ray(&frame, Vec2::new(px as f32 + 0.5, py as f32 + 0.5));
+        let (origin, dir) = encoding::camera_ray(&frame, Vec2::new(px as f32 + 0.5, py as f32 + 0.5));
         Ray { origin, dir, focal: false }
     };
     // Pre-passes first, as on the GPU: one texel per pixel.
@@ -924,9 +924,9 @@ fn cast(
                                 col
                             } else if c.classify.kind == "classify.lut2d" {
                                 let y = (s.gradient.length() / f(cp, "gradient_max")).clamp(0.0, 1.0);
-                                let v = y * (data::LUT2D_ROWS - 1) as f32;
-                                let r0 = (v.floor() as usize).min(data::LUT2D_ROWS - 1);
-                                let r1 = (r0 + 1).min(data::LUT2D_ROWS - 1);
+                                let v = y * (encoding::LUT2D_ROWS - 1) as f32;
+                                let r0 = (v.floor() as usize).min(encoding::LUT2D_ROWS - 1);
+                                let r1 = (r0 + 1).min(encoding::LUT2D_ROWS - 1);
                                 let base = c.classify.luts["lut"];
                                 let lc = lut_lookup(&luts[base + r0], x).lerp(lut_lookup(&luts[base + r1], x), v - r0 as f32);
                                 lc.truncate().extend(lc.w * f(cp, "opacity"))

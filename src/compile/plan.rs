@@ -236,7 +236,7 @@ pub fn align_size(wgsl: &str) -> (u64, u64) {
         // The prelude's `struct Polygon { count: u32, pts: array<vec4f, MAX / 2> }`.
         "Polygon" => (16, 16 + 8 * crate::registry::POLYGON_MAX as u64),
         // A segmented-rendering object table (prelude `ObjectTable`): vectors and arrays of 16-byte-aligned records.
-        "ObjectTable" => (16, crate::objects::TABLE_BYTES),
+        "ObjectTable" => (16, crate::value::objects::TABLE_BYTES),
         other => unreachable!("no uniform parameter type {other}"),
     }
 }
@@ -709,8 +709,8 @@ fn extra_inputs(
                     continue;
                 }
                 let transforms = field_transforms(g, reg, src);
-                // A port whose volume the node derives (curvilinear crop) gets its own slot.
-                let derived = crate::crop::derives(&kind.name, &port.name).then_some(id);
+                // A port whose volume the node derives (a curvilinear crop's depth) gets its own slot.
+                let derived = port.derive.is_some().then_some(id);
                 ExtraSource::Field { volume_slot: derived_slot_of(volumes, g, volume, derived), volume, transforms }
             }
         };

@@ -7,9 +7,9 @@ use super::cutting::{self, FieldRef, Ivs};
 use super::peeling::SkullPeeling;
 use super::{Grid, transform_matrix};
 use crate::compile::plan::{ExtraSource, Plan};
+use crate::encoding;
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
-use crate::render::data;
 use crate::volume::Volume;
 use glam::{Mat4, Vec2, Vec3, Vec4};
 use std::collections::BTreeMap;
@@ -25,10 +25,10 @@ pub fn volume_pass(g: &SceneGraph, reg: &Registry, plan: &Plan, volumes: &[&Volu
     if !PASS_KINDS.contains(&kind.as_str()) {
         return Err(format!("the reference does not model `{kind}`"));
     }
-    let params = |id: u32| data::node_params(g, reg, id).map_err(|d| d.to_string());
+    let params = |id: u32| encoding::node_params(g, reg, id).map_err(|d| d.to_string());
     let p = params(node)?;
     let frame = crate::mask::capture_frame(g, &p, volumes);
-    let times = data::volume_times(plan, g, reg).map_err(|d| d.to_string())?;
+    let times = encoding::volume_times(plan, g, reg).map_err(|d| d.to_string())?;
     let registration = |ts: &[u32]| -> Result<Mat4, String> {
         let mut m = Mat4::IDENTITY;
         for t in ts {

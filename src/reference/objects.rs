@@ -6,8 +6,8 @@
 
 use super::cutting::{FieldRef, Sampler, field_value};
 use super::lut_lookup;
-use crate::objects::ObjectTable;
-use crate::render::data::LUT2D_ROWS;
+use crate::encoding::LUT2D_ROWS;
+use crate::value::objects::ObjectTable;
 use glam::{Mat3, Vec3, Vec4};
 
 /// What `classify_object` reports (prelude `ObjectHit`): 1 + object index

@@ -105,6 +105,7 @@ impl Stage {
             required,
             extra: false,
             handle: false,
+            derive: None,
             doc: String::new(),
         };
         match self {

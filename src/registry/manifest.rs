@@ -14,13 +14,17 @@
 //! unit = "value"
 //! doc = "Data value at the middle of the window."
 //! [resources.lut]
-//! type = "lut1d"                       # a row of the transfer-function atlas (lut2d: 64 rows; objects: see crate::objects)
+//! type = "lut1d"                       # a row of the transfer-function atlas (lut2d: 64 rows; objects: see crate::value::objects)
 //! param = "tf"                         # rasterized from this tf parameter
 //! doc = "The colour/opacity table."
 //! [inputs.volume0]                     # an extra input (classify, clip, shade, … kinds)
 //! type = "field"
 //! handle = true                        # per-sample stages: a FieldRef the body samples itself, not a Sample
 //! optional = true                      # may stay unconnected (handle fields only): the body gets a null FieldRef
+//! doc = "…"
+//! [inputs.volume]                      # interval kinds: a field the renderer derives from the input
+//! type = "field"
+//! derive = "surface_depth"             # see `Derivation`: the body samples the derived volume
 //! doc = "…"
 //! ```
 //!
@@ -141,7 +145,7 @@ pub enum ParamType {
     Polygon,
     /// A list of segmented objects (labels → volume, transfer function,
     /// mode, clip box…), lowered to the prelude's `ObjectTable` uniform and
-    /// an `objects` resource's atlas rows; see [`crate::objects`].
+    /// an `objects` resource's atlas rows; see [`crate::value::objects`].
     Objects,
     /// A file, relative to the graph file.
     Path,
@@ -270,7 +274,7 @@ impl ParamType {
             },
             ParamType::Tf2d => crate::value::tf2d_boxes(v).map(Typed::Tf2d),
             ParamType::Polygon => crate::value::polygon(v, POLYGON_MAX).map(Typed::Polygon),
-            ParamType::Objects => crate::objects::ObjectTable::parse(v).map(|t| Typed::Objects(Box::new(t))),
+            ParamType::Objects => crate::value::objects::ObjectTable::parse(v).map(|t| Typed::Objects(Box::new(t))),
             ParamType::Path | ParamType::Str => match v {
                 Value::Str(s) => Ok(Typed::Text(s.clone())),
                 _ => Err(wrong()),
@@ -324,7 +328,7 @@ pub enum ResourceType {
     /// `LUT2D_ROWS` consecutive atlas rows (value across, gradient magnitude
     /// down), from a `tf2d` parameter; the body sees the first row.
     Lut2d,
-    /// [`crate::objects::ROWS`] atlas rows from an `objects` parameter: the
+    /// [`crate::value::objects::ROWS`] atlas rows from an `objects` parameter: the
     /// label → object table, then the objects' 1D and 2D tables.
     Objects,
 }
@@ -334,8 +338,8 @@ impl ResourceType {
     pub fn rows(self) -> u32 {
         match self {
             ResourceType::Lut1d => 1,
-            ResourceType::Lut2d => crate::render::data::LUT2D_ROWS as u32,
-            ResourceType::Objects => crate::objects::ROWS as u32,
+            ResourceType::Lut2d => crate::encoding::LUT2D_ROWS as u32,
+            ResourceType::Objects => crate::value::objects::ROWS as u32,
         }
     }
 }
@@ -425,7 +429,40 @@ pub struct PortSpec {
     /// A field a per-sample body receives as a `FieldRef` (sampled where it
     /// likes) instead of a `Sample` at the point.
     pub handle: bool,
+    /// The body reads a volume derived from this input's (on its grid), not
+    /// the input itself; the renderer and the oracle compute it.
+    pub derive: Option<Derivation>,
     pub doc: String,
+}
+
+/// A volume the renderer derives on the CPU from a node's field input
+/// (`derive = "…"` on the input in the manifest), recomputed when the node's
+/// parameters it depends on change — never a pipeline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Derivation {
+    /// Each inside voxel's Euclidean distance in mm to the surface of the
+    /// region above `threshold` (see `crate::crop`). The kind must declare
+    /// `threshold` (f32), `region` (enum whole / rect) and `rect` (vec4f).
+    SurfaceDepth,
+}
+
+impl Derivation {
+    pub const ALL: [Derivation; 1] = [Derivation::SurfaceDepth];
+
+    /// The manifest's name for it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Derivation::SurfaceDepth => "surface_depth",
+        }
+    }
+
+    /// The stage that may declare it, and the parameters (name, WGSL type)
+    /// the derivation reads from the node.
+    fn requires(self) -> (Stage, &'static [(&'static str, &'static str)]) {
+        match self {
+            Derivation::SurfaceDepth => (Stage::Interval, &[("threshold", "f32"), ("region", "u32"), ("rect", "vec4f")]),
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -467,6 +504,7 @@ struct RawInput {
     handle: bool,
     #[serde(default)]
     optional: bool,
+    derive: Option<String>,
     doc: String,
 }
 
@@ -705,7 +743,41 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
             ));
             continue;
         }
-        inputs.push(PortSpec { name, ty, multi: false, required: !ri.optional, extra: true, handle: ri.handle, doc: ri.doc });
+        let derive = match ri.derive.as_deref() {
+            None => None,
+            Some(d) => match Derivation::ALL.into_iter().find(|x| x.name() == d) {
+                Some(x) if x.requires().0 == stage && ty == PortType::Field => {
+                    for (param, wgsl) in x.requires().1 {
+                        if !params.iter().any(|p| p.name == *param && p.ty.wgsl() == Some(*wgsl)) {
+                            diags.push(Diagnostic::new(
+                                Code::BadInputDecl,
+                                path,
+                                format!("input `{name}`: `derive = \"{d}\"` reads a `{wgsl}` parameter `{param}`, which the kind does not declare"),
+                            ));
+                        }
+                    }
+                    Some(x)
+                }
+                Some(x) => {
+                    diags.push(Diagnostic::new(
+                        Code::BadInputDecl,
+                        path,
+                        format!("input `{name}`: `derive = \"{d}\"` is for field inputs of {} kinds", x.requires().0.name()),
+                    ));
+                    continue;
+                }
+                None => {
+                    let known: Vec<&str> = Derivation::ALL.iter().map(|x| x.name()).collect();
+                    diags.push(Diagnostic::new(
+                        Code::BadInputDecl,
+                        path,
+                        format!("input `{name}`: unknown derivation `{d}` (known: {})", known.join(", ")),
+                    ));
+                    continue;
+                }
+            },
+        };
+        inputs.push(PortSpec { name, ty, multi: false, required: !ri.optional, extra: true, handle: ri.handle, derive, doc: ri.doc });
     }
     match (stage, raw.output.as_deref()) {
         (Stage::Control, Some(o)) => match PortType::parse(o).and_then(|t| t.control_struct().map(|s| (t, s))) {

@@ -13,7 +13,7 @@ pub mod presets;
 
 use crate::diag::{Code, Diagnostic, Diagnostics};
 pub use contract::Stage;
-pub use manifest::{NodeKind, POLYGON_MAX, ParamSpec, ParamType, PortSpec, PortType, ResourceSpec, ResourceType};
+pub use manifest::{Derivation, NodeKind, POLYGON_MAX, ParamSpec, ParamType, PortSpec, PortType, ResourceSpec, ResourceType};
 pub use presets::{Colormap, Preset, TfPoint};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

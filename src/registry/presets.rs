@@ -16,26 +16,11 @@
 
 use crate::diag::Code;
 use crate::diag::Diagnostic;
+pub use crate::value::tf::{TfPoint, TfSource, eval_tf, rasterize};
 use crate::value::{Value, tf_points};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-
-/// A control point of a transfer function: position `x` in [0, 1] across the
-/// window, straight (not premultiplied) RGBA.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TfPoint {
-    pub x: f32,
-    pub rgba: [f32; 4],
-}
-
-/// Where a transfer function comes from.
-#[derive(Debug, Clone, PartialEq)]
-pub enum TfSource {
-    /// A colour map or modality preset, by name.
-    Named(String),
-    Points(Vec<TfPoint>),
-}
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Colormap {
@@ -137,36 +122,4 @@ pub fn parse_colormap(path: &Path, text: &str) -> Result<Colormap, Diagnostic> {
         }
     };
     Ok(Colormap { name: raw.name, doc: raw.doc, points, path: path.to_path_buf() })
-}
-
-/// Samples piecewise-linear control points at `width` evenly spaced positions
-/// over [0, 1] (texel i at i / (width - 1)); flat beyond the end points.
-pub fn rasterize(points: &[TfPoint], width: usize) -> Vec<[f32; 4]> {
-    (0..width)
-        .map(|i| {
-            let x = if width > 1 { i as f32 / (width - 1) as f32 } else { 0.0 };
-            eval_tf(points, x)
-        })
-        .collect()
-}
-
-/// The transfer function's colour at `x`.
-pub fn eval_tf(points: &[TfPoint], x: f32) -> [f32; 4] {
-    match points {
-        [] => [0.0; 4],
-        [only] => only.rgba,
-        _ => {
-            if x <= points[0].x {
-                return points[0].rgba;
-            }
-            for w in points.windows(2) {
-                let (a, b) = (&w[0], &w[1]);
-                if x <= b.x {
-                    let f = if b.x > a.x { (x - a.x) / (b.x - a.x) } else { 1.0 };
-                    return std::array::from_fn(|c| a.rgba[c] + (b.rgba[c] - a.rgba[c]) * f);
-                }
-            }
-            points[points.len() - 1].rgba
-        }
-    }
 }

@@ -11,10 +11,10 @@
 
 mod against;
 pub use against::HandWritten;
-pub mod data;
 
 use crate::compile::{Compiled, Plan};
 use crate::diag::Diagnostics;
+use crate::encoding;
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::volume::{Volume, VolumeError};
@@ -310,7 +310,7 @@ impl Renderer {
         for slot in &compiled.plan.volumes {
             volumes.push(self.volumes.get(&g.resolve_path(&slot.file))?);
         }
-        let times = data::volume_times(&compiled.plan, g, reg).map_err(RenderError::Graph)?;
+        let times = encoding::volume_times(&compiled.plan, g, reg).map_err(RenderError::Graph)?;
         // Derived slots (a curvilinear crop's depth volume): computed here, on
         // the CPU, from the slot's source volume.
         let mut derived_keys = vec![None; volumes.len()];
@@ -380,7 +380,7 @@ impl Renderer {
         }
         let frame_buf = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("frame"),
-            size: (160 + 96 * volumes.len().max(1)) as u64,
+            size: encoding::frame_size(volumes.len()),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -393,7 +393,7 @@ impl Renderer {
         let lut_rows = compiled.plan.lut_atlas_rows();
         let lut = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("lut atlas"),
-            size: wgpu::Extent3d { width: data::LUT_WIDTH as u32, height: lut_rows, depth_or_array_layers: 1 },
+            size: wgpu::Extent3d { width: encoding::LUT_WIDTH as u32, height: lut_rows, depth_or_array_layers: 1 },
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
@@ -402,7 +402,7 @@ impl Renderer {
             view_formats: &[],
         });
         let lut_view = lut.create_view(&wgpu::TextureViewDescriptor::default());
-        let frame_size = (160 + 96 * volumes.len().max(1)) as u64;
+        let frame_size = encoding::frame_size(volumes.len());
         let masks: Vec<MaskState> = compiled
             .plan
             .volume_passes
@@ -553,7 +553,7 @@ impl Renderer {
             pb.set_message(format!("gradients of {}", v.source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()));
             pb
         });
-        let grads = data::central_gradients_with(v, |_| {
+        let grads = encoding::central_gradients_with(v, |_| {
             if let Some(pb) = &bar {
                 pb.inc(1);
             }
@@ -575,7 +575,7 @@ impl Renderer {
             if let Some((tex, held)) = own {
                 let t = p.volumes[k].clamp_time(times[k]);
                 if t != *held {
-                    self.write_3d(tex, bytemuck::cast_slice(&data::central_gradients_at(&p.volumes[k], t, |_| {})));
+                    self.write_3d(tex, bytemuck::cast_slice(&encoding::central_gradients_at(&p.volumes[k], t, |_| {})));
                     *held = t;
                 }
             }
@@ -583,7 +583,7 @@ impl Renderer {
         let mut want = vec![false; p.volumes.len()];
         for c in &p.compiled.plan.chains {
             if let Some(n) = c.gradient_mode {
-                let params = data::node_params(g, reg, n).map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
+                let params = encoding::node_params(g, reg, n).map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
                 if params.get("gradient") == Some(&crate::value::Typed::U32(1)) {
                     want[c.volume_slot] = true;
                 }
@@ -597,7 +597,7 @@ impl Renderer {
             p.grad_views[k] = if *on && v.frames > 1 {
                 if p.grad_textures[k].is_none() {
                     let t = v.clamp_time(times[k]);
-                    let grads = data::central_gradients_at(&v, t, |_| {});
+                    let grads = encoding::central_gradients_at(&v, t, |_| {});
                     p.grad_textures[k] =
                         Some((self.texture_3d("gradients", v.dims, wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&grads)), t));
                 }
@@ -644,7 +644,7 @@ impl Renderer {
     /// parameter asks for them, and rewrites a 4D volume's texture in place
     /// when its `time` changed (no pipeline, no compile, no new texture).
     pub fn update(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry) -> Result<(), RenderError> {
-        let times = data::volume_times(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
+        let times = encoding::volume_times(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
         let slots = p.compiled.plan.volumes.clone();
         for (k, slot) in slots.iter().enumerate() {
             let Some(node) = slot.derived else { continue };
@@ -670,9 +670,9 @@ impl Renderer {
             }
         }
         self.sync_gradients(p, g, reg, &times)?;
-        let params = data::params_bytes(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
+        let params = encoding::params_bytes(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
         self.gpu.queue.write_buffer(&p.params_buf, 0, &params);
-        let rows = data::lut_rows(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
+        let rows = encoding::lut_rows(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
         for (r, row) in rows.iter().enumerate().take(p.lut_rows as usize) {
             self.gpu.queue.write_texture(
                 wgpu::TexelCopyTextureInfo {
@@ -682,8 +682,8 @@ impl Renderer {
                     aspect: wgpu::TextureAspect::All,
                 },
                 bytemuck::cast_slice(row),
-                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(16 * data::LUT_WIDTH as u32), rows_per_image: Some(1) },
-                wgpu::Extent3d { width: data::LUT_WIDTH as u32, height: 1, depth_or_array_layers: 1 },
+                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(16 * encoding::LUT_WIDTH as u32), rows_per_image: Some(1) },
+                wgpu::Extent3d { width: encoding::LUT_WIDTH as u32, height: 1, depth_or_array_layers: 1 },
             );
         }
         p.size = [0, 0]; // camera or scene settings may have changed: rewrite the frame uniform
@@ -741,10 +741,10 @@ impl Renderer {
     fn compute_mask(&self, p: &Prepared, i: usize, g: &SceneGraph, reg: &Registry) -> Result<Vec<f32>, RenderError> {
         let device = &self.gpu.device;
         let m = &p.masks[i];
-        let params = data::node_params(g, reg, m.node).map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
+        let params = encoding::node_params(g, reg, m.node).map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
         let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
         let frame = crate::mask::capture_frame(g, &params, &vols);
-        self.gpu.queue.write_buffer(&m.frame_buf, 0, &data::frame_bytes(&frame));
+        self.gpu.queue.write_buffer(&m.frame_buf, 0, &encoding::frame_bytes(&frame));
         let mut pass = crate::mask::clip_from_world(&params).to_cols_array().to_vec();
         pass.extend([crate::mask::bias(&params), 0.0, 0.0, 0.0]);
         self.gpu.queue.write_buffer(&m.pass_buf, 0, bytemuck::cast_slice(&pass));
@@ -876,8 +876,8 @@ impl Renderer {
 
     fn write_frame(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) {
         let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-        let f = data::frame_data(g, &p.compiled.plan, &vols, size);
-        self.gpu.queue.write_buffer(&p.frame_buf, 0, &data::frame_bytes(&f));
+        let f = encoding::frame_data(g, &p.compiled.plan, &vols, size);
+        self.gpu.queue.write_buffer(&p.frame_buf, 0, &encoding::frame_bytes(&f));
     }
 
     /// Records the ray-casting pass into `view` (a TARGET_FORMAT texture of `size`).

@@ -1103,7 +1103,7 @@ impl Viewer {
         let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
         let f = {
             let core = self.core.lock().ok()?;
-            crate::render::data::frame_data(
+            crate::encoding::frame_data(
                 g,
                 core.prepared.as_ref()?.plan(),
                 &refs,

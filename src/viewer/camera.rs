@@ -99,7 +99,7 @@ pub fn standard(cam: &mut Camera, view: StdView, center: Vec3) {
 
 /// The ray through pixel `px` (top-left origin, pixel units) of an image of
 /// `size` pixels: the same matrices the renderer uses
-/// ([`crate::render::data::frame_data`]), unprojected at depth 0 and 1.
+/// ([`crate::encoding::frame_data`]), unprojected at depth 0 and 1.
 pub fn pixel_ray(world_from_clip: Mat4, px: [f32; 2], size: [f32; 2]) -> (Vec3, Vec3) {
     let x = px[0] / size[0] * 2.0 - 1.0;
     let y = 1.0 - px[1] / size[1] * 2.0;

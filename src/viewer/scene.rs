@@ -156,7 +156,7 @@ pub struct Segmented {
     pub node: u32,
     /// The node's `objects` parameter.
     pub param: String,
-    pub table: crate::objects::ObjectTable,
+    pub table: crate::value::objects::ObjectTable,
     /// The volume node on each `volume{k}` input, if one is connected.
     pub inputs: Vec<Option<u32>>,
 }
@@ -166,8 +166,8 @@ pub struct Segmented {
 pub fn segmented(g: &SceneGraph, reg: &Registry, chain: &Chain) -> Option<Segmented> {
     chain.nodes.iter().find_map(|&id| {
         let spec = reg.kind(&g.node(id)?.kind)?.objects_param()?;
-        let table = crate::objects::ObjectTable::parse(&param(g, reg, id, &spec.name)?).ok()?;
-        let inputs = (0..crate::objects::MAX_VOLUMES).map(|k| g.inputs(id, &format!("volume{k}")).first().copied()).collect();
+        let table = crate::value::objects::ObjectTable::parse(&param(g, reg, id, &spec.name)?).ok()?;
+        let inputs = (0..crate::value::objects::MAX_VOLUMES).map(|k| g.inputs(id, &format!("volume{k}")).first().copied()).collect();
         Some(Segmented { node: id, param: spec.name.clone(), table, inputs })
     })
 }
@@ -199,10 +199,10 @@ impl Segmented {
 }
 
 /// The colour of a table (1D points or 2D boxes) where it is most opaque.
-fn most_opaque(reg: &Registry, tf: &crate::objects::ObjectTf) -> Option<[f32; 4]> {
+fn most_opaque(reg: &Registry, tf: &crate::value::objects::ObjectTf) -> Option<[f32; 4]> {
     let colours: Vec<[f32; 4]> = match tf {
-        crate::objects::ObjectTf::D1(src) => reg.resolve_tf(src)?.iter().map(|p| p.rgba).collect(),
-        crate::objects::ObjectTf::D2(boxes) => boxes.iter().map(|b| b.rgba).collect(),
+        crate::value::objects::ObjectTf::D1(src) => reg.resolve_tf(src)?.iter().map(|p| p.rgba).collect(),
+        crate::value::objects::ObjectTf::D2(boxes) => boxes.iter().map(|b| b.rgba).collect(),
     };
     colours.into_iter().filter(|c| c[3] > 0.0).max_by(|a, b| a[3].total_cmp(&b[3]))
 }
@@ -233,7 +233,8 @@ mod tests {
             { name = "b", labels = [7], tf = "green", visible = false },
         ]"#;
         let v = Value::from_toml(&toml::from_str::<toml::Table>(text).unwrap()["objects"]).unwrap();
-        let seg = Segmented { node: 1, param: "objects".into(), table: crate::objects::ObjectTable::parse(&v).unwrap(), inputs: vec![] };
+        let seg =
+            Segmented { node: 1, param: "objects".into(), table: crate::value::objects::ObjectTable::parse(&v).unwrap(), inputs: vec![] };
         let colours = seg.label_colours(&reg);
         assert_eq!(colours.len(), 1, "{colours:?}");
         let c = colours[0];

@@ -7,9 +7,9 @@
 
 use super::scene;
 use crate::graph::SceneGraph;
-use crate::objects::{DEFAULT_ISO, DEFAULT_WINDOW_CENTER, DEFAULT_WINDOW_WIDTH, Mode};
 use crate::registry::{ParamSpec, ParamType, Registry};
 use crate::value::Value;
+use crate::value::objects::{DEFAULT_ISO, DEFAULT_WINDOW_CENTER, DEFAULT_WINDOW_WIDTH, Mode};
 use std::collections::BTreeMap;
 
 /// Mouse-wheel movement this frame (lines count as 50 points): read from
@@ -171,7 +171,7 @@ pub(crate) fn components_mut(map: &mut BTreeMap<String, Value>) -> (bool, Vec<&m
     }
 }
 
-/// A component's window (centre, width), with `crate::objects`' defaults
+/// A component's window (centre, width), with `crate::value::objects`' defaults
 /// where the file gives none.
 pub(crate) fn component_window(map: &BTreeMap<String, Value>) -> (f64, f64) {
     let get = |key: &str, default: f32| map.get(key).and_then(|v| v.as_f64()).unwrap_or(default as f64);
@@ -189,7 +189,7 @@ fn window_editor(ui: &mut egui::Ui, map: &mut BTreeMap<String, Value>) -> bool {
             map.insert("window_center".into(), Value::Float(center));
             changed = true;
         }
-        // The width must stay positive (`crate::objects` rejects 0).
+        // The width must stay positive (`crate::value::objects` rejects 0).
         if ui.add(egui::DragValue::new(&mut width).speed(speed).range(1e-6..=f64::MAX).prefix("width ")).changed() {
             map.insert("window_width".into(), Value::Float(width));
             changed = true;

@@ -345,7 +345,7 @@ fn camera_rays_are_accurate_to_a_few_ulp() {
     let plan = volgraph::compile::compile(&g, &reg).unwrap().plan;
     for projection in [Projection::Perspective, Projection::Orthographic] {
         g.camera.projection = projection;
-        let f = volgraph::render::data::frame_data(&g, &plan, &[], [48, 48]);
+        let f = volgraph::encoding::frame_data(&g, &plan, &[], [48, 48]);
         // The same camera in f64.
         let eye = f.eye.as_dvec3();
         let view = DMat4::look_to_rh(eye, f.forward.as_dvec3(), glam::DVec3::Z);
@@ -361,7 +361,7 @@ fn camera_rays_are_accurate_to_a_few_ulp() {
         for py in 0..48 {
             for px in 0..48 {
                 let pixel = Vec2::new(px as f32 + 0.5, py as f32 + 0.5);
-                let (o, d) = volgraph::render::data::camera_ray(&f, pixel);
+                let (o, d) = volgraph::encoding::camera_ray(&f, pixel);
                 let ndc = DVec2::new(pixel.x as f64 / 24.0 - 1.0, 1.0 - pixel.y as f64 / 24.0);
                 let (a, b) = (m * ndc.extend(0.0).extend(1.0), m * ndc.extend(1.0).extend(1.0));
                 let (a, b) = (a.truncate() / a.w, b.truncate() / b.w);

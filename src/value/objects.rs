@@ -28,8 +28,8 @@
 //! `background = true` configures it). `volume` k names the node's input
 //! `volume{k}`.
 
-use crate::registry::presets::TfSource;
-use crate::value::{TfBox, Value, tf_points, tf2d_boxes};
+use super::tf::{LUT_WIDTH, LUT2D_ROWS};
+use super::{TfBox, TfSource, Value, tf_points, tf2d_boxes};
 use std::collections::BTreeMap;
 
 /// Objects per table, the background (object 0) included.
@@ -44,13 +44,13 @@ pub const MAX_VOLUMES: u32 = 4;
 /// Labels the lookup table maps (u16 label maps: AAL-style atlases).
 pub const LABELS: usize = 65536;
 /// Atlas rows of the label table (`LABELS / LUT_WIDTH`).
-pub const LABEL_ROWS: usize = LABELS / crate::render::data::LUT_WIDTH;
+pub const LABEL_ROWS: usize = LABELS / LUT_WIDTH;
 /// Atlas rows for 1D transfer functions: one per component.
 pub const TF_ROWS: usize = MAX_COMPONENTS;
 /// 2D transfer functions (value × gradient magnitude) per table.
 pub const TF2D_BLOCKS: usize = 4;
 /// Atlas rows an `objects` resource takes.
-pub const ROWS: usize = LABEL_ROWS + TF_ROWS + TF2D_BLOCKS * crate::render::data::LUT2D_ROWS;
+pub const ROWS: usize = LABEL_ROWS + TF_ROWS + TF2D_BLOCKS * LUT2D_ROWS;
 /// Bytes of `struct ObjectTable`: a count vector, the object records (64 bytes each), the component records (32 bytes each).
 pub const TABLE_BYTES: u64 = 16 + 64 * MAX_OBJECTS as u64 + 32 * MAX_COMPONENTS as u64;
 
@@ -434,72 +434,10 @@ impl ObjectTable {
                 ObjectTf::D1(_) => ((LABEL_ROWS + i) as u32, false),
                 ObjectTf::D2(_) => {
                     d2 += 1;
-                    ((LABEL_ROWS + TF_ROWS + (d2 - 1) * crate::render::data::LUT2D_ROWS) as u32, true)
+                    ((LABEL_ROWS + TF_ROWS + (d2 - 1) * LUT2D_ROWS) as u32, true)
                 }
             })
             .collect()
-    }
-
-    /// The bytes of `struct ObjectTable` (prelude), [`TABLE_BYTES`] long.
-    pub fn uniform_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(TABLE_BYTES as usize);
-        let u4 = |out: &mut Vec<u8>, v: [u32; 4]| out.extend_from_slice(bytemuck::cast_slice(&v));
-        let f4 = |out: &mut Vec<u8>, v: [f32; 4]| out.extend_from_slice(bytemuck::cast_slice(&v));
-        let ncomp: usize = self.objects.iter().map(|o| o.components.len()).sum();
-        u4(&mut out, [self.objects.len() as u32, ncomp as u32, 0, 0]);
-        let mut first = 0u32;
-        for k in 0..MAX_OBJECTS {
-            match self.objects.get(k) {
-                Some(o) => {
-                    u4(&mut out, [o.mode as u32, first, o.components.len() as u32, o.visible as u32]);
-                    f4(&mut out, [o.clip_min[0], o.clip_min[1], o.clip_min[2], o.iso]);
-                    f4(&mut out, [o.clip_max[0], o.clip_max[1], o.clip_max[2], o.opacity]);
-                    f4(&mut out, [o.boundary_iso, o.steps as f32, o.step, o.blend as u32 as f32]);
-                    first += o.components.len() as u32;
-                }
-                None => out.extend_from_slice(&[0u8; 64]),
-            }
-        }
-        let rows = self.component_rows();
-        let comps: Vec<&Component> = self.components().collect();
-        for k in 0..MAX_COMPONENTS {
-            match comps.get(k).zip(rows.get(k)) {
-                Some((c, &(row, is2d))) => {
-                    u4(&mut out, [c.volume, row, is2d as u32, 0]);
-                    f4(&mut out, [c.window_center, c.window_width, c.weight, c.gradient_max]);
-                }
-                None => out.extend_from_slice(&[0u8; 32]),
-            }
-        }
-        debug_assert_eq!(out.len() as u64, TABLE_BYTES);
-        out
-    }
-
-    /// The [`ROWS`] atlas rows: label table, 1D tables, 2D tables (rows not
-    /// used stay transparent). `resolve` turns a named table into points.
-    pub fn atlas_rows(
-        &self,
-        resolve: impl Fn(&TfSource) -> Option<Vec<crate::registry::presets::TfPoint>>,
-    ) -> Result<Vec<Vec<[f32; 4]>>, String> {
-        use crate::render::data::{LUT_WIDTH, rasterize_2d};
-        let mut rows = vec![vec![[0.0f32; 4]; LUT_WIDTH]; ROWS];
-        for (l, o) in self.label_objects().into_iter().enumerate() {
-            rows[l / LUT_WIDTH][l % LUT_WIDTH][0] = o as f32;
-        }
-        for ((row, _), c) in self.component_rows().into_iter().zip(self.components()) {
-            match &c.tf {
-                ObjectTf::D1(src) => {
-                    let points = resolve(src).ok_or_else(|| format!("no colour map or modality preset is called {}", tf_name(src)))?;
-                    rows[row as usize] = crate::registry::presets::rasterize(&points, LUT_WIDTH);
-                }
-                ObjectTf::D2(boxes) => {
-                    for (j, r) in rasterize_2d(boxes).into_iter().enumerate() {
-                        rows[row as usize + j] = r;
-                    }
-                }
-            }
-        }
-        Ok(rows)
     }
 
     /// Problems only the node's wiring can reveal: an object naming a volume
@@ -542,7 +480,8 @@ pub fn describe(o: &Object, index: usize) -> String {
     }
 }
 
-fn tf_name(src: &TfSource) -> String {
+/// A table's name for messages: `"hot"`, or `(points)`.
+pub fn tf_name(src: &TfSource) -> String {
     match src {
         TfSource::Named(n) => format!("\"{n}\""),
         TfSource::Points(_) => "(points)".into(),
@@ -564,7 +503,6 @@ mod tests {
         let map = t.label_objects();
         assert_eq!((map[1], map[11], map[40000], map[2], map[13]), (1, 1, 1, 0, 0));
         assert!(t.objects[0].visible);
-        assert_eq!(t.uniform_bytes().len() as u64, TABLE_BYTES);
     }
 
     #[test]

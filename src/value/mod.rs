@@ -1,8 +1,11 @@
 //! Parameter values: the untyped form a graph file holds ([`Value`]) and the
 //! checks that turn it into what a node's parameter type expects.
 
-use crate::registry::presets::{TfPoint, TfSource};
+pub mod objects;
+pub mod tf;
+
 use std::fmt;
+pub use tf::{TfBox, TfPoint, TfSource, tf_points, tf2d_boxes};
 
 /// A parameter value as written in a graph file.
 #[derive(Debug, Clone, PartialEq)]
@@ -135,17 +138,8 @@ pub enum Typed {
     /// Polygon vertices in normalized image coordinates (empty: none).
     Polygon(Vec<[f32; 2]>),
     Text(String),
-    /// An object list, lowered to uniforms and atlas rows (see [`crate::objects`]).
-    Objects(Box<crate::objects::ObjectTable>),
-}
-
-/// One box of a 2D transfer function, in [0, 1]² of (windowed value,
-/// gradient magnitude / gradient_max), with straight RGBA.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TfBox {
-    pub x: [f32; 2],
-    pub g: [f32; 2],
-    pub rgba: [f32; 4],
+    /// An object list, lowered to uniforms and atlas rows (see [`crate::value::objects`]).
+    Objects(Box<crate::value::objects::ObjectTable>),
 }
 
 /// Reads a polygon `[[x, y], ...]`: no vertices (the region is unused) or
@@ -169,62 +163,4 @@ pub fn polygon(v: &Value, max: usize) -> Result<Vec<[f32; 2]>, String> {
             _ => Err(format!("vertex {i} must be [x, y] (two numbers), found {}", item.type_name())),
         })
         .collect()
-}
-
-/// Reads 2D transfer-function boxes `[[x0, x1, g0, g1, r, g, b, a], ...]`.
-pub fn tf2d_boxes(v: &Value) -> Result<Vec<TfBox>, String> {
-    let Value::List(items) = v else {
-        return Err(format!("expected a list of [x0, x1, g0, g1, r, g, b, a] boxes, found {}", v.type_name()));
-    };
-    if items.is_empty() {
-        return Err("a 2D transfer function needs at least one box".into());
-    }
-    items
-        .iter()
-        .enumerate()
-        .map(|(i, item)| {
-            let n = item.as_f64_list().filter(|n| n.len() == 8).ok_or_else(|| format!("box {i} must be [x0, x1, g0, g1, r, g, b, a]"))?;
-            if n.iter().any(|x| !(0.0..=1.0).contains(x)) {
-                return Err(format!("box {i}: every number must lie in [0, 1]"));
-            }
-            if n[0] > n[1] || n[2] > n[3] {
-                return Err(format!("box {i}: x0 <= x1 and g0 <= g1 are required"));
-            }
-            Ok(TfBox {
-                x: [n[0] as f32, n[1] as f32],
-                g: [n[2] as f32, n[3] as f32],
-                rgba: [n[4] as f32, n[5] as f32, n[6] as f32, n[7] as f32],
-            })
-        })
-        .collect()
-}
-
-/// Reads transfer-function points `[[x, r, g, b, a], ...]` (x in [0, 1]).
-pub fn tf_points(v: &Value) -> Result<Vec<TfPoint>, String> {
-    let Value::List(items) = v else {
-        return Err(format!("expected a colour-map name or a list of [x, r, g, b, a] points, found {}", v.type_name()));
-    };
-    if items.len() < 2 {
-        return Err("a transfer function needs at least two points".into());
-    }
-    let mut points = Vec::with_capacity(items.len());
-    for (i, item) in items.iter().enumerate() {
-        let nums =
-            item.as_f64_list().filter(|n| n.len() == 5).ok_or_else(|| format!("point {i} must be [x, r, g, b, a] (five numbers)"))?;
-        if nums.iter().any(|n| !n.is_finite()) {
-            return Err(format!("point {i} has a value that is not finite"));
-        }
-        if nums.iter().any(|n| !(0.0..=1.0).contains(n)) {
-            return Err(format!("point {i}: x, r, g, b and a must each lie in [0, 1]"));
-        }
-        let p = TfPoint { x: nums[0] as f32, rgba: [nums[1] as f32, nums[2] as f32, nums[3] as f32, nums[4] as f32] };
-        if let Some(last) = points.last() {
-            let last: &TfPoint = last;
-            if p.x < last.x {
-                return Err(format!("point {i}: x must not decrease ({} after {})", p.x, last.x));
-            }
-        }
-        points.push(p);
-    }
-    Ok(points)
 }

@@ -1,0 +1,70 @@
+//! Camera matrices and camera rays: the CPU twin of the prelude's
+//! `camera_ray`, which the oracle, picking and the viewer's overlays use.
+
+use super::FrameData;
+use crate::graph::{Camera, Projection};
+use glam::{Mat4, Vec2, Vec3};
+
+/// A camera's matrices for an image of a given size.
+pub struct CameraMatrices {
+    /// The view-projection, clip ← world.
+    pub clip_from_world: Mat4,
+    /// The unit viewing direction.
+    pub forward: Vec3,
+    pub world_from_clip: Mat4,
+    /// Eye-centred world offsets ← clip: the inverse of projection × the
+    /// view's rotation (no translation), for rays as offsets from the eye.
+    pub eye_from_clip: Mat4,
+}
+
+/// The matrices of `cam` for an image of `size`.
+pub fn camera_matrices(cam: &Camera, size: [u32; 2]) -> CameraMatrices {
+    let eye = Vec3::from(cam.eye);
+    let target = Vec3::from(cam.target);
+    let mut forward = (target - eye).normalize_or_zero();
+    if forward == Vec3::ZERO {
+        forward = Vec3::Y;
+    }
+    let mut up = Vec3::from(cam.up).normalize_or_zero();
+    if up.cross(forward).length_squared() < 1e-8 {
+        // Up parallel to the view: pick any perpendicular so the matrix exists.
+        up = if forward.z.abs() < 0.9 { Vec3::Z } else { Vec3::Y };
+    }
+    let view = Mat4::look_to_rh(eye, forward, up);
+    let aspect = size[0] as f32 / size[1].max(1) as f32;
+    let proj = match cam.projection {
+        Projection::Perspective => Mat4::perspective_rh(cam.fov_y.to_radians(), aspect, 1.0, 10_000.0),
+        Projection::Orthographic => {
+            let hh = cam.ortho_height * 0.5;
+            let hw = cam.ortho_width.map_or(hh * aspect, |w| w * 0.5);
+            Mat4::orthographic_rh(-hw, hw, -hh, hh, -1000.0, 10_000.0)
+        }
+    };
+    let clip_from_world = proj * view;
+    // Rays are unprojected as offsets from the eye (see `camera_ray`): the
+    // inverse of projection × the view's rotation alone.
+    let eye_from_clip = (proj * Mat4::look_to_rh(Vec3::ZERO, forward, up)).inverse();
+    CameraMatrices { clip_from_world, forward, world_from_clip: clip_from_world.inverse(), eye_from_clip }
+}
+
+/// The camera ray through the point `pixel` (pixel units, top-left origin) of
+/// the frame's image: the CPU twin of the prelude's `camera_ray`, operation for
+/// operation. It starts on the near plane; a perspective ray points away from
+/// the eye, an orthographic one along the view.
+///
+/// Unprojecting the near and far points through the full inverse
+/// view-projection (near 1 mm, far 10 m) loses about 1e-4 of the direction to
+/// f32 cancellation (the far point's w is 1 − 0.9999), and a GPU rounds that
+/// differently: up to 0.05 mm off the true ray at 0.5 m. A ray that grazes a
+/// volume face moves its entry, and so every sample, by that over the grazing
+/// angle (30× on a real head CT seen from just above the skull), which is
+/// enough to change which samples catch a thin skin fold. Offsets from the eye
+/// at the near plane have no such cancellation: the ray is good to a few ulp.
+pub fn camera_ray(f: &FrameData, pixel: Vec2) -> (Vec3, Vec3) {
+    let inv = Vec2::new(1.0 / f.size[0] as f32, 1.0 / f.size[1] as f32);
+    let ndc = Vec2::new(pixel.x * inv.x * 2.0 - 1.0, 1.0 - pixel.y * inv.y * 2.0);
+    let near = f.eye_from_clip * ndc.extend(0.0).extend(1.0);
+    let p0 = near.truncate() / near.w;
+    let dir = if f.orthographic { f.forward } else { p0.normalize() };
+    (f.eye + p0, dir)
+}
