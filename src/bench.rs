@@ -14,14 +14,13 @@
 //! median frame time, the ratio generated / hand-written and how far the two
 //! images differ.
 
-use crate::cli::{BenchArgs, apply_sets, load_graph, registry, render_diags};
 use crate::graph::{Node, NodeSpans, SceneGraph};
 use crate::registry::{ParamType, Registry, Stage};
 use crate::render::Renderer;
 use crate::value::Value;
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 #[derive(Debug, Serialize)]
@@ -135,39 +134,19 @@ fn nudged(spec: &crate::registry::ParamSpec, current: &Value) -> Option<Value> {
     }
 }
 
-pub fn run(dirs: &[PathBuf], args: BenchArgs) -> Result<(), String> {
-    let reg = registry(dirs)?;
-    let mut g = load_graph(&args.graph)?;
-    apply_sets(&mut g, &args.set)?;
-    if let Some(s) = args.size {
-        g.scene.size = s;
-    }
-    let against = Against::from_env()?;
-    let report = measure_with(&g, &reg, args.frames, args.compile_only, against.as_ref()).map_err(|e| match e {
-        crate::render::RenderError::Graph(d) => render_diags(&d, Some(&g)),
-        other => other.to_string(),
-    })?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
-    } else {
-        print_report(&report);
-    }
-    Ok(())
+/// What to measure: `frames` frames (after a warm-up), or only the compiler;
+/// optionally against a hand-written shader.
+#[derive(Debug, Clone, Default)]
+pub struct BenchSpec {
+    pub frames: usize,
+    /// Only time the compiler (graph → validated WGSL); needs no GPU.
+    pub compile_only: bool,
+    pub against: Option<Against>,
 }
 
-/// [`measure_with`] against the shader [`AGAINST_ENV`] names, if set.
-pub fn measure(g: &SceneGraph, reg: &Registry, frames: usize, compile_only: bool) -> Result<BenchReport, crate::render::RenderError> {
-    let against = Against::from_env().map_err(crate::render::RenderError::Gpu)?;
-    measure_with(g, reg, frames, compile_only, against.as_ref())
-}
-
-pub fn measure_with(
-    g: &SceneGraph,
-    reg: &Registry,
-    frames: usize,
-    compile_only: bool,
-    against: Option<&Against>,
-) -> Result<BenchReport, crate::render::RenderError> {
+/// Measures `g` as `spec` says (see the module docs for what is measured).
+pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<BenchReport, crate::render::RenderError> {
+    let (frames, compile_only, against) = (spec.frames, spec.compile_only, spec.against.as_ref());
     use crate::render::RenderError;
     let compiled = crate::compile::compile(g, reg).map_err(RenderError::Graph)?;
     let mut compile_times = Vec::new();
@@ -309,32 +288,41 @@ pub fn measure_with(
     Ok(report)
 }
 
-fn print_report(r: &BenchReport) {
-    let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2} ms"));
-    println!("graph:        {}", r.graph);
-    println!("device:       {}", r.device);
-    println!("size:         {}x{}, {} nodes, {} volumes, {} WGSL lines", r.size[0], r.size[1], r.nodes, r.volumes, r.wgsl_lines);
-    println!("compile:      {:.3} ms (graph → validated WGSL, median of 20)", r.compile_ms);
-    let phases: Vec<String> = r.phases_ms.iter().map(|(k, v)| format!("{} {v:.3}", &k[2..])).collect();
-    println!("  phases (ms): {}", phases.join(", "));
-    println!("pipeline:     {}", opt(r.pipeline_ms));
-    println!("frame:        {} (median of {})", opt(r.median_frame_ms), r.frames);
-    if let Some(b) = r.pipelines_built_by_param_edits {
-        println!("param edits:  {} edited, {} pipelines built", r.params_edited, b);
-    }
-    println!("structural edit → first frame: {}", opt(r.structural_edit_first_frame_ms));
-    println!("undo (cache hit) → first frame: {}", opt(r.structural_undo_first_frame_ms));
-    match &r.against {
-        Some(a) => {
-            println!("against:      {} (hand-written, frames interleaved with the composed shader's)", a.shader);
-            println!("  frame:      {:.2} ms (median of {}); generated / hand-written = {:.3}", a.median_frame_ms, r.frames, a.ratio);
-            println!(
-                "  images:     max channel difference {}/255, {} of {} pixels differ by more than 2/255",
-                a.max_channel_diff,
-                a.pixels_over_2,
-                r.size[0] as u64 * r.size[1] as u64
-            );
+impl std::fmt::Display for BenchReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = self;
+        let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2} ms"));
+        writeln!(f, "graph:        {}", r.graph)?;
+        writeln!(f, "device:       {}", r.device)?;
+        writeln!(f, "size:         {}x{}, {} nodes, {} volumes, {} WGSL lines", r.size[0], r.size[1], r.nodes, r.volumes, r.wgsl_lines)?;
+        writeln!(f, "compile:      {:.3} ms (graph → validated WGSL, median of 20)", r.compile_ms)?;
+        let phases: Vec<String> = r.phases_ms.iter().map(|(k, v)| format!("{} {v:.3}", &k[2..])).collect();
+        writeln!(f, "  phases (ms): {}", phases.join(", "))?;
+        writeln!(f, "pipeline:     {}", opt(r.pipeline_ms))?;
+        writeln!(f, "frame:        {} (median of {})", opt(r.median_frame_ms), r.frames)?;
+        if let Some(b) = r.pipelines_built_by_param_edits {
+            writeln!(f, "param edits:  {} edited, {} pipelines built", r.params_edited, b)?;
         }
-        None => println!("against:      - (set {AGAINST_ENV}=shader.wgsl to time a hand-written shader on the same buffers)"),
+        writeln!(f, "structural edit → first frame: {}", opt(r.structural_edit_first_frame_ms))?;
+        writeln!(f, "undo (cache hit) → first frame: {}", opt(r.structural_undo_first_frame_ms))?;
+        match &r.against {
+            Some(a) => {
+                writeln!(f, "against:      {} (hand-written, frames interleaved with the composed shader's)", a.shader)?;
+                writeln!(
+                    f,
+                    "  frame:      {:.2} ms (median of {}); generated / hand-written = {:.3}",
+                    a.median_frame_ms, r.frames, a.ratio
+                )?;
+                writeln!(
+                    f,
+                    "  images:     max channel difference {}/255, {} of {} pixels differ by more than 2/255",
+                    a.max_channel_diff,
+                    a.pixels_over_2,
+                    r.size[0] as u64 * r.size[1] as u64
+                )?;
+            }
+            None => writeln!(f, "against:      - (set {AGAINST_ENV}=shader.wgsl to time a hand-written shader on the same buffers)")?,
+        }
+        Ok(())
     }
 }

@@ -135,34 +135,19 @@ fn parse_window(s: &str) -> Result<(f64, f64), String> {
     Ok((lo, hi))
 }
 
-/// Applies `--set` assignments; errors name the assignment.
-pub fn apply_sets(g: &mut SceneGraph, sets: &[String]) -> Result<(), String> {
-    for s in sets {
-        let (lhs, rhs) = s.split_once('=').ok_or_else(|| format!("--set {s}: expected NODE.PARAM=VALUE"))?;
-        let value = crate::value::Value::parse_cli(rhs.trim()).map_err(|e| format!("--set {s}: {e}"))?;
-        let (target, param) = lhs.trim().split_once('.').ok_or_else(|| format!("--set {s}: expected NODE.PARAM=VALUE"))?;
-        if target == "scene" || target == "camera" {
-            graph_file::set_setting(g, lhs.trim(), &value).map_err(|e| format!("--set {s}: {e}"))?;
-            continue;
-        }
-        let id: u32 = target.parse().map_err(|_| format!("--set {s}: `{target}` is not a node id (or scene/camera)"))?;
-        let node = g.node_mut(id).ok_or_else(|| format!("--set {s}: there is no node {id}"))?;
-        node.params.insert(param.to_string(), value);
-        node.spans.params.remove(param);
-    }
-    Ok(())
-}
-
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Emit {
     Wgsl,
     Plan,
 }
 
-/// Text for stderr: rendered diagnostics with source lines.
-pub fn render_diags(d: &Diagnostics, g: Option<&SceneGraph>) -> String {
-    let sources: Vec<(PathBuf, String)> = g.and_then(|g| g.source.clone().map(|s| (g.path.clone(), s))).into_iter().collect();
-    d.render(&sources)
+/// Text for stderr: rendered diagnostics with the graph's source lines.
+fn render_diags(d: &Diagnostics, g: Option<&SceneGraph>) -> String {
+    d.render(&g.map(SceneGraph::sources).unwrap_or_default())
+}
+
+fn apply_sets(g: &mut SceneGraph, sets: &[String]) -> Result<(), String> {
+    crate::graph::apply_sets(g, sets).map_err(|e| e.to_string())
 }
 
 pub fn registry(dirs: &[PathBuf]) -> Result<Registry, String> {
@@ -207,7 +192,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Command::Render(args) => render_cmd(&cli.nodes, args),
-        Command::Bench(args) => crate::bench::run(&cli.nodes, args),
+        Command::Bench(args) => bench_cmd(&cli.nodes, args),
         Command::View(args) => view::run(&cli.nodes, args),
         Command::Tf { command } => tf::run(command),
     }
@@ -276,16 +261,27 @@ fn render_cmd(dirs: &[PathBuf], args: RenderArgs) -> Result<(), String> {
     }
     let prepared = renderer.prepare(&g, &reg).map_err(|e| render_error(e, &g))?;
     let img = renderer.render_image(&prepared, &g, g.scene.size).map_err(|e| render_error(e, &g))?;
-    save_png(&img, &args.output)?;
+    crate::render::save_png(&img, &args.output).map_err(|e| e.to_string())?;
     eprintln!("{}: {}×{} ({})", args.output.display(), img.width(), img.height(), renderer.gpu.describe());
     Ok(())
 }
 
-/// Encodes a PNG and writes it atomically.
-pub fn save_png(img: &image::RgbaImage, path: &Path) -> Result<(), String> {
-    let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| format!("cannot encode PNG: {e}"))?;
-    graph_file::write_atomic(path, &bytes).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+fn bench_cmd(dirs: &[PathBuf], args: BenchArgs) -> Result<(), String> {
+    let reg = registry(dirs)?;
+    let mut g = load_graph(&args.graph)?;
+    apply_sets(&mut g, &args.set)?;
+    if let Some(s) = args.size {
+        g.scene.size = s;
+    }
+    let spec =
+        crate::bench::BenchSpec { frames: args.frames, compile_only: args.compile_only, against: crate::bench::Against::from_env()? };
+    let report = crate::bench::measure(&g, &reg, &spec).map_err(|e| render_error(e, &g))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
+    } else {
+        print!("{report}");
+    }
+    Ok(())
 }
 
 fn volume_info(v: &crate::volume::Volume, reg: &Registry) -> String {

@@ -4,6 +4,9 @@
 //! get the next free id. See [`file`] for the graph file format.
 
 pub mod file;
+mod set;
+
+pub use set::{SetError, apply_sets};
 
 use crate::value::Value;
 use petgraph::stable_graph::{NodeIndex, StableGraph};
@@ -163,6 +166,12 @@ impl SceneGraph {
             ids: BTreeMap::new(),
             build_problems: Vec::new(),
         }
+    }
+
+    /// The graph file's text under its path, for [`crate::diag::Diagnostics::render`]
+    /// to show the lines diagnostics point at (empty for a graph built in memory).
+    pub fn sources(&self) -> Vec<(PathBuf, String)> {
+        self.source.iter().map(|s| (self.path.clone(), s.clone())).collect()
     }
 
     /// Adds a node; an id already in use is an error returned to the caller.

@@ -338,7 +338,7 @@ impl ResourceType {
     pub fn rows(self) -> u32 {
         match self {
             ResourceType::Lut1d => 1,
-            ResourceType::Lut2d => crate::encoding::LUT2D_ROWS as u32,
+            ResourceType::Lut2d => crate::value::tf::LUT2D_ROWS as u32,
             ResourceType::Objects => crate::value::objects::ROWS as u32,
         }
     }

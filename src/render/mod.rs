@@ -43,6 +43,16 @@ pub enum RenderError {
     Gpu(String),
     #[error("{0}")]
     Limits(String),
+    #[error("{}: cannot write: {message}", path.display())]
+    Write { path: PathBuf, message: String },
+}
+
+/// Encodes `img` as PNG and writes it atomically (temporary file, then rename).
+pub fn save_png(img: &image::RgbaImage, path: &std::path::Path) -> Result<(), RenderError> {
+    let fail = |message: String| RenderError::Write { path: path.to_path_buf(), message };
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| fail(format!("cannot encode PNG: {e}")))?;
+    crate::graph::file::write_atomic(path, &bytes).map_err(|e| fail(e.to_string()))
 }
 
 /// The wgpu device and queue.

@@ -80,7 +80,7 @@ struct Loaded {
 fn load(source: &Source, reg: &Registry) -> Result<Loaded, String> {
     let (graph, mut volumes) = match source {
         Source::Graph(p) => {
-            let g = graph_file::load(p).map_err(|d| crate::cli::render_diags(&d, None))?;
+            let g = graph_file::load(p).map_err(|d| d.render(&[]))?;
             (g, Vec::new())
         }
         Source::Files(files, q) => {
@@ -612,7 +612,7 @@ impl Viewer {
         let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_srgba_unmultiplied()).collect();
         let res = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
             .ok_or_else(|| "bad screenshot size".to_string())
-            .and_then(|i| crate::cli::save_png(&i, &path));
+            .and_then(|i| crate::render::save_png(&i, &path).map_err(|e| e.to_string()));
         match &res {
             Ok(()) => self.status = format!("wrote {}", path.display()),
             Err(e) => self.status = e.clone(),
