@@ -17,7 +17,7 @@
 //! README quotes them beside Table 4's.
 
 use std::path::Path;
-use volgraph::bench::measure_with;
+use volgraph::bench::{BenchSpec, measure};
 use volgraph::graph::file as graph_file;
 use volgraph::phantom::{HeadFeatures, Phantom, head};
 use volgraph::registry::Registry;
@@ -130,7 +130,7 @@ fn main() -> Result<(), String> {
     let mut times: Vec<Vec<f64>> = vec![Vec::new(); methods.len()];
     for round in 0..rounds {
         for (i, g) in graphs.iter().enumerate() {
-            let report = measure_with(g, &reg, 3, false, None).map_err(|e| e.to_string())?;
+            let report = measure(g, &reg, &BenchSpec { frames: 3, ..BenchSpec::default() }).map_err(|e| e.to_string())?;
             let ms = report.median_frame_ms.ok_or("no frame time")?;
             eprintln!("round {round}: {} {ms:.0} ms ({})", methods[i].0, report.device);
             times[i].push(ms);
