@@ -144,3 +144,27 @@ fn modules_form_one_way_layers() {
     let lib = std::fs::read_to_string(src.join("lib.rs")).expect("lib.rs");
     assert!(!crate_uses(&lib).contains("cli"));
 }
+
+/// Every built-in kind has a CPU model of its own stage, named like its
+/// node files (`src/reference/<stage>/<name>.rs` beside
+/// `nodes/<stage>/<name>.toml`), and every model is a built-in kind's.
+#[test]
+fn every_built_in_kind_has_a_model() {
+    use volgraph::reference::{Modelled, modelled, modelled_kinds};
+    let reg = crate::common::registry();
+    let root = crate::common::root();
+    let mut missing = Vec::new();
+    for kind in reg.kinds() {
+        match modelled(&kind.name) {
+            Modelled::Present(m) => assert_eq!(m.stage(), kind.stage, "{}: modelled as another stage", kind.name),
+            Modelled::Missing => missing.push(kind.name.clone()),
+        }
+        let manifest = kind.manifest_path.strip_prefix("nodes").expect("a built-in manifest under nodes/");
+        let model_file = root.join("src/reference").join(manifest.with_extension("rs"));
+        assert!(model_file.is_file(), "{}: no model file {}", kind.name, model_file.display());
+    }
+    assert!(missing.is_empty(), "built-in kinds without a CPU model: {missing:?}");
+    for name in modelled_kinds() {
+        assert!(reg.kind(name).is_some(), "a model for `{name}`, which is no built-in kind");
+    }
+}

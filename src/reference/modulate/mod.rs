@@ -1,0 +1,4 @@
+//! Models of the modulate kinds (`nodes/modulate/`).
+
+pub mod focus;
+pub mod probe;

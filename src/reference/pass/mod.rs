@@ -1,0 +1,3 @@
+//! Models of the pass kinds (`nodes/pass/`).
+
+pub mod skull_mask;

@@ -1,0 +1,3 @@
+//! Models of the ray kinds (`nodes/ray/`).
+
+pub mod lens;

@@ -1,0 +1,3 @@
+//! Models of the section kinds (`nodes/section/`).
+
+pub mod plane;

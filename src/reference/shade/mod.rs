@@ -1,0 +1,3 @@
+//! Models of the shade kinds (`nodes/shade/`).
+
+pub mod phong;
