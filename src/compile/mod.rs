@@ -6,8 +6,10 @@
 //! `dir/<structure hash>.pass<node>.wgsl`) for debugging.
 
 pub mod emit;
+mod layout;
 pub mod plan;
 pub mod validate;
+mod wiring;
 
 use crate::diag::Diagnostics;
 use crate::graph::SceneGraph;

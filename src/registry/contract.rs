@@ -28,7 +28,8 @@
 //! such as `lut_lookup` come from the prelude (`src/wgsl/prelude.wgsl`).
 //! The `volume` stage has no body: its sampling code is generated per volume.
 
-use super::manifest::{NodeKind, PortSpec, PortType, is_ident};
+use super::manifest::{NodeKind, is_ident};
+use super::ports::{PortSpec, PortType};
 use crate::diag::{Code, Diagnostic, Diagnostics, line_col};
 use std::collections::BTreeSet;
 

@@ -9,11 +9,15 @@
 
 pub mod contract;
 mod manifest;
+mod params;
+mod ports;
 pub mod presets;
 
 use crate::diag::{Code, Diagnostic, Diagnostics};
 pub use contract::Stage;
-pub use manifest::{Derivation, NodeKind, POLYGON_MAX, ParamSpec, ParamType, PortSpec, PortType, ResourceSpec, ResourceType};
+pub use manifest::NodeKind;
+pub use params::{POLYGON_MAX, ParamSpec, ParamType, ResourceSpec, ResourceType};
+pub use ports::{Derivation, PortSpec, PortType};
 pub use presets::{Colormap, Preset, TfPoint};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
