@@ -72,7 +72,7 @@ impl Default for ViewerOptions {
 }
 
 /// A graph with its volumes, loaded off the UI thread.
-struct Loaded {
+pub(super) struct Loaded {
     graph: SceneGraph,
     volumes: Vec<(PathBuf, Arc<Volume>)>,
 }
@@ -110,7 +110,7 @@ fn load(source: &Source, reg: &Registry) -> Result<Loaded, String> {
 /// A structural edit being checked and compiled off the UI thread.
 type CompileJob = (SceneGraph, Receiver<Result<(), Diagnostics>>);
 
-enum Shot {
+pub(super) enum Shot {
     None,
     /// Requested; the image arrives as an `egui::Event::Screenshot`.
     Waiting(PathBuf, bool),
@@ -121,56 +121,58 @@ type PolygonDraft = ((u32, String), Vec<[f64; 2]>);
 
 /// The viewer. [`Viewer::show`] draws it into any `Ui` (eframe's or a test
 /// harness's); it renders with the `egui_wgpu::RenderState` it was made with.
+/// Each panel is an `impl Viewer` block in a sibling module, hence the
+/// `pub(super)` fields.
 pub struct Viewer {
-    rs: egui_wgpu::RenderState,
-    reg: Arc<Registry>,
-    core: Arc<Mutex<Core>>,
-    opts: ViewerOptions,
-    loading: Option<(String, Receiver<Result<Loaded, String>>)>,
-    graph: Option<SceneGraph>,
-    initial_camera: Camera,
-    volumes: BTreeMap<PathBuf, Arc<Volume>>,
-    hists: BTreeMap<PathBuf, Histogram>,
-    tex_id: Option<egui::TextureId>,
-    last_interaction: f64,
+    pub(super) rs: egui_wgpu::RenderState,
+    pub(super) reg: Arc<Registry>,
+    pub(super) core: Arc<Mutex<Core>>,
+    pub(super) opts: ViewerOptions,
+    pub(super) loading: Option<(String, Receiver<Result<Loaded, String>>)>,
+    pub(super) graph: Option<SceneGraph>,
+    pub(super) initial_camera: Camera,
+    pub(super) volumes: BTreeMap<PathBuf, Arc<Volume>>,
+    pub(super) hists: BTreeMap<PathBuf, Histogram>,
+    pub(super) tex_id: Option<egui::TextureId>,
+    pub(super) last_interaction: f64,
     /// The core draws the interactive version of the graph (see
     /// [`scene::while_interacting`]): smooth boundaries off while dragging.
-    fast: bool,
+    pub(super) fast: bool,
     /// Background check + compile of a structural edit.
-    compile: Option<CompileJob>,
+    pub(super) compile: Option<CompileJob>,
     /// Structure of the graph the core draws / of the one being compiled.
-    drawn_key: Option<StructureKey>,
-    pending_key: Option<StructureKey>,
-    node_errors: BTreeMap<u32, String>,
-    error: Option<String>,
-    crosshair: DVec3,
-    slices: Vec<Option<(Slice, egui::TextureHandle)>>,
+    pub(super) drawn_key: Option<StructureKey>,
+    pub(super) pending_key: Option<StructureKey>,
+    pub(super) node_errors: BTreeMap<u32, String>,
+    pub(super) error: Option<String>,
+    pub(super) crosshair: DVec3,
+    pub(super) slices: Vec<Option<(Slice, egui::TextureHandle)>>,
     /// What the slices were last resampled for (crosshair, windows, tables,
     /// visibility): camera moves leave it alone and cost nothing.
-    slice_key: String,
-    tf_editors: BTreeMap<u32, TfEditor>,
+    pub(super) slice_key: String,
+    pub(super) tf_editors: BTreeMap<u32, TfEditor>,
     /// Editors of segmented objects' tables: (node, entry, component).
-    object_tf_editors: BTreeMap<(u32, usize, usize), TfEditor>,
-    node_editor: NodeEditor,
-    show_nodes: bool,
-    wl_volume: usize,
-    open_path: String,
-    save_path: String,
-    shot_path: String,
-    frames: u64,
-    frame_ms: f32,
-    shot: Shot,
-    shot_done: bool,
-    view3d_rect: egui::Rect,
-    slice_rects: [egui::Rect; 3],
-    hidden_opacity: BTreeMap<u32, Value>,
-    status: String,
+    pub(super) object_tf_editors: BTreeMap<(u32, usize, usize), TfEditor>,
+    pub(super) node_editor: NodeEditor,
+    pub(super) show_nodes: bool,
+    pub(super) wl_volume: usize,
+    pub(super) open_path: String,
+    pub(super) save_path: String,
+    pub(super) shot_path: String,
+    pub(super) frames: u64,
+    pub(super) frame_ms: f32,
+    pub(super) shot: Shot,
+    pub(super) shot_done: bool,
+    pub(super) view3d_rect: egui::Rect,
+    pub(super) slice_rects: [egui::Rect; 3],
+    pub(super) hidden_opacity: BTreeMap<u32, Value>,
+    pub(super) status: String,
     /// Edits this frame: parameters/camera (uniform writes) or slices only.
-    edited: bool,
+    pub(super) edited: bool,
     /// The polygon parameter clicks on the 3D view draw (see [`Viewer::draw_polygon`]).
-    polygon_tool: super::widgets::PolygonTool,
+    pub(super) polygon_tool: super::widgets::PolygonTool,
     /// Its vertices so far: they reach the graph once there are three.
-    polygon_draft: Option<PolygonDraft>,
+    pub(super) polygon_draft: Option<PolygonDraft>,
 }
 
 impl Viewer {
@@ -595,143 +597,6 @@ impl Viewer {
                 self.shot = Shot::Waiting(p, true);
                 ui.ctx().send_viewport_cmd(egui::ViewportCommand::Screenshot(egui::UserData::default()));
             }
-        }
-    }
-
-    fn handle_screenshot_events(&mut self, ctx: &egui::Context) {
-        let Shot::Waiting(path, exit) = &self.shot else { return };
-        let (path, exit) = (path.clone(), *exit);
-        let img = ctx.input(|i| {
-            i.raw.events.iter().find_map(|e| match e {
-                egui::Event::Screenshot { image, .. } => Some(image.clone()),
-                _ => None,
-            })
-        });
-        let Some(img) = img else { return };
-        let [w, h] = img.size;
-        let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_srgba_unmultiplied()).collect();
-        let res = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
-            .ok_or_else(|| "bad screenshot size".to_string())
-            .and_then(|i| crate::render::save_png(&i, &path).map_err(|e| e.to_string()));
-        match &res {
-            Ok(()) => self.status = format!("wrote {}", path.display()),
-            Err(e) => self.status = e.clone(),
-        }
-        self.shot = Shot::None;
-        if exit {
-            if let Err(e) = res {
-                eprintln!("{e}");
-            } else {
-                eprintln!("{}: {w}×{h}", path.display());
-            }
-            if let Some(e) = &self.error {
-                eprintln!("{e}");
-            }
-            // Where the views are, in image pixels (for tests and scripts).
-            let ppp = ctx.pixels_per_point();
-            let px = |r: egui::Rect| {
-                format!("{} {} {} {}", (r.left() * ppp) as i32, (r.top() * ppp) as i32, (r.width() * ppp) as i32, (r.height() * ppp) as i32)
-            };
-            eprintln!("layout 3d {}", px(self.view3d_rect));
-            for a in Axis::ALL {
-                eprintln!("layout {} {}", a.name(), px(self.slice_rects[a as usize]));
-            }
-            self.shot_done = true;
-            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
-        }
-    }
-
-    fn keys(&mut self, ctx: &egui::Context) {
-        if ctx.egui_wants_keyboard_input() {
-            return;
-        }
-        let pressed: Vec<egui::Key> = ctx.input(|i| {
-            i.events
-                .iter()
-                .filter_map(|e| match e {
-                    egui::Event::Key { key, pressed: true, .. } => Some(*key),
-                    _ => None,
-                })
-                .collect()
-        });
-        for k in pressed {
-            let v = match k {
-                egui::Key::A => Some(StdView::Anterior),
-                egui::Key::P => Some(StdView::Posterior),
-                egui::Key::L => Some(StdView::Left),
-                egui::Key::R => Some(StdView::Right),
-                egui::Key::S => Some(StdView::Superior),
-                egui::Key::I => Some(StdView::Inferior),
-                _ => None,
-            };
-            if let Some(v) = v {
-                self.standard_view(v);
-            }
-            if k == egui::Key::Home {
-                self.reset_view();
-            }
-        }
-    }
-
-    fn standard_view(&mut self, v: StdView) {
-        let vols: Vec<Arc<Volume>> = self.volumes.values().cloned().collect();
-        let (lo, hi) = slices::bounds(&vols);
-        if let Some(g) = self.graph.as_mut() {
-            camera::standard(&mut g.camera, v, ((lo + hi) * 0.5).as_vec3());
-            self.edited = true;
-        }
-    }
-
-    fn reset_view(&mut self) {
-        if let Some(g) = self.graph.as_mut() {
-            g.camera = self.initial_camera.clone();
-            self.edited = true;
-        }
-    }
-
-    fn top_bar(&mut self, ui: &mut egui::Ui) {
-        ui.horizontal_wrapped(|ui| {
-            ui.add(egui::TextEdit::singleline(&mut self.open_path).hint_text("graph.toml or volume files").desired_width(170.0));
-            if ui.button("Open").clicked() && !self.open_path.trim().is_empty() {
-                let paths: Vec<PathBuf> = self.open_path.split_whitespace().map(PathBuf::from).collect();
-                self.open(Source::from_paths(&paths));
-            }
-            ui.separator();
-            ui.add(egui::TextEdit::singleline(&mut self.save_path).desired_width(150.0));
-            if ui.button("Save case").clicked() {
-                let p = PathBuf::from(self.save_path.trim());
-                self.status = match self.save_case(&p) {
-                    Ok(()) => format!("saved {}", p.display()),
-                    Err(e) => e,
-                };
-            }
-            ui.separator();
-            ui.add(egui::TextEdit::singleline(&mut self.shot_path).desired_width(110.0));
-            if ui.button("Screenshot").clicked() {
-                self.shot = Shot::Waiting(PathBuf::from(self.shot_path.trim()), false);
-                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Screenshot(egui::UserData::default()));
-            }
-            ui.separator();
-            ui.checkbox(&mut self.show_nodes, "Nodes");
-            ui.add(egui::DragValue::new(&mut self.opts.max_res).range(16..=2048).prefix("max res "));
-        });
-        ui.horizontal(|ui| {
-            if let Some((what, _)) = &self.loading {
-                ui.spinner();
-                ui.label(format!("loading {what}…"));
-            }
-            if self.compile.is_some() {
-                ui.spinner();
-                ui.label("compiling…");
-            }
-            let size = self.core.lock().ok().and_then(|c| c.target.as_ref().map(|t| t.size)).unwrap_or([0, 0]);
-            ui.label(format!("frame {:.0} ms · 3D {}×{} · pipelines built {}", self.frame_ms, size[0], size[1], self.pipeline_builds()));
-            if !self.status.is_empty() {
-                ui.label(&self.status);
-            }
-        });
-        if let Some(e) = &self.error {
-            ui.colored_label(egui::Color32::from_rgb(255, 120, 120), e.lines().take(6).collect::<Vec<_>>().join("\n"));
         }
     }
 

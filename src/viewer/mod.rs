@@ -19,6 +19,7 @@ pub mod node_editor;
 pub mod scene;
 pub mod slices;
 mod tf_editor;
+mod top_bar;
 mod view3d;
 mod widgets;
 
