@@ -17,6 +17,7 @@ mod app;
 pub mod camera;
 pub mod node_editor;
 pub mod scene;
+mod side_panel;
 pub mod slices;
 mod tf_editor;
 mod top_bar;
