@@ -22,6 +22,7 @@ pub mod slices;
 mod tf_editor;
 mod top_bar;
 mod view3d;
+mod view3d_ui;
 mod widgets;
 
 pub use app::{Source, Viewer, ViewerOptions, default_quicklook};

@@ -1,0 +1,299 @@
+//! The 3D view's panel: the view buttons, orbit/pan/zoom on the graph's
+//! camera, the image the paint callback ([`super::view3d`]) draws at a size
+//! reduced while interacting, polygons drawn by clicks and their outlines,
+//! and picking: the point under the pointer moves the crosshair and the
+//! focus ([`Viewer::set_focus`], shared with the slice views).
+
+use super::app::Viewer;
+use super::camera::{self, StdView};
+use super::scene;
+use super::slices;
+use super::view3d::RayCast;
+use super::widgets::wheel;
+use crate::volume::Volume;
+use glam::DVec3;
+use std::sync::Arc;
+
+impl Viewer {
+    pub(super) fn view3d(&mut self, ui: &mut egui::Ui, now: f64) {
+        ui.horizontal(|ui| {
+            if ui.button("Reset").on_hover_text("Home").clicked() {
+                self.reset_view();
+            }
+            for (v, name) in StdView::ALL {
+                if ui.button(name).on_hover_text(format!("view from {v:?} (key {name})")).clicked() {
+                    self.standard_view(v);
+                }
+            }
+        });
+        let rect = ui.available_rect_before_wrap();
+        self.view3d_rect = rect;
+        let resp = ui.allocate_rect(rect, egui::Sense::click_and_drag());
+        if self.graph.is_none() {
+            ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
+            return;
+        }
+        // Interaction on the graph's camera.
+        if let Some(g) = self.graph.as_mut() {
+            let d = resp.drag_delta();
+            let shift = ui.input(|i| i.modifiers.shift);
+            if d != egui::Vec2::ZERO {
+                if resp.dragged_by(egui::PointerButton::Primary) && !shift {
+                    camera::orbit(&mut g.camera, d.x, d.y);
+                } else {
+                    camera::pan(&mut g.camera, d.x, d.y, rect.height());
+                }
+                self.edited = true;
+            }
+            if resp.hovered() {
+                let s = wheel(ui);
+                if s != 0.0 {
+                    camera::zoom(&mut g.camera, (-s * 0.002).exp());
+                    self.edited = true;
+                }
+            }
+        }
+        if self.polygon_tool.is_some() {
+            self.draw_polygon(&resp, rect);
+        } else if resp.double_clicked()
+            && let Some(pos) = resp.interact_pointer_pos().or(resp.hover_pos())
+        {
+            self.pick(pos, rect);
+        }
+        // Shift + move: the probe, the lens and the focus follow the pointer
+        // over the visible surface (Query tools §III-C: 2D → 3D mapping).
+        if resp.hovered()
+            && ui.input(|i| i.modifiers.shift && i.pointer.delta() != egui::Vec2::ZERO)
+            && let Some(pos) = resp.hover_pos()
+        {
+            self.pick(pos, rect);
+        }
+        let interacting = now - self.last_interaction < 0.3 || resp.dragged();
+        self.set_fast(interacting);
+        // Target size: the view's pixels, capped, reduced while interacting.
+        let ppp = ui.ctx().pixels_per_point();
+        let (w, h) = (rect.width() * ppp, rect.height() * ppp);
+        let cap = self.opts.max_res as f32 / w.max(h).max(1.0);
+        let mut scale = cap.min(1.0);
+        if interacting {
+            scale *= self.opts.interactive_scale;
+        }
+        let size = [((w * scale).round() as u32).max(8), ((h * scale).round() as u32).max(8)];
+        let mut need_callback = false;
+        if let Ok(mut c) = self.core.lock() {
+            if c.ensure_target(size)
+                && let Some(t) = &c.target
+            {
+                let mut r = self.rs.renderer.write();
+                match self.tex_id {
+                    Some(id) => r.update_egui_texture_from_wgpu_texture(&self.rs.device, &t.view, wgpu::FilterMode::Linear, id),
+                    None => self.tex_id = Some(r.register_native_texture(&self.rs.device, &t.view, wgpu::FilterMode::Linear)),
+                }
+            }
+            need_callback = c.dirty && c.prepared.is_some();
+        }
+        if need_callback {
+            ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, RayCast(self.core.clone())));
+        }
+        if !self.core.lock().is_ok_and(|c| c.prepared.is_some()) {
+            ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
+            let msg = if self.loading.is_some() {
+                "loading…"
+            } else if self.compile.is_some() {
+                "compiling…"
+            } else {
+                "no image: the graph does not compile (see the error above)"
+            };
+            ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, msg, egui::FontId::proportional(14.0), egui::Color32::LIGHT_GRAY);
+            return;
+        }
+        if let Some(id) = self.tex_id {
+            ui.painter().image(id, rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
+        }
+        self.polygon_outlines(ui, rect);
+        if interacting {
+            ui.ctx().request_repaint_after(std::time::Duration::from_millis(320));
+        }
+    }
+
+    /// With a polygon tool selected, a left click on the 3D view adds a
+    /// vertex where it lands (normalized image coordinates: the image fills
+    /// `rect`), a right click clears the polygon; drags still orbit. A
+    /// polygon reaches the graph — a uniform write — once it has three
+    /// vertices; it holds at most `POLYGON_MAX`.
+    fn draw_polygon(&mut self, resp: &egui::Response, rect: egui::Rect) {
+        let Some(tool) = self.polygon_tool.clone() else { return };
+        let Some(g) = self.graph.as_mut() else { return };
+        let current = scene::polygon(g, &self.reg, tool.0, &tool.1);
+        // The draft leads only while it is too short for the graph (1–2
+        // vertices); otherwise the graph's value (edited elsewhere, e.g. by
+        // Clear) is the start.
+        let draft = match &mut self.polygon_draft {
+            Some((key, pts)) if *key == tool && (1..3).contains(&pts.len()) => pts,
+            slot => &mut slot.insert((tool.clone(), current)).1,
+        };
+        let pos = resp.interact_pointer_pos().or(resp.hover_pos());
+        if resp.secondary_clicked() {
+            draft.clear();
+            self.status = format!("cleared {}", tool.1);
+        } else if resp.clicked()
+            && let Some(p) = pos
+        {
+            if draft.len() >= crate::registry::POLYGON_MAX {
+                self.status = format!("{} holds at most {} vertices", tool.1, crate::registry::POLYGON_MAX);
+                return;
+            }
+            let u = ((p.x - rect.left()) / rect.width().max(1.0)).clamp(0.0, 1.0) as f64;
+            let v = ((p.y - rect.top()) / rect.height().max(1.0)).clamp(0.0, 1.0) as f64;
+            // Rounded so a saved case reads cleanly.
+            draft.push([(u * 1e4).round() / 1e4, (v * 1e4).round() / 1e4]);
+            self.status = format!("{}: {} vertices", tool.1, draft.len());
+        } else {
+            return;
+        }
+        if draft.is_empty() || draft.len() >= 3 {
+            let v = scene::polygon_value(draft);
+            self.edited |= scene::set_param(g, tool.0, &tool.1, v);
+        }
+    }
+
+    /// Every polygon parameter's outline over the 3D view (the one being
+    /// drawn in yellow, with its vertices so far).
+    fn polygon_outlines(&self, ui: &egui::Ui, rect: egui::Rect) {
+        let Some(g) = self.graph.as_ref() else { return };
+        let to_screen = |p: &[f64; 2]| rect.min + egui::vec2(p[0] as f32 * rect.width(), p[1] as f32 * rect.height());
+        for n in g.nodes() {
+            let Some(kind) = self.reg.kind(&n.kind) else { continue };
+            for p in kind.params.iter().filter(|p| p.ty == crate::registry::ParamType::Polygon) {
+                let key = (n.id, p.name.clone());
+                let active = self.polygon_tool.as_ref() == Some(&key);
+                let pts = match &self.polygon_draft {
+                    Some((k, d)) if active && *k == key => d.clone(),
+                    _ => scene::polygon(g, &self.reg, n.id, &p.name),
+                };
+                let colour = if active { egui::Color32::YELLOW } else { egui::Color32::from_gray(160) };
+                let screen: Vec<egui::Pos2> = pts.iter().map(to_screen).collect();
+                let stroke = egui::Stroke::new(if active { 1.5 } else { 1.0 }, colour);
+                if screen.len() >= 3 {
+                    ui.painter().add(egui::Shape::closed_line(screen.clone(), stroke));
+                } else if screen.len() == 2 {
+                    ui.painter().line_segment([screen[0], screen[1]], stroke);
+                }
+                if active {
+                    for s in &screen {
+                        ui.painter().circle_filled(*s, 2.5, colour);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Double-click (or Shift + move) on the 3D view: the point the pixel's
+    /// ray makes its colour at, cast by the CPU reference exactly as the
+    /// shader casts it (`reference::pick`: clips, cuts, registration,
+    /// peeling, segmented objects, lenses), at the view's full size in
+    /// points. The crosshair, the focus point (`control.point`) and the
+    /// probe's and lens's centres move there.
+    fn pick(&mut self, pos: egui::Pos2, rect: egui::Rect) {
+        let Some(g) = self.graph.as_ref() else { return };
+        let size = [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32];
+        let pixel = [(pos.x - rect.left()).max(0.0) as u32, (pos.y - rect.top()).max(0.0) as u32];
+        let (plan, vols) = {
+            let Ok(core) = self.core.lock() else { return };
+            let Some(p) = core.prepared.as_ref() else { return };
+            (p.plan().clone(), p.volumes.clone())
+        };
+        let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
+        match crate::reference::pick(g, &self.reg, &plan, &refs, size, pixel) {
+            Ok(Some(p)) => {
+                let p = p.as_dvec3();
+                self.set_focus(p);
+                self.status = format!("picked [{:.1}, {:.1}, {:.1}] mm", p.x, p.y, p.z);
+            }
+            Ok(None) => self.status = "nothing visible under the pointer".into(),
+            // A kind the reference does not model (one from `--nodes`): an
+            // approximate pick through the lut1d tables, said as such.
+            Err(e) => match self.pick_by_tables(pos, rect) {
+                Some(p) => {
+                    self.set_focus(p);
+                    self.status = format!("picked [{:.1}, {:.1}, {:.1}] mm (approximate: {e})", p.x, p.y, p.z);
+                }
+                None => self.status = format!("nothing visible under the pointer (approximate: {e})"),
+            },
+        }
+    }
+
+    /// The approximate pick for graphs the reference cannot cast: along the
+    /// pixel's ray through the volumes' file affines (no clips, cuts or
+    /// registration), the first sample whose lut1d opacity exceeds 0.1, or
+    /// where the opacity accumulated front to back reaches ½.
+    fn pick_by_tables(&self, pos: egui::Pos2, rect: egui::Rect) -> Option<DVec3> {
+        let g = self.graph.as_ref()?;
+        let mut layers = Vec::new();
+        for ch in &scene::chains(g, &self.reg) {
+            let Some(v) = self.loaded_volume(g, ch.volume) else { continue };
+            let (Some(l), Some(tf)) = (ch.lut1d, scene::tf_points(g, &self.reg, ch)) else { continue };
+            let op = scene::param_f64(g, &self.reg, l, "opacity").unwrap_or(1.0) as f32;
+            layers.push((v.clone(), v.world_to_voxel(), scene::window(g, &self.reg, ch, v.value_range()), tf, op));
+        }
+        let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.0.clone()).collect();
+        if vols.is_empty() {
+            return None;
+        }
+        let (lo, hi) = slices::bounds(&vols);
+        let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
+        let f = {
+            let core = self.core.lock().ok()?;
+            crate::encoding::frame_data(
+                g,
+                core.prepared.as_ref()?.plan(),
+                &refs,
+                [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32],
+            )
+        };
+        let (o, d) = camera::pixel_ray(f.world_from_clip, [pos.x - rect.left(), pos.y - rect.top()], [rect.width(), rect.height()]);
+        let (o, d) = (o.as_dvec3(), d.as_dvec3());
+        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+        for a in 0..3 {
+            if d[a].abs() < 1e-12 {
+                if o[a] < lo[a] || o[a] > hi[a] {
+                    return None;
+                }
+                continue;
+            }
+            let (u, w) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
+            t0 = t0.max(u.min(w));
+            t1 = t1.min(u.max(w));
+        }
+        let step = vols.iter().flat_map(|v| v.spacing).fold(f32::INFINITY, f32::min).max(0.1) as f64 * 0.5;
+        let mut accumulated = 0.0f32;
+        let mut t = t0;
+        while t < t1 {
+            let pt = o + d * t;
+            for (v, w2v, (c, w), tf, op) in &layers {
+                let Some(val) = slices::sample(v, w2v, pt) else { continue };
+                let x = ((val as f64 - c) / w + 0.5).clamp(0.0, 1.0) as f32;
+                let alpha = crate::registry::presets::eval_tf(tf, x)[3] * op;
+                accumulated += (1.0 - accumulated) * alpha.clamp(0.0, 1.0);
+                if alpha > 0.1 || accumulated >= 0.5 {
+                    return Some(pt);
+                }
+            }
+            t += step;
+        }
+        None
+    }
+
+    /// Moves the crosshair, the focus point and the probe's and lens's
+    /// centres (each if the graph has one) to a picked point.
+    pub(super) fn set_focus(&mut self, p: DVec3) {
+        self.crosshair = p;
+        let Some(g) = self.graph.as_mut() else { return };
+        for (kind, param) in [("control.point", "pos"), ("modulate.probe", "center"), ("ray.lens", "center")] {
+            if let Some(id) = scene::first_of_kind(g, kind) {
+                scene::set_param(g, id, param, scene::vec3_value(p.as_vec3().to_array()));
+                self.edited = true;
+            }
+        }
+    }
+}
