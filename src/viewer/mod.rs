@@ -19,6 +19,7 @@ pub mod node_editor;
 pub mod scene;
 mod side_panel;
 pub mod slices;
+mod slices_ui;
 mod tf_editor;
 mod top_bar;
 mod view3d;
