@@ -1,6 +1,9 @@
-//! The viewer's state and its egui UI: menus and files on top, volumes and
-//! global nodes on the left, the 3D view and the three slice views in the
-//! middle, the node editor at the bottom.
+//! The viewer's state ([`Viewer`] and its helper types), its construction,
+//! loading and installing a case, the background load and compile jobs,
+//! pushing edits to the renderer, and the frame loop ([`Viewer::show`]) that
+//! lays the panels out: the top bar on top (`top_bar`), volumes and global
+//! nodes on the left (`side_panel`), the 3D view (`view3d_ui`) and the three
+//! slice views (`slices_ui`) in the middle, the node editor at the bottom.
 
 use super::node_editor::NodeEditor;
 use super::scene::{self, StructureKey};

@@ -7,11 +7,12 @@
 //! thread while the last good pipeline keeps drawing, and errors are shown on
 //! the offending node.
 //!
-//! Modules: `app` (state, panels, files), `view3d` (the paint callback),
-//! [`slices`] (CPU MPR), `tf_editor`, [`node_editor`] (egui-snarl; its model
-//! edits are public for tests), [`camera`] (orbit/pan/zoom/standard views),
-//! [`scene`] (graph queries and parameter edits), `widgets` (parameter
-//! widgets from the registry's types).
+//! Modules: `app` (state, files, edits, the frame loop), one per panel
+//! (`top_bar`, `side_panel`, `view3d_ui`, `slices_ui`), `view3d` (the paint
+//! callback), [`slices`] (CPU MPR), `tf_editor`, [`node_editor`] (egui-snarl;
+//! its model edits are public for tests), [`camera`] (orbit/pan/zoom/standard
+//! views), [`scene`] (graph queries and parameter edits), `widgets`
+//! (parameter widgets from the registry's types).
 
 mod app;
 pub mod camera;
