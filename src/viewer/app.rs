@@ -1,14 +1,15 @@
-//! The viewer's state and its egui UI: menus and files on top, volumes and
-//! global nodes on the left, the 3D view and the three slice views in the
-//! middle, the node editor at the bottom.
+//! The viewer's state ([`Viewer`] and its helper types), its construction,
+//! loading and installing a case, the background load and compile jobs,
+//! pushing edits to the renderer, and the frame loop ([`Viewer::show`]) that
+//! lays the panels out: the top bar on top (`top_bar`), volumes and global
+//! nodes on the left (`side_panel`), the 3D view (`view3d_ui`) and the three
+//! slice views (`slices_ui`) in the middle, the node editor at the bottom.
 
-use super::camera::{self, StdView};
 use super::node_editor::NodeEditor;
 use super::scene::{self, StructureKey};
 use super::slices::{self, Axis, Slice};
-use super::tf_editor::{Histogram, TfEditor, TfParams};
-use super::view3d::{Core, RayCast};
-use super::widgets::{node_params, wheel};
+use super::tf_editor::{Histogram, TfEditor};
+use super::view3d::Core;
 use crate::diag::Diagnostics;
 use crate::graph::{Camera, SceneGraph, file as graph_file};
 use crate::quicklook::QuickLook;
@@ -72,7 +73,7 @@ impl Default for ViewerOptions {
 }
 
 /// A graph with its volumes, loaded off the UI thread.
-struct Loaded {
+pub(super) struct Loaded {
     graph: SceneGraph,
     volumes: Vec<(PathBuf, Arc<Volume>)>,
 }
@@ -110,7 +111,7 @@ fn load(source: &Source, reg: &Registry) -> Result<Loaded, String> {
 /// A structural edit being checked and compiled off the UI thread.
 type CompileJob = (SceneGraph, Receiver<Result<(), Diagnostics>>);
 
-enum Shot {
+pub(super) enum Shot {
     None,
     /// Requested; the image arrives as an `egui::Event::Screenshot`.
     Waiting(PathBuf, bool),
@@ -121,56 +122,58 @@ type PolygonDraft = ((u32, String), Vec<[f64; 2]>);
 
 /// The viewer. [`Viewer::show`] draws it into any `Ui` (eframe's or a test
 /// harness's); it renders with the `egui_wgpu::RenderState` it was made with.
+/// Each panel is an `impl Viewer` block in a sibling module, hence the
+/// `pub(super)` fields.
 pub struct Viewer {
-    rs: egui_wgpu::RenderState,
-    reg: Arc<Registry>,
-    core: Arc<Mutex<Core>>,
-    opts: ViewerOptions,
-    loading: Option<(String, Receiver<Result<Loaded, String>>)>,
-    graph: Option<SceneGraph>,
-    initial_camera: Camera,
-    volumes: BTreeMap<PathBuf, Arc<Volume>>,
-    hists: BTreeMap<PathBuf, Histogram>,
-    tex_id: Option<egui::TextureId>,
-    last_interaction: f64,
+    pub(super) rs: egui_wgpu::RenderState,
+    pub(super) reg: Arc<Registry>,
+    pub(super) core: Arc<Mutex<Core>>,
+    pub(super) opts: ViewerOptions,
+    pub(super) loading: Option<(String, Receiver<Result<Loaded, String>>)>,
+    pub(super) graph: Option<SceneGraph>,
+    pub(super) initial_camera: Camera,
+    pub(super) volumes: BTreeMap<PathBuf, Arc<Volume>>,
+    pub(super) hists: BTreeMap<PathBuf, Histogram>,
+    pub(super) tex_id: Option<egui::TextureId>,
+    pub(super) last_interaction: f64,
     /// The core draws the interactive version of the graph (see
     /// [`scene::while_interacting`]): smooth boundaries off while dragging.
-    fast: bool,
+    pub(super) fast: bool,
     /// Background check + compile of a structural edit.
-    compile: Option<CompileJob>,
+    pub(super) compile: Option<CompileJob>,
     /// Structure of the graph the core draws / of the one being compiled.
-    drawn_key: Option<StructureKey>,
-    pending_key: Option<StructureKey>,
-    node_errors: BTreeMap<u32, String>,
-    error: Option<String>,
-    crosshair: DVec3,
-    slices: Vec<Option<(Slice, egui::TextureHandle)>>,
+    pub(super) drawn_key: Option<StructureKey>,
+    pub(super) pending_key: Option<StructureKey>,
+    pub(super) node_errors: BTreeMap<u32, String>,
+    pub(super) error: Option<String>,
+    pub(super) crosshair: DVec3,
+    pub(super) slices: Vec<Option<(Slice, egui::TextureHandle)>>,
     /// What the slices were last resampled for (crosshair, windows, tables,
     /// visibility): camera moves leave it alone and cost nothing.
-    slice_key: String,
-    tf_editors: BTreeMap<u32, TfEditor>,
+    pub(super) slice_key: String,
+    pub(super) tf_editors: BTreeMap<u32, TfEditor>,
     /// Editors of segmented objects' tables: (node, entry, component).
-    object_tf_editors: BTreeMap<(u32, usize, usize), TfEditor>,
-    node_editor: NodeEditor,
-    show_nodes: bool,
-    wl_volume: usize,
-    open_path: String,
-    save_path: String,
-    shot_path: String,
-    frames: u64,
-    frame_ms: f32,
-    shot: Shot,
-    shot_done: bool,
-    view3d_rect: egui::Rect,
-    slice_rects: [egui::Rect; 3],
-    hidden_opacity: BTreeMap<u32, Value>,
-    status: String,
+    pub(super) object_tf_editors: BTreeMap<(u32, usize, usize), TfEditor>,
+    pub(super) node_editor: NodeEditor,
+    pub(super) show_nodes: bool,
+    pub(super) wl_volume: usize,
+    pub(super) open_path: String,
+    pub(super) save_path: String,
+    pub(super) shot_path: String,
+    pub(super) frames: u64,
+    pub(super) frame_ms: f32,
+    pub(super) shot: Shot,
+    pub(super) shot_done: bool,
+    pub(super) view3d_rect: egui::Rect,
+    pub(super) slice_rects: [egui::Rect; 3],
+    pub(super) hidden_opacity: BTreeMap<u32, Value>,
+    pub(super) status: String,
     /// Edits this frame: parameters/camera (uniform writes) or slices only.
-    edited: bool,
+    pub(super) edited: bool,
     /// The polygon parameter clicks on the 3D view draw (see [`Viewer::draw_polygon`]).
-    polygon_tool: super::widgets::PolygonTool,
+    pub(super) polygon_tool: super::widgets::PolygonTool,
     /// Its vertices so far: they reach the graph once there are three.
-    polygon_draft: Option<PolygonDraft>,
+    pub(super) polygon_draft: Option<PolygonDraft>,
 }
 
 impl Viewer {
@@ -392,7 +395,7 @@ impl Viewer {
     /// Switches the drawn graph between its interactive version (smooth
     /// boundaries off, [`scene::while_interacting`]) and the full one: a
     /// uniform write through `sync`, never a pipeline build.
-    fn set_fast(&mut self, fast: bool) {
+    pub(super) fn set_fast(&mut self, fast: bool) {
         if fast == self.fast {
             return;
         }
@@ -412,7 +415,7 @@ impl Viewer {
     }
 
     /// The loaded volume of volume node `node` of `g` (its `file`), if any.
-    fn loaded_volume(&self, g: &SceneGraph, node: u32) -> Option<Arc<Volume>> {
+    pub(super) fn loaded_volume(&self, g: &SceneGraph, node: u32) -> Option<Arc<Volume>> {
         let Some(Value::Str(f)) = scene::param(g, &self.reg, node, "file") else { return None };
         self.volumes.get(&g.resolve_path(&f)).cloned()
     }
@@ -598,266 +601,6 @@ impl Viewer {
         }
     }
 
-    fn handle_screenshot_events(&mut self, ctx: &egui::Context) {
-        let Shot::Waiting(path, exit) = &self.shot else { return };
-        let (path, exit) = (path.clone(), *exit);
-        let img = ctx.input(|i| {
-            i.raw.events.iter().find_map(|e| match e {
-                egui::Event::Screenshot { image, .. } => Some(image.clone()),
-                _ => None,
-            })
-        });
-        let Some(img) = img else { return };
-        let [w, h] = img.size;
-        let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_srgba_unmultiplied()).collect();
-        let res = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
-            .ok_or_else(|| "bad screenshot size".to_string())
-            .and_then(|i| crate::render::save_png(&i, &path).map_err(|e| e.to_string()));
-        match &res {
-            Ok(()) => self.status = format!("wrote {}", path.display()),
-            Err(e) => self.status = e.clone(),
-        }
-        self.shot = Shot::None;
-        if exit {
-            if let Err(e) = res {
-                eprintln!("{e}");
-            } else {
-                eprintln!("{}: {w}×{h}", path.display());
-            }
-            if let Some(e) = &self.error {
-                eprintln!("{e}");
-            }
-            // Where the views are, in image pixels (for tests and scripts).
-            let ppp = ctx.pixels_per_point();
-            let px = |r: egui::Rect| {
-                format!("{} {} {} {}", (r.left() * ppp) as i32, (r.top() * ppp) as i32, (r.width() * ppp) as i32, (r.height() * ppp) as i32)
-            };
-            eprintln!("layout 3d {}", px(self.view3d_rect));
-            for a in Axis::ALL {
-                eprintln!("layout {} {}", a.name(), px(self.slice_rects[a as usize]));
-            }
-            self.shot_done = true;
-            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
-        }
-    }
-
-    fn keys(&mut self, ctx: &egui::Context) {
-        if ctx.egui_wants_keyboard_input() {
-            return;
-        }
-        let pressed: Vec<egui::Key> = ctx.input(|i| {
-            i.events
-                .iter()
-                .filter_map(|e| match e {
-                    egui::Event::Key { key, pressed: true, .. } => Some(*key),
-                    _ => None,
-                })
-                .collect()
-        });
-        for k in pressed {
-            let v = match k {
-                egui::Key::A => Some(StdView::Anterior),
-                egui::Key::P => Some(StdView::Posterior),
-                egui::Key::L => Some(StdView::Left),
-                egui::Key::R => Some(StdView::Right),
-                egui::Key::S => Some(StdView::Superior),
-                egui::Key::I => Some(StdView::Inferior),
-                _ => None,
-            };
-            if let Some(v) = v {
-                self.standard_view(v);
-            }
-            if k == egui::Key::Home {
-                self.reset_view();
-            }
-        }
-    }
-
-    fn standard_view(&mut self, v: StdView) {
-        let vols: Vec<Arc<Volume>> = self.volumes.values().cloned().collect();
-        let (lo, hi) = slices::bounds(&vols);
-        if let Some(g) = self.graph.as_mut() {
-            camera::standard(&mut g.camera, v, ((lo + hi) * 0.5).as_vec3());
-            self.edited = true;
-        }
-    }
-
-    fn reset_view(&mut self) {
-        if let Some(g) = self.graph.as_mut() {
-            g.camera = self.initial_camera.clone();
-            self.edited = true;
-        }
-    }
-
-    fn top_bar(&mut self, ui: &mut egui::Ui) {
-        ui.horizontal_wrapped(|ui| {
-            ui.add(egui::TextEdit::singleline(&mut self.open_path).hint_text("graph.toml or volume files").desired_width(170.0));
-            if ui.button("Open").clicked() && !self.open_path.trim().is_empty() {
-                let paths: Vec<PathBuf> = self.open_path.split_whitespace().map(PathBuf::from).collect();
-                self.open(Source::from_paths(&paths));
-            }
-            ui.separator();
-            ui.add(egui::TextEdit::singleline(&mut self.save_path).desired_width(150.0));
-            if ui.button("Save case").clicked() {
-                let p = PathBuf::from(self.save_path.trim());
-                self.status = match self.save_case(&p) {
-                    Ok(()) => format!("saved {}", p.display()),
-                    Err(e) => e,
-                };
-            }
-            ui.separator();
-            ui.add(egui::TextEdit::singleline(&mut self.shot_path).desired_width(110.0));
-            if ui.button("Screenshot").clicked() {
-                self.shot = Shot::Waiting(PathBuf::from(self.shot_path.trim()), false);
-                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Screenshot(egui::UserData::default()));
-            }
-            ui.separator();
-            ui.checkbox(&mut self.show_nodes, "Nodes");
-            ui.add(egui::DragValue::new(&mut self.opts.max_res).range(16..=2048).prefix("max res "));
-        });
-        ui.horizontal(|ui| {
-            if let Some((what, _)) = &self.loading {
-                ui.spinner();
-                ui.label(format!("loading {what}…"));
-            }
-            if self.compile.is_some() {
-                ui.spinner();
-                ui.label("compiling…");
-            }
-            let size = self.core.lock().ok().and_then(|c| c.target.as_ref().map(|t| t.size)).unwrap_or([0, 0]);
-            ui.label(format!("frame {:.0} ms · 3D {}×{} · pipelines built {}", self.frame_ms, size[0], size[1], self.pipeline_builds()));
-            if !self.status.is_empty() {
-                ui.label(&self.status);
-            }
-        });
-        if let Some(e) = &self.error {
-            ui.colored_label(egui::Color32::from_rgb(255, 120, 120), e.lines().take(6).collect::<Vec<_>>().join("\n"));
-        }
-    }
-
-    fn side_panel(&mut self, ui: &mut egui::Ui) {
-        let Some(mut g) = self.graph.take() else {
-            ui.label("no case loaded");
-            return;
-        };
-        let reg = self.reg.clone();
-        let chains = scene::chains(&g, &reg);
-        let in_chain: Vec<u32> = chains.iter().flat_map(|c| c.nodes.iter().copied().chain([c.volume])).collect();
-        ui.heading("Volumes");
-        for (i, ch) in chains.iter().enumerate() {
-            let name = g.node(ch.volume).map(|n| n.label.clone().unwrap_or_else(|| format!("volume {}", n.id))).unwrap_or_default();
-            egui::CollapsingHeader::new(&name).id_salt(("vol", ch.volume)).default_open(i == 0).show(ui, |ui| {
-                ui.horizontal(|ui| {
-                    if let Some(l) = ch.lut1d {
-                        let mut visible = !self.hidden_opacity.contains_key(&l);
-                        if ui.checkbox(&mut visible, "visible").changed() {
-                            // Hiding is opacity 0 (a uniform), not a structural edit.
-                            if visible {
-                                let v = self.hidden_opacity.remove(&l).unwrap_or(Value::Float(1.0));
-                                scene::set_param(&mut g, l, "opacity", v);
-                            } else {
-                                let v = scene::param(&g, &reg, l, "opacity").unwrap_or(Value::Float(1.0));
-                                self.hidden_opacity.insert(l, v);
-                                scene::set_param(&mut g, l, "opacity", Value::Float(0.0));
-                            }
-                            self.edited = true;
-                        }
-                    }
-                    ui.radio_value(&mut self.wl_volume, i, "W/L in slices");
-                });
-                if let Some(l) = ch.lut1d
-                    && let Some(vol) = self.loaded_volume(&g, ch.volume)
-                {
-                    let hist = self.hists.entry(vol.source.clone()).or_insert_with(|| Histogram::of(&vol));
-                    if self.tf_editors.entry(l).or_default().show(ui, &mut g, &reg, l, &vol, hist) {
-                        self.edited = true;
-                    }
-                }
-                let seg = scene::segmented(&g, &reg, ch);
-                for id in ch.nodes.iter().copied().chain([ch.volume]) {
-                    if node_params(ui, &mut g, &reg, id, &mut self.polygon_tool) {
-                        self.edited = true;
-                    }
-                    // The objects' tables right below their list.
-                    if let Some(seg) = seg.as_ref().filter(|s| s.node == id)
-                        && self.object_tables(ui, &mut g, &reg, seg)
-                    {
-                        self.edited = true;
-                    }
-                }
-            });
-        }
-        ui.separator();
-        ui.heading("Global nodes");
-        let globals: Vec<u32> = g.nodes().map(|n| n.id).filter(|id| !in_chain.contains(id)).collect();
-        for id in globals {
-            // A pass's capture view is parameters: copying the camera there is
-            // an edit (the mask recomputes, no pipeline), saved with the case.
-            if crate::mask::is_pass(&g, &reg, id)
-                && ui.button("Capture mask from this view").on_hover_text("Copy the current camera into this node's capture view").clicked()
-                && crate::mask::capture_view(&mut g, id)
-            {
-                self.edited = true;
-            }
-            if node_params(ui, &mut g, &reg, id, &mut self.polygon_tool) {
-                self.edited = true;
-            }
-        }
-        ui.separator();
-        ui.heading("Scene");
-        let mut step = g.scene.step;
-        if ui.add(egui::Slider::new(&mut step, 0.05..=4.0).logarithmic(true).text("step")).changed() {
-            g.scene.step = step;
-            self.edited = true;
-        }
-        if g.camera.projection == crate::graph::Projection::Perspective {
-            let mut fov = g.camera.fov_y;
-            if ui.add(egui::Slider::new(&mut fov, 5.0..=90.0).text("fov_y")).changed() {
-                g.camera.fov_y = fov;
-                self.edited = true;
-            }
-        }
-        self.graph = Some(g);
-    }
-
-    /// A transfer-function editor per 1D table of a segmented chain's
-    /// objects (a plain object's, each `blend` entry's), over the histogram
-    /// of the data volume it reads; an edit rewrites that entry's `tf` and
-    /// window keys. Returns whether one changed.
-    fn object_tables(&mut self, ui: &mut egui::Ui, g: &mut SceneGraph, reg: &Registry, seg: &scene::Segmented) -> bool {
-        let Some(Value::List(mut entries)) = scene::param(g, reg, seg.node, &seg.param) else { return false };
-        let mut changed = false;
-        for (k, entry) in entries.iter_mut().enumerate() {
-            let Value::Table(map) = entry else { continue };
-            let name = super::widgets::object_name(map, k);
-            let (blended, components) = super::widgets::components_mut(map);
-            for (c, comp) in components.into_iter().enumerate() {
-                // 2D tables (`tf2d`) have no editor here.
-                if comp.contains_key("tf2d") {
-                    continue;
-                }
-                let input = comp.get("volume").and_then(|v| v.as_f64()).unwrap_or(0.0) as usize;
-                let Some(node) = seg.inputs.get(input).copied().flatten() else { continue };
-                let Some(vol) = self.loaded_volume(g, node) else { continue };
-                let title = if blended { format!("{name}: table {c} (volume{input})") } else { format!("{name}: table") };
-                egui::CollapsingHeader::new(title).id_salt(("object table", seg.node, k, c)).show(ui, |ui| {
-                    let (window_center, window_width) = super::widgets::component_window(comp);
-                    let tf = comp.get("tf").cloned().unwrap_or_else(|| Value::Str("gray".into()));
-                    let mut p = TfParams { tf, window_center, window_width };
-                    let hist = self.hists.entry(vol.source.clone()).or_insert_with(|| Histogram::of(&vol));
-                    let editor = self.object_tf_editors.entry((seg.node, k, c)).or_default();
-                    if editor.edit(ui, reg, egui::Id::new(("object tf", seg.node, k, c)), &mut p, &vol, hist) {
-                        comp.insert("tf".into(), p.tf);
-                        comp.insert("window_center".into(), Value::Float(p.window_center));
-                        comp.insert("window_width".into(), Value::Float(p.window_width));
-                        changed = true;
-                    }
-                });
-            }
-        }
-        changed && scene::set_param(g, seg.node, &seg.param, Value::List(entries))
-    }
-
     fn central(&mut self, ui: &mut egui::Ui, now: f64) {
         let avail = ui.available_rect_before_wrap();
         let split = avail.left() + avail.width() * 0.62;
@@ -872,431 +615,5 @@ impl Viewer {
             self.slice_view(&mut sui, axis);
         }
         ui.allocate_rect(avail, egui::Sense::hover());
-    }
-
-    fn view3d(&mut self, ui: &mut egui::Ui, now: f64) {
-        ui.horizontal(|ui| {
-            if ui.button("Reset").on_hover_text("Home").clicked() {
-                self.reset_view();
-            }
-            for (v, name) in StdView::ALL {
-                if ui.button(name).on_hover_text(format!("view from {v:?} (key {name})")).clicked() {
-                    self.standard_view(v);
-                }
-            }
-        });
-        let rect = ui.available_rect_before_wrap();
-        self.view3d_rect = rect;
-        let resp = ui.allocate_rect(rect, egui::Sense::click_and_drag());
-        if self.graph.is_none() {
-            ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
-            return;
-        }
-        // Interaction on the graph's camera.
-        if let Some(g) = self.graph.as_mut() {
-            let d = resp.drag_delta();
-            let shift = ui.input(|i| i.modifiers.shift);
-            if d != egui::Vec2::ZERO {
-                if resp.dragged_by(egui::PointerButton::Primary) && !shift {
-                    camera::orbit(&mut g.camera, d.x, d.y);
-                } else {
-                    camera::pan(&mut g.camera, d.x, d.y, rect.height());
-                }
-                self.edited = true;
-            }
-            if resp.hovered() {
-                let s = wheel(ui);
-                if s != 0.0 {
-                    camera::zoom(&mut g.camera, (-s * 0.002).exp());
-                    self.edited = true;
-                }
-            }
-        }
-        if self.polygon_tool.is_some() {
-            self.draw_polygon(&resp, rect);
-        } else if resp.double_clicked()
-            && let Some(pos) = resp.interact_pointer_pos().or(resp.hover_pos())
-        {
-            self.pick(pos, rect);
-        }
-        // Shift + move: the probe, the lens and the focus follow the pointer
-        // over the visible surface (Query tools §III-C: 2D → 3D mapping).
-        if resp.hovered()
-            && ui.input(|i| i.modifiers.shift && i.pointer.delta() != egui::Vec2::ZERO)
-            && let Some(pos) = resp.hover_pos()
-        {
-            self.pick(pos, rect);
-        }
-        let interacting = now - self.last_interaction < 0.3 || resp.dragged();
-        self.set_fast(interacting);
-        // Target size: the view's pixels, capped, reduced while interacting.
-        let ppp = ui.ctx().pixels_per_point();
-        let (w, h) = (rect.width() * ppp, rect.height() * ppp);
-        let cap = self.opts.max_res as f32 / w.max(h).max(1.0);
-        let mut scale = cap.min(1.0);
-        if interacting {
-            scale *= self.opts.interactive_scale;
-        }
-        let size = [((w * scale).round() as u32).max(8), ((h * scale).round() as u32).max(8)];
-        let mut need_callback = false;
-        if let Ok(mut c) = self.core.lock() {
-            if c.ensure_target(size)
-                && let Some(t) = &c.target
-            {
-                let mut r = self.rs.renderer.write();
-                match self.tex_id {
-                    Some(id) => r.update_egui_texture_from_wgpu_texture(&self.rs.device, &t.view, wgpu::FilterMode::Linear, id),
-                    None => self.tex_id = Some(r.register_native_texture(&self.rs.device, &t.view, wgpu::FilterMode::Linear)),
-                }
-            }
-            need_callback = c.dirty && c.prepared.is_some();
-        }
-        if need_callback {
-            ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, RayCast(self.core.clone())));
-        }
-        if !self.core.lock().is_ok_and(|c| c.prepared.is_some()) {
-            ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
-            let msg = if self.loading.is_some() {
-                "loading…"
-            } else if self.compile.is_some() {
-                "compiling…"
-            } else {
-                "no image: the graph does not compile (see the error above)"
-            };
-            ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, msg, egui::FontId::proportional(14.0), egui::Color32::LIGHT_GRAY);
-            return;
-        }
-        if let Some(id) = self.tex_id {
-            ui.painter().image(id, rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
-        }
-        self.polygon_outlines(ui, rect);
-        if interacting {
-            ui.ctx().request_repaint_after(std::time::Duration::from_millis(320));
-        }
-    }
-
-    /// With a polygon tool selected, a left click on the 3D view adds a
-    /// vertex where it lands (normalized image coordinates: the image fills
-    /// `rect`), a right click clears the polygon; drags still orbit. A
-    /// polygon reaches the graph — a uniform write — once it has three
-    /// vertices; it holds at most `POLYGON_MAX`.
-    fn draw_polygon(&mut self, resp: &egui::Response, rect: egui::Rect) {
-        let Some(tool) = self.polygon_tool.clone() else { return };
-        let Some(g) = self.graph.as_mut() else { return };
-        let current = scene::polygon(g, &self.reg, tool.0, &tool.1);
-        // The draft leads only while it is too short for the graph (1–2
-        // vertices); otherwise the graph's value (edited elsewhere, e.g. by
-        // Clear) is the start.
-        let draft = match &mut self.polygon_draft {
-            Some((key, pts)) if *key == tool && (1..3).contains(&pts.len()) => pts,
-            slot => &mut slot.insert((tool.clone(), current)).1,
-        };
-        let pos = resp.interact_pointer_pos().or(resp.hover_pos());
-        if resp.secondary_clicked() {
-            draft.clear();
-            self.status = format!("cleared {}", tool.1);
-        } else if resp.clicked()
-            && let Some(p) = pos
-        {
-            if draft.len() >= crate::registry::POLYGON_MAX {
-                self.status = format!("{} holds at most {} vertices", tool.1, crate::registry::POLYGON_MAX);
-                return;
-            }
-            let u = ((p.x - rect.left()) / rect.width().max(1.0)).clamp(0.0, 1.0) as f64;
-            let v = ((p.y - rect.top()) / rect.height().max(1.0)).clamp(0.0, 1.0) as f64;
-            // Rounded so a saved case reads cleanly.
-            draft.push([(u * 1e4).round() / 1e4, (v * 1e4).round() / 1e4]);
-            self.status = format!("{}: {} vertices", tool.1, draft.len());
-        } else {
-            return;
-        }
-        if draft.is_empty() || draft.len() >= 3 {
-            let v = scene::polygon_value(draft);
-            self.edited |= scene::set_param(g, tool.0, &tool.1, v);
-        }
-    }
-
-    /// Every polygon parameter's outline over the 3D view (the one being
-    /// drawn in yellow, with its vertices so far).
-    fn polygon_outlines(&self, ui: &egui::Ui, rect: egui::Rect) {
-        let Some(g) = self.graph.as_ref() else { return };
-        let to_screen = |p: &[f64; 2]| rect.min + egui::vec2(p[0] as f32 * rect.width(), p[1] as f32 * rect.height());
-        for n in g.nodes() {
-            let Some(kind) = self.reg.kind(&n.kind) else { continue };
-            for p in kind.params.iter().filter(|p| p.ty == crate::registry::ParamType::Polygon) {
-                let key = (n.id, p.name.clone());
-                let active = self.polygon_tool.as_ref() == Some(&key);
-                let pts = match &self.polygon_draft {
-                    Some((k, d)) if active && *k == key => d.clone(),
-                    _ => scene::polygon(g, &self.reg, n.id, &p.name),
-                };
-                let colour = if active { egui::Color32::YELLOW } else { egui::Color32::from_gray(160) };
-                let screen: Vec<egui::Pos2> = pts.iter().map(to_screen).collect();
-                let stroke = egui::Stroke::new(if active { 1.5 } else { 1.0 }, colour);
-                if screen.len() >= 3 {
-                    ui.painter().add(egui::Shape::closed_line(screen.clone(), stroke));
-                } else if screen.len() == 2 {
-                    ui.painter().line_segment([screen[0], screen[1]], stroke);
-                }
-                if active {
-                    for s in &screen {
-                        ui.painter().circle_filled(*s, 2.5, colour);
-                    }
-                }
-            }
-        }
-    }
-
-    /// Double-click (or Shift + move) on the 3D view: the point the pixel's
-    /// ray makes its colour at, cast by the CPU reference exactly as the
-    /// shader casts it (`reference::pick`: clips, cuts, registration,
-    /// peeling, segmented objects, lenses), at the view's full size in
-    /// points. The crosshair, the focus point (`control.point`) and the
-    /// probe's and lens's centres move there.
-    fn pick(&mut self, pos: egui::Pos2, rect: egui::Rect) {
-        let Some(g) = self.graph.as_ref() else { return };
-        let size = [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32];
-        let pixel = [(pos.x - rect.left()).max(0.0) as u32, (pos.y - rect.top()).max(0.0) as u32];
-        let (plan, vols) = {
-            let Ok(core) = self.core.lock() else { return };
-            let Some(p) = core.prepared.as_ref() else { return };
-            (p.plan().clone(), p.volumes.clone())
-        };
-        let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
-        match crate::reference::pick(g, &self.reg, &plan, &refs, size, pixel) {
-            Ok(Some(p)) => {
-                let p = p.as_dvec3();
-                self.set_focus(p);
-                self.status = format!("picked [{:.1}, {:.1}, {:.1}] mm", p.x, p.y, p.z);
-            }
-            Ok(None) => self.status = "nothing visible under the pointer".into(),
-            // A kind the reference does not model (one from `--nodes`): an
-            // approximate pick through the lut1d tables, said as such.
-            Err(e) => match self.pick_by_tables(pos, rect) {
-                Some(p) => {
-                    self.set_focus(p);
-                    self.status = format!("picked [{:.1}, {:.1}, {:.1}] mm (approximate: {e})", p.x, p.y, p.z);
-                }
-                None => self.status = format!("nothing visible under the pointer (approximate: {e})"),
-            },
-        }
-    }
-
-    /// The approximate pick for graphs the reference cannot cast: along the
-    /// pixel's ray through the volumes' file affines (no clips, cuts or
-    /// registration), the first sample whose lut1d opacity exceeds 0.1, or
-    /// where the opacity accumulated front to back reaches ½.
-    fn pick_by_tables(&self, pos: egui::Pos2, rect: egui::Rect) -> Option<DVec3> {
-        let g = self.graph.as_ref()?;
-        let mut layers = Vec::new();
-        for ch in &scene::chains(g, &self.reg) {
-            let Some(v) = self.loaded_volume(g, ch.volume) else { continue };
-            let (Some(l), Some(tf)) = (ch.lut1d, scene::tf_points(g, &self.reg, ch)) else { continue };
-            let op = scene::param_f64(g, &self.reg, l, "opacity").unwrap_or(1.0) as f32;
-            layers.push((v.clone(), v.world_to_voxel(), scene::window(g, &self.reg, ch, v.value_range()), tf, op));
-        }
-        let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.0.clone()).collect();
-        if vols.is_empty() {
-            return None;
-        }
-        let (lo, hi) = slices::bounds(&vols);
-        let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
-        let f = {
-            let core = self.core.lock().ok()?;
-            crate::encoding::frame_data(
-                g,
-                core.prepared.as_ref()?.plan(),
-                &refs,
-                [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32],
-            )
-        };
-        let (o, d) = camera::pixel_ray(f.world_from_clip, [pos.x - rect.left(), pos.y - rect.top()], [rect.width(), rect.height()]);
-        let (o, d) = (o.as_dvec3(), d.as_dvec3());
-        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-        for a in 0..3 {
-            if d[a].abs() < 1e-12 {
-                if o[a] < lo[a] || o[a] > hi[a] {
-                    return None;
-                }
-                continue;
-            }
-            let (u, w) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
-            t0 = t0.max(u.min(w));
-            t1 = t1.min(u.max(w));
-        }
-        let step = vols.iter().flat_map(|v| v.spacing).fold(f32::INFINITY, f32::min).max(0.1) as f64 * 0.5;
-        let mut accumulated = 0.0f32;
-        let mut t = t0;
-        while t < t1 {
-            let pt = o + d * t;
-            for (v, w2v, (c, w), tf, op) in &layers {
-                let Some(val) = slices::sample(v, w2v, pt) else { continue };
-                let x = ((val as f64 - c) / w + 0.5).clamp(0.0, 1.0) as f32;
-                let alpha = crate::registry::presets::eval_tf(tf, x)[3] * op;
-                accumulated += (1.0 - accumulated) * alpha.clamp(0.0, 1.0);
-                if alpha > 0.1 || accumulated >= 0.5 {
-                    return Some(pt);
-                }
-            }
-            t += step;
-        }
-        None
-    }
-
-    /// Moves the crosshair, the focus point and the probe's and lens's
-    /// centres (each if the graph has one) to a picked point.
-    fn set_focus(&mut self, p: DVec3) {
-        self.crosshair = p;
-        let Some(g) = self.graph.as_mut() else { return };
-        for (kind, param) in [("control.point", "pos"), ("modulate.probe", "center"), ("ray.lens", "center")] {
-            if let Some(id) = scene::first_of_kind(g, kind) {
-                scene::set_param(g, id, param, scene::vec3_value(p.as_vec3().to_array()));
-                self.edited = true;
-            }
-        }
-    }
-
-    fn slice_layers(&self) -> Vec<slices::Layer> {
-        let Some(g) = self.graph.as_ref() else { return Vec::new() };
-        let mut out = Vec::new();
-        for ch in scene::chains(g, &self.reg) {
-            let Some(v) = self.loaded_volume(g, ch.volume) else { continue };
-            // A label map: its objects' anatomy below, its objects' colours over it.
-            if let Some(seg) = scene::segmented(g, &self.reg, &ch) {
-                // In grey with the volume's own window (its modality's, else its
-                // range): object windows are made for 3D tables, not for slices.
-                if let Some(node) = seg.base()
-                    && let Some(volume) = self.loaded_volume(g, node)
-                {
-                    let window = scene::volume_window(g, &self.reg, node, volume.value_range());
-                    out.push(slices::Layer { volume, window, tf: None, visible: true, labels: None });
-                }
-                let labels = Some(seg.label_colours(&self.reg));
-                out.push(slices::Layer { volume: v, window: (0.0, 1.0), tf: None, visible: true, labels });
-                continue;
-            }
-            let visible = ch.lut1d.is_none_or(|l| !self.hidden_opacity.contains_key(&l));
-            out.push(slices::Layer {
-                window: scene::window(g, &self.reg, &ch, v.value_range()),
-                tf: scene::tf_points(g, &self.reg, &ch),
-                volume: v,
-                visible,
-                labels: None,
-            });
-        }
-        out
-    }
-
-    fn slice_view(&mut self, ui: &mut egui::Ui, axis: Axis) {
-        let ai = axis as usize;
-        let has_plane = self.graph.as_ref().and_then(|g| scene::first_of_kind(g, "control.plane"));
-        ui.horizontal(|ui| {
-            ui.label(axis.name());
-            if ui
-                .add_enabled(has_plane.is_some(), egui::Button::new("clip here").small())
-                .on_hover_text("set the master clip plane (control.plane) to this slice")
-                .on_disabled_hover_text("the graph has no control.plane node")
-                .clicked()
-                && let (Some(id), Some(g)) = (has_plane, self.graph.as_mut())
-            {
-                let n = axis.basis().2;
-                scene::set_param(g, id, "normal", scene::vec3_value(n.as_vec3().to_array()));
-                scene::set_param(g, id, "point", scene::vec3_value(self.crosshair.as_vec3().to_array()));
-                self.edited = true;
-            }
-        });
-        let rect = ui.available_rect_before_wrap();
-        self.slice_rects[ai] = rect;
-        let resp = ui.allocate_rect(rect, egui::Sense::click_and_drag());
-        ui.painter().rect_filled(rect, 0.0, egui::Color32::BLACK);
-        let layers = if ai == 0 { self.slice_layers() } else { Vec::new() };
-        let key = if ai == 0 {
-            let parts: Vec<String> = layers
-                .iter()
-                .map(|l| format!("{}{:?}{:?}{}{:?}", l.volume.source.display(), l.window, l.tf, l.visible, l.labels))
-                .collect();
-            format!("{:?}{parts:?}", self.crosshair)
-        } else {
-            String::new()
-        };
-        if ai == 0 && key != self.slice_key {
-            let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.volume.clone()).collect();
-            let b = slices::bounds(&vols);
-            for (k, a) in Axis::ALL.into_iter().enumerate() {
-                if layers.is_empty() {
-                    self.slices[k] = None;
-                    continue;
-                }
-                let s = slices::resample(&layers, a, self.crosshair, b, 1.0);
-                match &mut self.slices[k] {
-                    Some((old, tex)) => {
-                        tex.set(s.image.clone(), egui::TextureOptions::LINEAR);
-                        *old = s;
-                    }
-                    None => {
-                        let tex = ui.ctx().load_texture(format!("slice {}", a.name()), s.image.clone(), egui::TextureOptions::LINEAR);
-                        self.slices[k] = Some((s, tex));
-                    }
-                }
-            }
-            self.slice_key = key;
-        }
-        let Some((slice, tex)) = &self.slices[ai] else { return };
-        // Fit, keeping millimetres square.
-        let [iw, ih] = slice.image.size;
-        let s = (rect.width() / iw as f32).min(rect.height() / ih as f32);
-        let img = egui::Rect::from_center_size(rect.center(), egui::vec2(iw as f32 * s, ih as f32 * s));
-        ui.painter().image(tex.id(), img, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
-        let c = slice.pixel(self.crosshair);
-        let cp = egui::pos2(img.left() + c[0] as f32 * s, img.top() + c[1] as f32 * s);
-        let stroke = egui::Stroke::new(1.0, egui::Color32::from_rgba_unmultiplied(80, 255, 80, 160));
-        ui.painter().line_segment([egui::pos2(img.left(), cp.y), egui::pos2(img.right(), cp.y)], stroke);
-        ui.painter().line_segment([egui::pos2(cp.x, img.top()), egui::pos2(cp.x, img.bottom())], stroke);
-        let to_world =
-            |p: egui::Pos2, through: DVec3| slice.world([((p.x - img.left()) / s) as f64, ((p.y - img.top()) / s) as f64], through);
-        let shift = ui.input(|i| i.modifiers.shift);
-        if (resp.clicked() || resp.dragged_by(egui::PointerButton::Primary))
-            && let Some(p) = resp.interact_pointer_pos()
-        {
-            let w = to_world(p, self.crosshair);
-            if shift {
-                self.set_focus(w);
-            } else {
-                self.crosshair = w;
-            }
-            // The slices are resampled at the start of the next frame.
-            ui.ctx().request_repaint();
-        }
-        if resp.dragged_by(egui::PointerButton::Secondary) {
-            let d = resp.drag_delta();
-            self.window_level(d.x, d.y);
-        }
-        if resp.hovered() {
-            let sc = wheel(ui);
-            if sc != 0.0 {
-                let n = axis.basis().2;
-                let step = self.volumes.values().flat_map(|v| v.spacing).fold(f32::INFINITY, f32::min).clamp(0.1, 10.0) as f64;
-                self.crosshair += n * sc.signum() as f64 * step;
-                ui.ctx().request_repaint();
-            }
-        }
-    }
-
-    /// Right-drag in a slice: horizontal = width, vertical = level, of the
-    /// chosen volume's lut1d window (both views and the 3D view follow).
-    fn window_level(&mut self, dx: f32, dy: f32) {
-        let Some(g) = self.graph.as_mut() else { return };
-        let chains = scene::chains(g, &self.reg);
-        let Some(ch) = chains.get(self.wl_volume).or(chains.first()) else { return };
-        let Some(l) = ch.lut1d else { return };
-        let (c, w) = (
-            scene::param_f64(g, &self.reg, l, "window_center").unwrap_or(0.5),
-            scene::param_f64(g, &self.reg, l, "window_width").unwrap_or(1.0),
-        );
-        let w2 = (w * (dx as f64 * 0.01).exp()).max(1e-6);
-        let c2 = c - dy as f64 * w * 0.005;
-        scene::set_param(g, l, "window_width", Value::Float(w2));
-        scene::set_param(g, l, "window_center", Value::Float(c2));
-        self.edited = true;
     }
 }
