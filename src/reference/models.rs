@@ -67,6 +67,7 @@ static MODELS: &[(&str, Model)] = &[
     ("clip.plane", Model::Clip(clip::plane::build)),
     ("clip.box", Model::Clip(clip::r#box::build)),
     ("clip.mask", Model::Clip(clip::mask::build)),
+    ("clip.sphere", Model::Clip(clip::sphere::build)),
     ("classify.lut1d", Model::Classify(classify::lut1d::build)),
     ("classify.lut2d", Model::Classify(classify::lut2d::build)),
     ("classify.masked", Model::Classify(classify::masked::build)),

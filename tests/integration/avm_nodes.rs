@@ -45,6 +45,8 @@ fn clip_plane_and_box_match_reference() {
         ("plane_flipped", "clip.plane", "in = 1, plane = 20", "offset = -3.0, flip = true"),
         ("box_inside", "clip.box", "in = 1", "center = [2.0, 0.0, 0.0], size = [14.0, 30.0, 18.0], rotate = [0.0, 0.0, 30.0]"),
         ("box_outside", "clip.box", "in = 1", "center = [4.0, -4.0, 4.0], size = [12.0, 12.0, 12.0], keep = \"outside\""),
+        ("sphere_inside", "clip.sphere", "in = 1", "center = [2.0, -1.0, 3.0], radius = 9.0, keep = \"inside\""),
+        ("sphere_outside", "clip.sphere", "in = 1", "center = [4.0, -4.0, 6.0], radius = 7.0"),
     ];
     for (name, kind, inputs, params) in cases {
         let g = blob_chain(G::new(48, "perspective", PERSP, UPZ, ""), "")
@@ -108,6 +110,62 @@ fn clip_plane_removes_exactly_its_half_space_and_lights_the_cut_face() {
     for ch in 0..3 {
         assert!((got[ch] as i32 - want[ch]).abs() <= 2, "cut face colour {got:?}, expected {want:?} (lit with the plane normal)");
     }
+}
+
+/// `clip.sphere`, seen from above (orthographic, 1 pixel = 1 mm) on a solid
+/// ball of radius 14: keeping the inside of a radius-9 sphere leaves exactly
+/// its disc; keeping the outside of a radius-6 sphere about (0, 0, 10) cuts a
+/// bowl through the top, whose floor (z = 4, the sphere's bottom) faces the
+/// eye and is lit with the sphere's inward normal like a surface facing the
+/// viewer: ambient + diffuse + specular of a headlight.
+#[test]
+fn clip_sphere_keeps_exactly_its_ball_and_lights_the_bowl_it_cuts() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = Phantom::centred([32, 32, 32], [1.0; 3]);
+    p.fill(|w, _| if w.length() < 14.0 { 0.8 } else { 0.0 });
+    p.write_nifti(&dir.path().join("ball.nii")).unwrap();
+    let make = |clip: &str| {
+        G::new(32, "orthographic", [0.0, 0.0, 60.0], [0.0, 1.0, 0.0], "")
+            .node(1, "volume", "", "file = \"ball.nii\"")
+            .node(2, "clip.sphere", "in = 1", clip)
+            .node(3, "classify.lut1d", "in = 2", "tf = [[0.0, 0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0, 0.0], [0.51, 0.6, 0.4, 0.2, 1.0], [1.0, 0.6, 0.4, 0.2, 1.0]], window_center = 0.5, window_width = 1.0")
+            .node(4, "shade.phong", "in = 3", "ambient = 0.2, diffuse = 0.6, specular = 0.1, shininess = 10.0")
+            .node(5, "combine.linear", "in = [4]", "")
+            .node(6, "composite.front_to_back", "in = 5", "")
+    };
+    let g = graph_in(dir.path(), "inside.toml", &make("center = [0.0, 0.0, 0.0], radius = 9.0, keep = \"inside\"").text);
+    let prep = r.prepare(&g, &reg).unwrap();
+    let img = r.render_image(&prep, &g, [32, 32]).unwrap();
+    keep(&img, "avm_clip_sphere_inside.png");
+    for row in 0..32u32 {
+        for col in 0..32u32 {
+            let (x, y) = (col as f32 - 15.5, 15.5 - row as f32);
+            let lit = img.get_pixel(col, row).0[..3].iter().any(|c| *c > 0);
+            let rho = (x * x + y * y).sqrt();
+            if rho > 9.5 {
+                assert!(!lit, "pixel ({col}, {row}), {rho:.2} mm from the axis, lies outside the kept sphere but is drawn");
+            } else if rho < 8.5 {
+                assert!(lit, "pixel ({col}, {row}), {rho:.2} mm from the axis, lies inside the kept sphere but is empty");
+            }
+        }
+    }
+    let g = graph_in(dir.path(), "outside.toml", &make("center = [0.0, 0.0, 10.0], radius = 6.0").text);
+    let prep = r.prepare(&g, &reg).unwrap();
+    let img = r.render_image(&prep, &g, [32, 32]).unwrap();
+    keep(&img, "avm_clip_sphere_bowl.png");
+    let want = [0.6f32, 0.4, 0.2].map(|c| ((c * (0.2 + 0.6) + 0.1).min(1.0) * 255.0).round() as i32);
+    for (col, row) in [(15, 15), (16, 16), (15, 16), (16, 15)] {
+        let got = img.get_pixel(col, row).0;
+        for ch in 0..3 {
+            assert!((got[ch] as i32 - want[ch]).abs() <= 2, "bowl floor colour {got:?}, expected {want:?} (lit with the inward sphere normal)");
+        }
+    }
+    // Outside the cut-out's rim (radius √(6² − (14 − 10)²) ≈ 4.5 mm at the ball's top) the ball is intact:
+    // its top faces the eye too, so a pixel 8 mm out is lit but not cut (the same colour within shading).
+    let rim = img.get_pixel(15 + 8, 15).0;
+    assert!(rim[0] > 0, "the ball outside the cut-out is missing: {rim:?}");
 }
 
 /// A master plane with per-volume offsets: both volumes are cut parallel to

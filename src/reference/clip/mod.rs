@@ -3,3 +3,4 @@
 pub mod r#box;
 pub mod mask;
 pub mod plane;
+pub mod sphere;
