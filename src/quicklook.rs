@@ -117,10 +117,19 @@ fn in_plane_dims(v: &Volume, view: View) -> Option<(usize, usize, f64, f64)> {
     Some((v.dims[ax], v.dims[ay], v.spacing[ax] as f64, v.spacing[ay] as f64))
 }
 
+/// Why no quick-look graph could be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum QuickLookError {
+    #[error("quick look needs at least one volume file")]
+    NoFiles,
+    #[error("unknown modality `{name}` (known: {})", known.join(", "))]
+    UnknownModality { name: String, known: Vec<String> },
+}
+
 /// Builds the default graph. `graph_path` is where the graph notionally lives
 /// (volume paths are written relative to its folder).
-pub fn build(files: &[(PathBuf, &Volume)], q: &QuickLook, reg: &Registry, graph_path: &Path) -> Result<SceneGraph, String> {
-    let Some((_, first)) = files.first() else { return Err("quick look needs at least one volume file".into()) };
+pub fn build(files: &[(PathBuf, &Volume)], q: &QuickLook, reg: &Registry, graph_path: &Path) -> Result<SceneGraph, QuickLookError> {
+    let Some((_, first)) = files.first() else { return Err(QuickLookError::NoFiles) };
     let mut g = SceneGraph::new(graph_path);
     let mut next = 1u32;
     let mut add = |g: &mut SceneGraph, kind: &str, label: Option<String>, params: BTreeMap<String, Value>| -> u32 {
@@ -134,14 +143,19 @@ pub fn build(files: &[(PathBuf, &Volume)], q: &QuickLook, reg: &Registry, graph_
         let modality = match &q.modality {
             Some(m) => {
                 if reg.preset(m).is_none() {
-                    let known: Vec<&str> = reg.presets().map(|p| p.name.as_str()).collect();
-                    return Err(format!("unknown modality `{m}` (known: {})", known.join(", ")));
+                    return Err(QuickLookError::UnknownModality {
+                        name: m.clone(),
+                        known: reg.presets().map(|p| p.name.clone()).collect(),
+                    });
                 }
                 m.clone()
             }
             None => guess_modality(v, reg),
         };
-        let preset = reg.preset(&modality).ok_or_else(|| format!("no modality preset `{modality}`"))?;
+        let preset = reg.preset(&modality).ok_or_else(|| QuickLookError::UnknownModality {
+            name: modality.clone(),
+            known: reg.presets().map(|p| p.name.clone()).collect(),
+        })?;
         let rel = relative_to(path, graph_path.parent().unwrap_or(Path::new(".")));
         let mut vp = BTreeMap::new();
         vp.insert("file".into(), Value::Str(rel.to_string_lossy().into_owned()));

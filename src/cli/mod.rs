@@ -234,7 +234,7 @@ pub fn input_graph(
         modality: quick.modality.clone(),
         size,
     };
-    let g = crate::quicklook::build(&files, &q, reg, &graph_path)?;
+    let g = crate::quicklook::build(&files, &q, reg, &graph_path).map_err(|e| e.to_string())?;
     if let Some(p) = &quick.emit_graph {
         graph_file::save(&g, p).map_err(|e| format!("{}: cannot write graph: {e}", p.display()))?;
         // Reload so paths and spans are exactly what the file says.

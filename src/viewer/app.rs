@@ -93,7 +93,7 @@ fn load(source: &Source, reg: &Registry) -> Result<Loaded, String> {
             }
             let refs: Vec<(PathBuf, &Volume)> = vols.iter().map(|(p, v)| (p.clone(), v.as_ref())).collect();
             let path = std::env::current_dir().map_err(|e| e.to_string())?.join("quicklook.toml");
-            (crate::quicklook::build(&refs, q, reg, &path)?, vols)
+            (crate::quicklook::build(&refs, q, reg, &path).map_err(|e| e.to_string())?, vols)
         }
     };
     for n in graph.nodes() {

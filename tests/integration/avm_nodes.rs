@@ -159,7 +159,10 @@ fn clip_sphere_keeps_exactly_its_ball_and_lights_the_bowl_it_cuts() {
     for (col, row) in [(15, 15), (16, 16), (15, 16), (16, 15)] {
         let got = img.get_pixel(col, row).0;
         for ch in 0..3 {
-            assert!((got[ch] as i32 - want[ch]).abs() <= 2, "bowl floor colour {got:?}, expected {want:?} (lit with the inward sphere normal)");
+            assert!(
+                (got[ch] as i32 - want[ch]).abs() <= 2,
+                "bowl floor colour {got:?}, expected {want:?} (lit with the inward sphere normal)"
+            );
         }
     }
     // Outside the cut-out's rim (radius √(6² − (14 − 10)²) ≈ 4.5 mm at the ball's top) the ball is intact:
