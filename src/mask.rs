@@ -29,6 +29,7 @@
 //! rewritten. A file that is not a volgraph mask is never overwritten, and a
 //! volgraph mask on another grid than the grid volume's is an error too (the
 //! case's volume changed): both are reported on the node's `file` parameter.
+//! [`resolve`] is that policy; the renderer only supplies the computation.
 
 use crate::compile::plan::{ExtraSource, Plan, VolumePass};
 use crate::diag::Code;
@@ -316,6 +317,43 @@ pub fn write_stored(g: &SceneGraph, id: u32, path: &Path, mask: &Volume, key: &s
         let _ = std::fs::remove_file(&tmp);
         fail(e)
     })
+}
+
+/// Where [`resolve`] took a mask from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Origin {
+    /// From the pass node's `file`, which held the mask for its key.
+    Loaded,
+    /// By `compute`, then written to `file` when one is set.
+    Computed,
+}
+
+/// Pass node `id`'s mask for `key` on `grid`'s grid (`grid` as loaded: the
+/// mask's `source` derives from its path). The node's `file`, when it holds
+/// this key's mask, is loaded; otherwise `compute` runs (the pass on the GPU,
+/// values x fastest) and, with `file` set, the result is written there
+/// atomically. Any other file is an error on `file` (see the module docs).
+pub fn resolve<E: From<Diagnostic>>(
+    g: &SceneGraph,
+    id: u32,
+    grid: &Volume,
+    key: &str,
+    compute: impl FnOnce() -> Result<Vec<f32>, E>,
+) -> Result<(Volume, Origin), E> {
+    let kind = g.node(id).map(|n| n.kind.clone()).unwrap_or_default();
+    let file = file_of(g, id);
+    let stored = match &file {
+        Some(f) => read_stored(g, id, f, grid, key)?,
+        None => Stored::Missing,
+    };
+    if let Stored::Fresh(v) = stored {
+        return Ok((mask_volume(grid, &kind, id, v.frame_f32(0)), Origin::Loaded));
+    }
+    let mask = mask_volume(grid, &kind, id, compute()?);
+    if let Some(f) = &file {
+        write_stored(g, id, f, &mask, key)?;
+    }
+    Ok((mask, Origin::Computed))
 }
 
 /// Copies the scene camera into pass node `id`'s capture view ("Capture mask

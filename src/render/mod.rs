@@ -16,7 +16,7 @@ pub use against::HandWritten;
 pub use device::Gpu;
 
 use crate::compile::{Compiled, Plan};
-use crate::diag::Diagnostics;
+use crate::diag::{Diagnostic, Diagnostics};
 use crate::encoding;
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
@@ -48,6 +48,13 @@ pub enum RenderError {
     Limits(String),
     #[error("{}: cannot write: {message}", path.display())]
     Write { path: PathBuf, message: String },
+}
+
+/// One diagnostic (a node's parameters, a pass's mask file) is a graph error.
+impl From<Diagnostic> for RenderError {
+    fn from(d: Diagnostic) -> RenderError {
+        RenderError::Graph(Diagnostics(vec![d]))
+    }
 }
 
 /// Encodes `img` as PNG and writes it atomically (temporary file, then rename).
@@ -263,8 +270,7 @@ impl Renderer {
                 mask_slots[k] = true;
             } else if let Some(node) = slot.derived {
                 let vols: Vec<&Volume> = volumes.iter().map(|v| v.as_ref()).collect();
-                let key = crate::crop::key_for(&compiled.plan, g, reg, &vols, node, times[k])
-                    .map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
+                let key = crate::crop::key_for(&compiled.plan, g, reg, &vols, node, times[k])?;
                 volumes[k] = Arc::new(crate::crop::depth_volume(&volumes[k], node, &key));
                 derived_keys[k] = Some(key);
             }
@@ -523,7 +529,7 @@ impl Renderer {
         let mut want = vec![false; p.volumes.len()];
         for c in &p.compiled.plan.chains {
             if let Some(n) = c.gradient_mode {
-                let params = encoding::node_params(g, reg, n).map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
+                let params = encoding::node_params(g, reg, n)?;
                 if params.get("gradient") == Some(&crate::value::Typed::U32(1)) {
                     want[c.volume_slot] = true;
                 }
@@ -589,8 +595,7 @@ impl Renderer {
         for (k, slot) in slots.iter().enumerate() {
             let Some(node) = slot.derived else { continue };
             let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-            let key = crate::crop::key_for(&p.compiled.plan, g, reg, &vols, node, times[k])
-                .map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
+            let key = crate::crop::key_for(&p.compiled.plan, g, reg, &vols, node, times[k])?;
             if p.derived_keys[k].as_ref() != Some(&key) {
                 let source = self.volumes.get(&g.resolve_path(&slot.file))?;
                 let v = Arc::new(crate::crop::depth_volume(&source, node, &key));
@@ -632,43 +637,34 @@ impl Renderer {
         Ok(())
     }
 
-    /// Recomputes (or loads from its `file`) every volume pass's mask whose
-    /// key changed, and rewrites its slot's texture in place (see [`crate::mask`]).
+    /// Brings every volume pass's mask whose key changed up to date (loaded
+    /// from its `file` or computed, as [`crate::mask::resolve`] decides); its
+    /// slot's texture is rewritten in place.
     fn sync_masks(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry, times: &[f32]) -> Result<(), RenderError> {
-        let graph_err = |d: crate::diag::Diagnostic| RenderError::Graph(Diagnostics(vec![d]));
         for i in 0..p.masks.len() {
             let (node, slot) = (p.masks[i].node, p.masks[i].slot);
             let vp = p.compiled.plan.volume_passes[i].clone();
             let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-            let key = crate::mask::key(&p.compiled.plan, g, reg, &vp, &vols, times).map_err(graph_err)?;
+            let key = crate::mask::key(&p.compiled.plan, g, reg, &vp, &vols, times)?;
             if p.masks[i].key.as_deref() == Some(key.as_str()) {
                 continue;
             }
-            let kind = g.node(node).map(|n| n.kind.clone()).unwrap_or_default();
             // The grid volume as loaded: the mask's `source` derives from its path.
             let grid = self.volumes.get(&g.resolve_path(&p.compiled.plan.volumes[slot].file))?;
-            let file = crate::mask::file_of(g, node);
-            let stored = match &file {
-                Some(f) => crate::mask::read_stored(g, node, f, &grid, &key).map_err(graph_err)?,
-                None => crate::mask::Stored::Missing,
-            };
-            let mask = match stored {
-                crate::mask::Stored::Fresh(v) => {
-                    let values = v.frame_f32(0);
-                    self.write_3d(&p.vol_textures[slot], bytemuck::cast_slice(&values));
-                    p.mask_loads += 1;
-                    crate::mask::mask_volume(&grid, &kind, node, values)
-                }
-                _ => {
-                    let values = self.compute_mask(p, i, g, reg)?;
-                    p.mask_computes += 1;
-                    let mask = crate::mask::mask_volume(&grid, &kind, node, values);
-                    if let Some(f) = &file {
-                        crate::mask::write_stored(g, node, f, &mask, &key).map_err(graph_err)?;
-                    }
-                    mask
-                }
-            };
+            let mut computed = false;
+            let resolved: Result<_, RenderError> = crate::mask::resolve(g, node, &grid, &key, || {
+                let values = self.compute_mask(p, i, g, reg)?;
+                computed = true;
+                Ok(values)
+            });
+            // Counted even when saving it then failed: the GPU did compute it.
+            p.mask_computes += u64::from(computed);
+            let (mask, origin) = resolved?;
+            if origin == crate::mask::Origin::Loaded {
+                // A computed mask is in the texture already (the pass writes it there); a loaded one is not.
+                self.write_3d(&p.vol_textures[slot], bytemuck::cast_slice(&mask.frame_f32(0)));
+                p.mask_loads += 1;
+            }
             p.volumes[slot] = Arc::new(mask);
             p.masks[i].key = Some(key);
         }
@@ -681,7 +677,7 @@ impl Renderer {
     fn compute_mask(&self, p: &Prepared, i: usize, g: &SceneGraph, reg: &Registry) -> Result<Vec<f32>, RenderError> {
         let device = &self.gpu.device;
         let m = &p.masks[i];
-        let params = encoding::node_params(g, reg, m.node).map_err(|d| RenderError::Graph(Diagnostics(vec![d])))?;
+        let params = encoding::node_params(g, reg, m.node)?;
         let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
         let frame = crate::mask::capture_frame(g, &params, &vols);
         self.gpu.queue.write_buffer(&m.frame_buf, 0, &encoding::frame_bytes(&frame));
