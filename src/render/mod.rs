@@ -11,9 +11,11 @@
 
 mod against;
 mod device;
+mod resources;
 
 pub use against::HandWritten;
 pub use device::Gpu;
+pub use resources::VolumeCache;
 
 use crate::compile::{Compiled, Plan};
 use crate::diag::{Diagnostic, Diagnostics};
@@ -21,6 +23,7 @@ use crate::encoding;
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::volume::{Volume, VolumeError};
+use resources::{SlotResources, TextureCache};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -103,26 +106,6 @@ struct PassTargets {
     bind_group: Option<wgpu::BindGroup>,
 }
 
-/// Volumes loaded from disk, shared between graphs and frames.
-#[derive(Default)]
-pub struct VolumeCache {
-    volumes: BTreeMap<PathBuf, Arc<Volume>>,
-}
-
-impl VolumeCache {
-    pub fn get(&mut self, path: &std::path::Path) -> Result<Arc<Volume>, VolumeError> {
-        if let Some(v) = self.volumes.get(path) {
-            return Ok(v.clone());
-        }
-        let v = Arc::new(crate::volume::load(path)?);
-        self.volumes.insert(path.to_path_buf(), v.clone());
-        Ok(v)
-    }
-    pub fn insert(&mut self, path: PathBuf, v: Arc<Volume>) {
-        self.volumes.insert(path, v);
-    }
-}
-
 /// A graph made ready to draw: its pipeline, buffers, textures, bind groups.
 pub struct Prepared {
     pub compiled: Compiled,
@@ -132,24 +115,8 @@ pub struct Prepared {
     lut: wgpu::Texture,
     lut_rows: u32,
     lut_view: wgpu::TextureView,
-    vol_views: Vec<wgpu::TextureView>,
-    /// Per volume slot: the texture bound. A 3D volume's is shared through the
-    /// renderer's cache; a 4D volume's belongs to this slot, because it is
-    /// rewritten in place whenever the volume node's `time` changes.
-    vol_textures: Vec<Arc<wgpu::Texture>>,
-    /// Per volume slot: the (clamped) time a 4D slot's own texture holds;
-    /// `None` for a 3D volume.
-    vol_times: Vec<Option<f32>>,
-    /// Per volume slot: a 4D volume's own precomputed gradient texture and the
-    /// time it holds, while one is bound (gradients follow `time` too).
-    grad_textures: Vec<Option<(wgpu::Texture, f32)>>,
-    /// Per volume slot: the gradient texture bound (precomputed, or a 1×1×1
-    /// stand-in while no node asks for precomputed gradients).
-    grad_views: Vec<wgpu::TextureView>,
-    grad_on: Vec<bool>,
-    /// Per volume slot: what a derived slot's volume was computed from
-    /// (`None` for a volume read from its file).
-    derived_keys: Vec<Option<crate::crop::Key>>,
+    /// Per volume slot: its textures and what they hold.
+    slots: Vec<SlotResources>,
     /// How many times a derived volume was recomputed after `prepare`.
     derived_updates: u64,
     /// Volume passes (masks): their state, and how many times a mask was
@@ -172,13 +139,13 @@ impl Prepared {
         &self.compiled.plan.structure_hash
     }
     /// Per volume slot: whether a precomputed gradient texture is bound.
-    pub fn precomputed_gradients(&self) -> &[bool] {
-        &self.grad_on
+    pub fn precomputed_gradients(&self) -> Vec<bool> {
+        self.slots.iter().map(|s| s.gradients.on).collect()
     }
     /// Per volume slot: the time (a frame index, clamped) its texture holds
     /// for a 4D volume; `None` for a 3D volume (always its only frame).
-    pub fn volume_times(&self) -> &[Option<f32>] {
-        &self.vol_times
+    pub fn volume_times(&self) -> Vec<Option<f32>> {
+        self.slots.iter().map(|s| s.time).collect()
     }
     /// How many times `update` recomputed a derived volume (a curvilinear
     /// crop's depth volume) and rewrote its texture.
@@ -196,14 +163,14 @@ impl Prepared {
     /// The 3D texture bound for volume slot `k` (a time change rewrites it in
     /// place, so it stays the same texture).
     pub fn volume_texture(&self, k: usize) -> &wgpu::Texture {
-        &self.vol_textures[k]
+        &self.slots[k].texture
     }
 }
 
 pub struct Renderer {
     pub gpu: Gpu,
     pipelines: BTreeMap<String, CachedPipeline>,
-    textures: BTreeMap<(PathBuf, usize), Arc<wgpu::Texture>>,
+    textures: TextureCache,
     pub volumes: VolumeCache,
     builds: u64,
 }
@@ -214,7 +181,7 @@ impl Renderer {
     }
 
     pub fn with_gpu(gpu: Gpu) -> Renderer {
-        Renderer { gpu, pipelines: BTreeMap::new(), textures: BTreeMap::new(), volumes: VolumeCache::default(), builds: 0 }
+        Renderer { gpu, pipelines: BTreeMap::new(), textures: TextureCache::default(), volumes: VolumeCache::default(), builds: 0 }
     }
 
     /// How many render pipelines have been built so far.
@@ -275,47 +242,9 @@ impl Renderer {
                 derived_keys[k] = Some(key);
             }
         }
-        let mut vol_textures = Vec::new();
-        let mut vol_times = Vec::new();
+        let mut slot_textures = Vec::new();
         for (k, (v, t)) in volumes.iter().zip(&times).enumerate() {
-            if mask_slots[k] {
-                // A mask: this slot's own texture, written by the pass's compute module.
-                self.check_3d_limit(v)?;
-                let tex = self.texture_3d_with(
-                    "mask volume",
-                    v.dims,
-                    wgpu::TextureFormat::R32Float,
-                    wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
-                    bytemuck::cast_slice(&v.frame_f32(0)),
-                );
-                vol_textures.push(Arc::new(tex));
-                vol_times.push(None);
-            } else if derived_keys[k].is_some() {
-                // A derived volume: this slot's own texture, rewritten when its key changes.
-                self.check_3d_limit(v)?;
-                vol_textures.push(Arc::new(self.texture_3d(
-                    "derived volume",
-                    v.dims,
-                    wgpu::TextureFormat::R32Float,
-                    bytemuck::cast_slice(&v.frame_f32(0)),
-                )));
-                vol_times.push(None);
-            } else if v.frames > 1 {
-                // A 4D volume: this slot's own texture, holding the frame at `time`.
-                self.check_3d_limit(v)?;
-                let t = v.clamp_time(*t);
-                let voxels = v.time_f32(t);
-                vol_textures.push(Arc::new(self.texture_3d(
-                    "volume",
-                    v.dims,
-                    wgpu::TextureFormat::R32Float,
-                    bytemuck::cast_slice(&voxels),
-                )));
-                vol_times.push(Some(t));
-            } else {
-                vol_textures.push(self.volume_texture(v, 0)?);
-                vol_times.push(None);
-            }
+            slot_textures.push(self.slot_texture(v, *t, mask_slots[k], derived_keys[k].is_some())?);
         }
         let device = &self.gpu.device;
         let hash = compiled.plan.structure_hash.clone();
@@ -371,10 +300,12 @@ impl Renderer {
                 key: None,
             })
             .collect();
-        let vol_views: Vec<wgpu::TextureView> =
-            vol_textures.iter().map(|t| t.create_view(&wgpu::TextureViewDescriptor::default())).collect();
-        let stand_in = self.stand_in_gradient().create_view(&wgpu::TextureViewDescriptor::default());
-        let n = volumes.len();
+        let stand_in = resources::stand_in_gradient(&self.gpu).create_view(&wgpu::TextureViewDescriptor::default());
+        let slots = slot_textures
+            .into_iter()
+            .zip(derived_keys)
+            .map(|((texture, time), derived_key)| SlotResources::new(texture, time, derived_key, &stand_in))
+            .collect();
         let mut p = Prepared {
             compiled,
             volumes,
@@ -383,13 +314,7 @@ impl Renderer {
             lut,
             lut_rows,
             lut_view,
-            vol_views,
-            vol_textures,
-            vol_times,
-            grad_textures: (0..n).map(|_| None).collect(),
-            grad_views: vec![stand_in; n],
-            grad_on: vec![false; n],
-            derived_keys,
+            slots,
             derived_updates: 0,
             masks,
             mask_computes: 0,
@@ -423,8 +348,10 @@ impl Renderer {
                     Some("frame") => p.frame_buf.as_entire_binding(),
                     Some("params") => p.params_buf.as_entire_binding(),
                     Some("lut_atlas") => wgpu::BindingResource::TextureView(&p.lut_view),
-                    Some(name) if name.starts_with("vol") => wgpu::BindingResource::TextureView(&p.vol_views[slot("vol", name)?]),
-                    Some(name) if name.starts_with("grad") => wgpu::BindingResource::TextureView(&p.grad_views[slot("grad", name)?]),
+                    Some(name) if name.starts_with("vol") => wgpu::BindingResource::TextureView(&p.slots[slot("vol", name)?].view),
+                    Some(name) if name.starts_with("grad") => {
+                        wgpu::BindingResource::TextureView(&p.slots[slot("grad", name)?].gradients.view)
+                    }
                     other => return Err(RenderError::Gpu(format!("unexpected binding {other:?}"))),
                 };
                 entries.push(wgpu::BindGroupEntry { binding: b.binding, resource });
@@ -438,182 +365,13 @@ impl Renderer {
         Ok(bind_groups)
     }
 
-    fn stand_in_gradient(&self) -> wgpu::Texture {
-        self.texture_3d("gradient stand-in", [1, 1, 1], wgpu::TextureFormat::Rgba32Float, &[0u8; 16])
-    }
-
-    /// A 3D texture of `dims` texels holding `bytes` (tightly packed, x fastest).
-    fn texture_3d(&self, label: &str, dims: [usize; 3], format: wgpu::TextureFormat, bytes: &[u8]) -> wgpu::Texture {
-        self.texture_3d_with(label, dims, format, wgpu::TextureUsages::empty(), bytes)
-    }
-
-    /// [`Self::texture_3d`] with `extra` usages besides sampling and uploads.
-    fn texture_3d_with(
-        &self,
-        label: &str,
-        dims: [usize; 3],
-        format: wgpu::TextureFormat,
-        extra: wgpu::TextureUsages,
-        bytes: &[u8],
-    ) -> wgpu::Texture {
-        let size = wgpu::Extent3d { width: dims[0] as u32, height: dims[1] as u32, depth_or_array_layers: dims[2] as u32 };
-        let tex = self.gpu.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some(label),
-            size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D3,
-            format,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST | extra,
-            view_formats: &[],
-        });
-        self.write_3d(&tex, bytes);
-        tex
-    }
-
-    /// Overwrites all of the 3D texture `tex` with `bytes` (tightly packed, x fastest).
-    fn write_3d(&self, tex: &wgpu::Texture, bytes: &[u8]) {
-        let size = tex.size();
-        let texel = tex.format().block_copy_size(None).unwrap_or(4);
-        self.gpu.queue.write_texture(
-            wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            bytes,
-            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(texel * size.width), rows_per_image: Some(size.height) },
-            size,
-        );
-    }
-
-    /// The precomputed gradient texture of a volume's first frame (cached).
-    fn gradient_texture(&mut self, v: &Volume) -> Arc<wgpu::Texture> {
-        let key = (v.source.clone(), usize::MAX);
-        if let Some(t) = self.textures.get(&key) {
-            return t.clone();
-        }
-        // Large volumes take a while: show progress on a terminal, stay quiet otherwise.
-        let bar = (v.voxel_count() > 4_000_000 && std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
-            let pb = indicatif::ProgressBar::new(v.dims[2] as u64);
-            pb.set_style(
-                indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} slices")
-                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-            );
-            pb.set_message(format!("gradients of {}", v.source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()));
-            pb
-        });
-        let grads = encoding::central_gradients_with(v, |_| {
-            if let Some(pb) = &bar {
-                pb.inc(1);
-            }
-        });
-        if let Some(pb) = bar {
-            pb.finish_and_clear();
-        }
-        let tex = Arc::new(self.texture_3d("gradients", v.dims, wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&grads)));
-        self.textures.insert(key, tex.clone());
-        tex
-    }
-
-    /// Binds precomputed gradients where a chain's `gradient` parameter asks
-    /// for them (a texture upload and new bind groups, never a pipeline).
-    /// A 4D volume's precomputed gradients are this slot's own texture,
-    /// computed from the frame at `time` and rewritten when it changes.
-    fn sync_gradients(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry, times: &[f32]) -> Result<(), RenderError> {
-        for (k, own) in p.grad_textures.iter_mut().enumerate() {
-            if let Some((tex, held)) = own {
-                let t = p.volumes[k].clamp_time(times[k]);
-                if t != *held {
-                    self.write_3d(tex, bytemuck::cast_slice(&encoding::central_gradients_at(&p.volumes[k], t, |_| {})));
-                    *held = t;
-                }
-            }
-        }
-        let mut want = vec![false; p.volumes.len()];
-        for c in &p.compiled.plan.chains {
-            if let Some(n) = c.gradient_mode {
-                let params = encoding::node_params(g, reg, n)?;
-                if params.get("gradient") == Some(&crate::value::Typed::U32(1)) {
-                    want[c.volume_slot] = true;
-                }
-            }
-        }
-        if want == p.grad_on {
-            return Ok(());
-        }
-        for (k, on) in want.iter().enumerate() {
-            let v = p.volumes[k].clone();
-            p.grad_views[k] = if *on && v.frames > 1 {
-                if p.grad_textures[k].is_none() {
-                    let t = v.clamp_time(times[k]);
-                    let grads = encoding::central_gradients_at(&v, t, |_| {});
-                    p.grad_textures[k] =
-                        Some((self.texture_3d("gradients", v.dims, wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&grads)), t));
-                }
-                p.grad_textures[k].as_ref().map(|(tex, _)| tex.create_view(&wgpu::TextureViewDescriptor::default())).expect("just made")
-            } else if *on {
-                self.gradient_texture(&v).create_view(&wgpu::TextureViewDescriptor::default())
-            } else {
-                p.grad_textures[k] = None;
-                self.stand_in_gradient().create_view(&wgpu::TextureViewDescriptor::default())
-            };
-        }
-        p.grad_on = want;
-        p.bind_groups = self.bind_groups(p)?;
-        Ok(())
-    }
-
-    fn volume_texture(&mut self, v: &Volume, frame: usize) -> Result<Arc<wgpu::Texture>, RenderError> {
-        let key = (v.source.clone(), frame);
-        if let Some(t) = self.textures.get(&key) {
-            return Ok(t.clone());
-        }
-        self.check_3d_limit(v)?;
-        let voxels = v.frame_f32(frame);
-        let tex = Arc::new(self.texture_3d("volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&voxels)));
-        self.textures.insert(key, tex.clone());
-        Ok(tex)
-    }
-
-    fn check_3d_limit(&self, v: &Volume) -> Result<(), RenderError> {
-        let max = self.gpu.device.limits().max_texture_dimension_3d as usize;
-        if v.dims.iter().any(|d| *d > max) {
-            return Err(RenderError::Limits(format!(
-                "{}: {}×{}×{} voxels exceed this GPU's 3D texture limit of {max} per axis",
-                v.source.display(),
-                v.dims[0],
-                v.dims[1],
-                v.dims[2]
-            )));
-        }
-        Ok(())
-    }
-
     /// Writes parameters and LUT rows, binds precomputed gradients when a
     /// parameter asks for them, and rewrites a 4D volume's texture in place
     /// when its `time` changed (no pipeline, no compile, no new texture).
     pub fn update(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry) -> Result<(), RenderError> {
         let times = encoding::volume_times(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
-        let slots = p.compiled.plan.volumes.clone();
-        for (k, slot) in slots.iter().enumerate() {
-            let Some(node) = slot.derived else { continue };
-            let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-            let key = crate::crop::key_for(&p.compiled.plan, g, reg, &vols, node, times[k])?;
-            if p.derived_keys[k].as_ref() != Some(&key) {
-                let source = self.volumes.get(&g.resolve_path(&slot.file))?;
-                let v = Arc::new(crate::crop::depth_volume(&source, node, &key));
-                self.write_3d(&p.vol_textures[k], bytemuck::cast_slice(&v.frame_f32(0)));
-                p.volumes[k] = v;
-                p.derived_keys[k] = Some(key);
-                p.derived_updates += 1;
-            }
-        }
-        for (k, held) in p.vol_times.iter_mut().enumerate() {
-            if let Some(held) = held {
-                let t = p.volumes[k].clamp_time(times[k]);
-                if t != *held {
-                    self.write_3d(&p.vol_textures[k], bytemuck::cast_slice(&p.volumes[k].time_f32(t)));
-                    *held = t;
-                }
-            }
-        }
+        self.sync_derived(p, g, reg, &times)?;
+        self.sync_times(p, &times);
         self.sync_gradients(p, g, reg, &times)?;
         let params = encoding::params_bytes(&p.compiled.plan, g, reg).map_err(RenderError::Graph)?;
         self.gpu.queue.write_buffer(&p.params_buf, 0, &params);
@@ -662,7 +420,7 @@ impl Renderer {
             let (mask, origin) = resolved?;
             if origin == crate::mask::Origin::Loaded {
                 // A computed mask is in the texture already (the pass writes it there); a loaded one is not.
-                self.write_3d(&p.vol_textures[slot], bytemuck::cast_slice(&mask.frame_f32(0)));
+                resources::write_3d(&self.gpu, &p.slots[slot].texture, bytemuck::cast_slice(&mask.frame_f32(0)));
                 p.mask_loads += 1;
             }
             p.volumes[slot] = Arc::new(mask);
@@ -691,7 +449,7 @@ impl Renderer {
             usage: wgpu::BufferUsages::STORAGE,
             mapped_at_creation: false,
         });
-        let tex = &p.vol_textures[m.slot];
+        let tex = &p.slots[m.slot].texture;
         let mask_view = tex.create_view(&wgpu::TextureViewDescriptor::default());
         let cached = &self.pipelines[p.structure_hash()];
         let pipes =
@@ -706,7 +464,7 @@ impl Renderer {
                 "vg_depth" => depth.as_entire_binding(),
                 "vg_mask" => wgpu::BindingResource::TextureView(&mask_view),
                 "vg_pass" => m.pass_buf.as_entire_binding(),
-                other => wgpu::BindingResource::TextureView(&p.vol_views[other.strip_prefix("vol")?.parse::<usize>().ok()?]),
+                other => wgpu::BindingResource::TextureView(&p.slots[other.strip_prefix("vol")?.parse::<usize>().ok()?].view),
             })
         };
         let groups_for = |pipeline: &wgpu::ComputePipeline, entry: &str| -> Result<Vec<wgpu::BindGroup>, RenderError> {
@@ -758,56 +516,8 @@ impl Renderer {
             cp.dispatch_workgroups(nx.div_ceil(vx), ny.div_ceil(vy), nz.div_ceil(vz));
         }
         // One row per (y, z) of 4-byte texels: the mask's f32 values, x fastest.
-        let bytes = self.read_texture(encoder, tex, 4 * nx, ny * nz, "mask readback")?;
+        let bytes = resources::read_texture(&self.gpu, encoder, tex, 4 * nx, ny * nz, "mask readback")?;
         Ok(bytemuck::pod_collect_to_vec(&bytes))
-    }
-
-    /// Copies all of `tex` (a 2D image, or a 3D one read as `rows` rows of
-    /// `row_bytes` bytes: height × depth) into a mappable buffer at the end of
-    /// `encoder`, submits it, waits, and returns the rows without their
-    /// copy-alignment padding.
-    fn read_texture(
-        &self,
-        mut encoder: wgpu::CommandEncoder,
-        tex: &wgpu::Texture,
-        row_bytes: u32,
-        rows: u32,
-        label: &str,
-    ) -> Result<Vec<u8>, RenderError> {
-        let device = &self.gpu.device;
-        let size = tex.size();
-        let padded = row_bytes.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size: padded as u64 * rows as u64,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &readback,
-                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(size.height) },
-            },
-            size,
-        );
-        self.gpu.queue.submit([encoder.finish()]);
-        let slice = readback.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None }).map_err(|e| RenderError::Gpu(e.to_string()))?;
-        rx.recv().map_err(|e| RenderError::Gpu(e.to_string()))?.map_err(|e| RenderError::Gpu(e.to_string()))?;
-        self.gpu.take_errors()?;
-        let mapped = slice.get_mapped_range().map_err(|e| RenderError::Gpu(e.to_string()))?;
-        let mut out = Vec::with_capacity((row_bytes * rows) as usize);
-        for row in mapped.chunks(padded as usize) {
-            out.extend_from_slice(&row[..row_bytes as usize]);
-        }
-        drop(mapped);
-        readback.unmap();
-        Ok(out)
     }
 
     fn write_frame(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) {
@@ -950,7 +660,7 @@ impl Renderer {
         let view = target.create_view(&wgpu::TextureViewDescriptor::default());
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         self.draw_with(pipeline, p, g, &mut encoder, &view, size);
-        let pixels = self.read_texture(encoder, &target, 4 * size[0], size[1], "readback")?;
+        let pixels = resources::read_texture(&self.gpu, encoder, &target, 4 * size[0], size[1], "readback")?;
         image::RgbaImage::from_raw(size[0], size[1], pixels).ok_or_else(|| RenderError::Gpu("readback size mismatch".into()))
     }
 }

@@ -1,0 +1,363 @@
+//! What a prepared graph's volume slots hold on the GPU, and how it gets
+//! there: volumes loaded from disk ([`VolumeCache`]), the 3D textures shared
+//! between graphs ([`TextureCache`]), one [`SlotResources`] per volume slot,
+//! the 3D texture upload and readback helpers, and keeping a slot's textures
+//! in step with its derived volume's key, its 4D volume's `time` and the
+//! chains' `gradient` parameters — always by rewriting or rebinding
+//! textures, never by building a pipeline.
+
+use super::{Gpu, Prepared, RenderError, Renderer};
+use crate::encoding;
+use crate::graph::SceneGraph;
+use crate::registry::Registry;
+use crate::volume::{Volume, VolumeError};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Volumes loaded from disk, shared between graphs and frames.
+#[derive(Default)]
+pub struct VolumeCache {
+    volumes: BTreeMap<PathBuf, Arc<Volume>>,
+}
+
+impl VolumeCache {
+    pub fn get(&mut self, path: &Path) -> Result<Arc<Volume>, VolumeError> {
+        if let Some(v) = self.volumes.get(path) {
+            return Ok(v.clone());
+        }
+        let v = Arc::new(crate::volume::load(path)?);
+        self.volumes.insert(path.to_path_buf(), v.clone());
+        Ok(v)
+    }
+    pub fn insert(&mut self, path: PathBuf, v: Arc<Volume>) {
+        self.volumes.insert(path, v);
+    }
+}
+
+/// 3D textures shared by every graph that draws the same volume file, keyed
+/// by the volume's source and a frame ([`GRADIENTS`]: its first frame's
+/// precomputed gradients).
+#[derive(Default)]
+pub(super) struct TextureCache {
+    textures: BTreeMap<(PathBuf, usize), Arc<wgpu::Texture>>,
+}
+
+/// The frame part of a [`TextureCache`] key that stands for the gradients.
+const GRADIENTS: usize = usize::MAX;
+
+impl TextureCache {
+    /// Frame `frame` of `v` as an R32Float texture.
+    fn volume(&mut self, gpu: &Gpu, v: &Volume, frame: usize) -> Result<Arc<wgpu::Texture>, RenderError> {
+        let key = (v.source.clone(), frame);
+        if let Some(t) = self.textures.get(&key) {
+            return Ok(t.clone());
+        }
+        check_3d_limit(gpu, v)?;
+        let voxels = v.frame_f32(frame);
+        let tex = Arc::new(texture_3d(gpu, "volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&voxels)));
+        self.textures.insert(key, tex.clone());
+        Ok(tex)
+    }
+
+    /// The precomputed gradient texture of `v`'s first frame.
+    fn gradients(&mut self, gpu: &Gpu, v: &Volume) -> Arc<wgpu::Texture> {
+        let key = (v.source.clone(), GRADIENTS);
+        if let Some(t) = self.textures.get(&key) {
+            return t.clone();
+        }
+        // Large volumes take a while: show progress on a terminal, stay quiet otherwise.
+        let bar = (v.voxel_count() > 4_000_000 && std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
+            let pb = indicatif::ProgressBar::new(v.dims[2] as u64);
+            pb.set_style(
+                indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} slices")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            pb.set_message(format!("gradients of {}", v.source.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()));
+            pb
+        });
+        let grads = encoding::central_gradients_with(v, |_| {
+            if let Some(pb) = &bar {
+                pb.inc(1);
+            }
+        });
+        if let Some(pb) = bar {
+            pb.finish_and_clear();
+        }
+        let tex = Arc::new(texture_3d(gpu, "gradients", v.dims, wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&grads)));
+        self.textures.insert(key, tex.clone());
+        tex
+    }
+}
+
+/// One volume slot of a [`Prepared`] graph on the GPU.
+pub(super) struct SlotResources {
+    /// The texture bound. A 3D volume's is shared through the renderer's
+    /// [`TextureCache`]; a 4D, derived or mask volume's belongs to this slot,
+    /// because it is rewritten in place whenever what it holds changes.
+    pub(super) texture: Arc<wgpu::Texture>,
+    pub(super) view: wgpu::TextureView,
+    /// The (clamped) time a 4D slot's own texture holds; `None` for a 3D volume.
+    pub(super) time: Option<f32>,
+    pub(super) gradients: Gradients,
+    /// What a derived slot's volume was computed from (`None` for a volume
+    /// read from its file).
+    pub(super) derived_key: Option<crate::crop::Key>,
+}
+
+/// A volume slot's gradient binding.
+pub(super) struct Gradients {
+    /// Whether a precomputed gradient texture is bound.
+    pub(super) on: bool,
+    /// The gradient texture bound (precomputed, or a 1×1×1 stand-in while no
+    /// node asks for precomputed gradients).
+    pub(super) view: wgpu::TextureView,
+    /// A 4D volume's own precomputed gradient texture and the time it holds,
+    /// while one is bound (gradients follow `time` too).
+    pub(super) own: Option<(wgpu::Texture, f32)>,
+}
+
+impl SlotResources {
+    /// A slot bound to `texture` (holding `time`, for a 4D volume) and to the
+    /// gradient `stand_in`.
+    pub(super) fn new(
+        texture: Arc<wgpu::Texture>,
+        time: Option<f32>,
+        derived_key: Option<crate::crop::Key>,
+        stand_in: &wgpu::TextureView,
+    ) -> SlotResources {
+        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        SlotResources { texture, view, time, gradients: Gradients { on: false, view: stand_in.clone(), own: None }, derived_key }
+    }
+}
+
+impl Renderer {
+    /// The texture for a slot holding `v` at `time`, and the clamped time it
+    /// holds for a 4D volume.
+    pub(super) fn slot_texture(
+        &mut self,
+        v: &Volume,
+        time: f32,
+        is_mask: bool,
+        is_derived: bool,
+    ) -> Result<(Arc<wgpu::Texture>, Option<f32>), RenderError> {
+        let gpu = &self.gpu;
+        if is_mask {
+            // A mask: this slot's own texture, written by the pass's compute module.
+            check_3d_limit(gpu, v)?;
+            let tex = texture_3d_with(
+                gpu,
+                "mask volume",
+                v.dims,
+                wgpu::TextureFormat::R32Float,
+                wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
+                bytemuck::cast_slice(&v.frame_f32(0)),
+            );
+            Ok((Arc::new(tex), None))
+        } else if is_derived {
+            // A derived volume: this slot's own texture, rewritten when its key changes.
+            check_3d_limit(gpu, v)?;
+            let tex = texture_3d(gpu, "derived volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&v.frame_f32(0)));
+            Ok((Arc::new(tex), None))
+        } else if v.frames > 1 {
+            // A 4D volume: this slot's own texture, holding the frame at `time`.
+            check_3d_limit(gpu, v)?;
+            let t = v.clamp_time(time);
+            let voxels = v.time_f32(t);
+            Ok((Arc::new(texture_3d(gpu, "volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&voxels))), Some(t)))
+        } else {
+            // A 3D volume: shared with every graph that draws its file.
+            Ok((self.textures.volume(gpu, v, 0)?, None))
+        }
+    }
+
+    /// Recomputes every derived volume whose key changed (a curvilinear
+    /// crop's depth volume, on the CPU) and rewrites its slot's texture in place.
+    pub(super) fn sync_derived(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry, times: &[f32]) -> Result<(), RenderError> {
+        let slots = p.compiled.plan.volumes.clone();
+        for (k, slot) in slots.iter().enumerate() {
+            let Some(node) = slot.derived else { continue };
+            let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
+            let key = crate::crop::key_for(&p.compiled.plan, g, reg, &vols, node, times[k])?;
+            if p.slots[k].derived_key.as_ref() != Some(&key) {
+                let source = self.volumes.get(&g.resolve_path(&slot.file))?;
+                let v = Arc::new(crate::crop::depth_volume(&source, node, &key));
+                write_3d(&self.gpu, &p.slots[k].texture, bytemuck::cast_slice(&v.frame_f32(0)));
+                p.volumes[k] = v;
+                p.slots[k].derived_key = Some(key);
+                p.derived_updates += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// Rewrites a 4D volume's own texture in place when its (clamped) time changed.
+    pub(super) fn sync_times(&self, p: &mut Prepared, times: &[f32]) {
+        for (k, slot) in p.slots.iter_mut().enumerate() {
+            if let Some(held) = &mut slot.time {
+                let t = p.volumes[k].clamp_time(times[k]);
+                if t != *held {
+                    write_3d(&self.gpu, &slot.texture, bytemuck::cast_slice(&p.volumes[k].time_f32(t)));
+                    *held = t;
+                }
+            }
+        }
+    }
+
+    /// Binds precomputed gradients where a chain's `gradient` parameter asks
+    /// for them (a texture upload and new bind groups, never a pipeline).
+    /// A 4D volume's precomputed gradients are this slot's own texture,
+    /// computed from the frame at `time` and rewritten when it changes.
+    pub(super) fn sync_gradients(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry, times: &[f32]) -> Result<(), RenderError> {
+        for (k, slot) in p.slots.iter_mut().enumerate() {
+            if let Some((tex, held)) = &mut slot.gradients.own {
+                let t = p.volumes[k].clamp_time(times[k]);
+                if t != *held {
+                    write_3d(&self.gpu, tex, bytemuck::cast_slice(&encoding::central_gradients_at(&p.volumes[k], t, |_| {})));
+                    *held = t;
+                }
+            }
+        }
+        let mut want = vec![false; p.volumes.len()];
+        for c in &p.compiled.plan.chains {
+            if let Some(n) = c.gradient_mode {
+                let params = encoding::node_params(g, reg, n)?;
+                if params.get("gradient") == Some(&crate::value::Typed::U32(1)) {
+                    want[c.volume_slot] = true;
+                }
+            }
+        }
+        if want == p.precomputed_gradients() {
+            return Ok(());
+        }
+        for (k, on) in want.iter().enumerate() {
+            let v = p.volumes[k].clone();
+            let gradients = &mut p.slots[k].gradients;
+            gradients.view = if *on && v.frames > 1 {
+                let own = gradients.own.get_or_insert_with(|| {
+                    let t = v.clamp_time(times[k]);
+                    let grads = encoding::central_gradients_at(&v, t, |_| {});
+                    (texture_3d(&self.gpu, "gradients", v.dims, wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&grads)), t)
+                });
+                own.0.create_view(&wgpu::TextureViewDescriptor::default())
+            } else if *on {
+                self.textures.gradients(&self.gpu, &v).create_view(&wgpu::TextureViewDescriptor::default())
+            } else {
+                gradients.own = None;
+                stand_in_gradient(&self.gpu).create_view(&wgpu::TextureViewDescriptor::default())
+            };
+            gradients.on = *on;
+        }
+        p.bind_groups = self.bind_groups(p)?;
+        Ok(())
+    }
+}
+
+/// A 1×1×1 zero gradient, bound where no node asks for precomputed gradients.
+pub(super) fn stand_in_gradient(gpu: &Gpu) -> wgpu::Texture {
+    texture_3d(gpu, "gradient stand-in", [1, 1, 1], wgpu::TextureFormat::Rgba32Float, &[0u8; 16])
+}
+
+/// A 3D texture of `dims` texels holding `bytes` (tightly packed, x fastest).
+fn texture_3d(gpu: &Gpu, label: &str, dims: [usize; 3], format: wgpu::TextureFormat, bytes: &[u8]) -> wgpu::Texture {
+    texture_3d_with(gpu, label, dims, format, wgpu::TextureUsages::empty(), bytes)
+}
+
+/// [`texture_3d`] with `extra` usages besides sampling and uploads.
+fn texture_3d_with(
+    gpu: &Gpu,
+    label: &str,
+    dims: [usize; 3],
+    format: wgpu::TextureFormat,
+    extra: wgpu::TextureUsages,
+    bytes: &[u8],
+) -> wgpu::Texture {
+    let size = wgpu::Extent3d { width: dims[0] as u32, height: dims[1] as u32, depth_or_array_layers: dims[2] as u32 };
+    let tex = gpu.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size,
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D3,
+        format,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST | extra,
+        view_formats: &[],
+    });
+    write_3d(gpu, &tex, bytes);
+    tex
+}
+
+/// Overwrites all of the 3D texture `tex` with `bytes` (tightly packed, x fastest).
+pub(super) fn write_3d(gpu: &Gpu, tex: &wgpu::Texture, bytes: &[u8]) {
+    let size = tex.size();
+    let texel = tex.format().block_copy_size(None).unwrap_or(4);
+    gpu.queue.write_texture(
+        wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+        bytes,
+        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(texel * size.width), rows_per_image: Some(size.height) },
+        size,
+    );
+}
+
+/// An error unless `v` fits the GPU's 3D texture limit.
+fn check_3d_limit(gpu: &Gpu, v: &Volume) -> Result<(), RenderError> {
+    let max = gpu.device.limits().max_texture_dimension_3d as usize;
+    if v.dims.iter().any(|d| *d > max) {
+        return Err(RenderError::Limits(format!(
+            "{}: {}×{}×{} voxels exceed this GPU's 3D texture limit of {max} per axis",
+            v.source.display(),
+            v.dims[0],
+            v.dims[1],
+            v.dims[2]
+        )));
+    }
+    Ok(())
+}
+
+/// Copies all of `tex` (a 2D image, or a 3D one read as `rows` rows of
+/// `row_bytes` bytes: height × depth) into a mappable buffer at the end of
+/// `encoder`, submits it, waits, and returns the rows without their
+/// copy-alignment padding.
+pub(super) fn read_texture(
+    gpu: &Gpu,
+    mut encoder: wgpu::CommandEncoder,
+    tex: &wgpu::Texture,
+    row_bytes: u32,
+    rows: u32,
+    label: &str,
+) -> Result<Vec<u8>, RenderError> {
+    let device = &gpu.device;
+    let size = tex.size();
+    let padded = row_bytes.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+    let readback = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: padded as u64 * rows as u64,
+        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+        mapped_at_creation: false,
+    });
+    encoder.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+        wgpu::TexelCopyBufferInfo {
+            buffer: &readback,
+            layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(size.height) },
+        },
+        size,
+    );
+    gpu.queue.submit([encoder.finish()]);
+    let slice = readback.slice(..);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None }).map_err(|e| RenderError::Gpu(e.to_string()))?;
+    rx.recv().map_err(|e| RenderError::Gpu(e.to_string()))?.map_err(|e| RenderError::Gpu(e.to_string()))?;
+    gpu.take_errors()?;
+    let mapped = slice.get_mapped_range().map_err(|e| RenderError::Gpu(e.to_string()))?;
+    let mut out = Vec::with_capacity((row_bytes * rows) as usize);
+    for row in mapped.chunks(padded as usize) {
+        out.extend_from_slice(&row[..row_bytes as usize]);
+    }
+    drop(mapped);
+    readback.unmap();
+    Ok(out)
+}
