@@ -12,6 +12,7 @@
 mod against;
 mod device;
 mod resources;
+mod volume_pass;
 
 pub use against::HandWritten;
 pub use device::Gpu;
@@ -27,6 +28,7 @@ use resources::{SlotResources, TextureCache};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
+use volume_pass::{MaskState, PassPipelines};
 
 /// Format of the colour target (straight 8-bit RGBA, not sRGB-encoded:
 /// the ray caster's values are written as they are).
@@ -76,23 +78,6 @@ struct CachedPipeline {
     prepasses: Vec<(u32, wgpu::RenderPipeline)>,
     /// Volume passes, in `plan.volume_passes` order.
     volume_passes: Vec<PassPipelines>,
-}
-
-/// A volume pass's two compute pipelines (layouts derived by wgpu from the module).
-struct PassPipelines {
-    node: u32,
-    depth: wgpu::ComputePipeline,
-    voxelize: wgpu::ComputePipeline,
-}
-
-/// A prepared graph's state for one volume pass: its capture frame and
-/// pass uniforms, and the key of the volume its slot's texture holds.
-struct MaskState {
-    node: u32,
-    slot: usize,
-    frame_buf: wgpu::Buffer,
-    pass_buf: wgpu::Buffer,
-    key: Option<String>,
 }
 
 /// Format of the textures pre-passes write (a depth and a length per pixel need floats).
@@ -277,29 +262,7 @@ impl Renderer {
             view_formats: &[],
         });
         let lut_view = lut.create_view(&wgpu::TextureViewDescriptor::default());
-        let frame_size = encoding::frame_size(volumes.len());
-        let masks: Vec<MaskState> = compiled
-            .plan
-            .volume_passes
-            .iter()
-            .map(|vp| MaskState {
-                node: vp.node,
-                slot: vp.slot,
-                frame_buf: device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("capture frame"),
-                    size: frame_size,
-                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                }),
-                pass_buf: device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("volume pass"),
-                    size: 80,
-                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                }),
-                key: None,
-            })
-            .collect();
+        let masks = volume_pass::mask_states(device, &compiled.plan, encoding::frame_size(volumes.len()));
         let stand_in = resources::stand_in_gradient(&self.gpu).create_view(&wgpu::TextureViewDescriptor::default());
         let slots = slot_textures
             .into_iter()
@@ -393,131 +356,6 @@ impl Renderer {
         // Masks last: their compute modules read the parameters just written.
         self.sync_masks(p, g, reg, &times)?;
         Ok(())
-    }
-
-    /// Brings every volume pass's mask whose key changed up to date (loaded
-    /// from its `file` or computed, as [`crate::mask::resolve`] decides); its
-    /// slot's texture is rewritten in place.
-    fn sync_masks(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry, times: &[f32]) -> Result<(), RenderError> {
-        for i in 0..p.masks.len() {
-            let (node, slot) = (p.masks[i].node, p.masks[i].slot);
-            let vp = p.compiled.plan.volume_passes[i].clone();
-            let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-            let key = crate::mask::key(&p.compiled.plan, g, reg, &vp, &vols, times)?;
-            if p.masks[i].key.as_deref() == Some(key.as_str()) {
-                continue;
-            }
-            // The grid volume as loaded: the mask's `source` derives from its path.
-            let grid = self.volumes.get(&g.resolve_path(&p.compiled.plan.volumes[slot].file))?;
-            let mut computed = false;
-            let resolved: Result<_, RenderError> = crate::mask::resolve(g, node, &grid, &key, || {
-                let values = self.compute_mask(p, i, g, reg)?;
-                computed = true;
-                Ok(values)
-            });
-            // Counted even when saving it then failed: the GPU did compute it.
-            p.mask_computes += u64::from(computed);
-            let (mask, origin) = resolved?;
-            if origin == crate::mask::Origin::Loaded {
-                // A computed mask is in the texture already (the pass writes it there); a loaded one is not.
-                resources::write_3d(&self.gpu, &p.slots[slot].texture, bytemuck::cast_slice(&mask.frame_f32(0)));
-                p.mask_loads += 1;
-            }
-            p.volumes[slot] = Arc::new(mask);
-            p.masks[i].key = Some(key);
-        }
-        Ok(())
-    }
-
-    /// Runs volume pass `i` of `p` on the GPU: the depth image from its
-    /// capture view, then the voxelization into its slot's texture; returns
-    /// the mask read back (x fastest).
-    fn compute_mask(&self, p: &Prepared, i: usize, g: &SceneGraph, reg: &Registry) -> Result<Vec<f32>, RenderError> {
-        let device = &self.gpu.device;
-        let m = &p.masks[i];
-        let params = encoding::node_params(g, reg, m.node)?;
-        let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-        let frame = crate::mask::capture_frame(g, &params, &vols);
-        self.gpu.queue.write_buffer(&m.frame_buf, 0, &encoding::frame_bytes(&frame));
-        let mut pass = crate::mask::clip_from_world(&params).to_cols_array().to_vec();
-        pass.extend([crate::mask::bias(&params), 0.0, 0.0, 0.0]);
-        self.gpu.queue.write_buffer(&m.pass_buf, 0, bytemuck::cast_slice(&pass));
-        let [w, h] = frame.size;
-        let depth = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("capture depth"),
-            size: 4 * w as u64 * h as u64,
-            usage: wgpu::BufferUsages::STORAGE,
-            mapped_at_creation: false,
-        });
-        let tex = &p.slots[m.slot].texture;
-        let mask_view = tex.create_view(&wgpu::TextureViewDescriptor::default());
-        let cached = &self.pipelines[p.structure_hash()];
-        let pipes =
-            cached.volume_passes.iter().find(|pp| pp.node == m.node).ok_or_else(|| RenderError::Gpu("volume pass not built".into()))?;
-        let compiled =
-            p.compiled.passes.iter().find(|c| c.node == m.node).ok_or_else(|| RenderError::Gpu("volume pass not compiled".into()))?;
-        let resource = |name: &str| -> Option<wgpu::BindingResource<'_>> {
-            Some(match name {
-                "frame" => m.frame_buf.as_entire_binding(),
-                "params" => p.params_buf.as_entire_binding(),
-                "lut_atlas" => wgpu::BindingResource::TextureView(&p.lut_view),
-                "vg_depth" => depth.as_entire_binding(),
-                "vg_mask" => wgpu::BindingResource::TextureView(&mask_view),
-                "vg_pass" => m.pass_buf.as_entire_binding(),
-                other => wgpu::BindingResource::TextureView(&p.slots[other.strip_prefix("vol")?.parse::<usize>().ok()?].view),
-            })
-        };
-        let groups_for = |pipeline: &wgpu::ComputePipeline, entry: &str| -> Result<Vec<wgpu::BindGroup>, RenderError> {
-            let ep =
-                compiled.module.entry_points.iter().position(|e| e.name == entry).ok_or_else(|| RenderError::Gpu(format!("no {entry}")))?;
-            let info = compiled.info.get_entry_point(ep);
-            let mut by_group: BTreeMap<u32, Vec<wgpu::BindGroupEntry>> = BTreeMap::new();
-            for (handle, var) in compiled.module.global_variables.iter() {
-                let Some(b) = &var.binding else { continue };
-                if info[handle].is_empty() {
-                    continue;
-                }
-                let name = var.name.clone().unwrap_or_default();
-                let r = resource(&name).ok_or_else(|| RenderError::Gpu(format!("unexpected binding {name}")))?;
-                by_group.entry(b.group).or_default().push(wgpu::BindGroupEntry { binding: b.binding, resource: r });
-            }
-            let max = by_group.keys().next_back().copied().unwrap_or(0);
-            Ok((0..=max)
-                .map(|gi| {
-                    device.create_bind_group(&wgpu::BindGroupDescriptor {
-                        label: Some("volume pass"),
-                        layout: &pipeline.get_bind_group_layout(gi),
-                        entries: by_group.get(&gi).map_or(&[][..], |v| v.as_slice()),
-                    })
-                })
-                .collect())
-        };
-        let depth_groups = groups_for(&pipes.depth, "cs_depth")?;
-        let voxel_groups = groups_for(&pipes.voxelize, "cs_voxelize")?;
-        let size = tex.size();
-        let (nx, ny, nz) = (size.width, size.height, size.depth_or_array_layers);
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("volume pass") });
-        {
-            let [dx, dy] = crate::compile::emit::DEPTH_WORKGROUP;
-            let mut cp = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("capture depth"), timestamp_writes: None });
-            cp.set_pipeline(&pipes.depth);
-            for (gi, bg) in depth_groups.iter().enumerate() {
-                cp.set_bind_group(gi as u32, bg, &[]);
-            }
-            cp.dispatch_workgroups(w.div_ceil(dx), h.div_ceil(dy), 1);
-        }
-        {
-            let [vx, vy, vz] = crate::compile::emit::VOXEL_WORKGROUP;
-            let mut cp = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("voxelize"), timestamp_writes: None });
-            cp.set_pipeline(&pipes.voxelize);
-            for (gi, bg) in voxel_groups.iter().enumerate() {
-                cp.set_bind_group(gi as u32, bg, &[]);
-            }
-            cp.dispatch_workgroups(nx.div_ceil(vx), ny.div_ceil(vy), nz.div_ceil(vz));
-        }
-        // One row per (y, z) of 4-byte texels: the mask's f32 values, x fastest.
-        let bytes = resources::read_texture(&self.gpu, encoder, tex, 4 * nx, ny * nz, "mask readback")?;
-        Ok(bytemuck::pod_collect_to_vec(&bytes))
     }
 
     fn write_frame(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) {
@@ -773,34 +611,6 @@ fn build_pipeline(device: &wgpu::Device, c: &Compiled) -> Result<CachedPipeline,
             fullscreen_pipeline(device, &layouts[..layouts.len().min(3)], &c.wgsl, &label, &format!("fs_pass{node}"), PASS_FORMAT)?,
         ));
     }
-    let mut volume_passes = Vec::new();
-    for pass in &c.passes {
-        let label = format!("volgraph volume pass {}", pass.node);
-        volume_passes.push(PassPipelines {
-            node: pass.node,
-            depth: compute_pipeline(device, &pass.wgsl, &label, "cs_depth")?,
-            voxelize: compute_pipeline(device, &pass.wgsl, &label, "cs_voxelize")?,
-        });
-    }
+    let volume_passes = volume_pass::pipelines(device, c)?;
     Ok(CachedPipeline { pipeline, layouts, prepasses, volume_passes })
-}
-
-/// A compute pipeline for entry `entry` of `wgsl`, its layout derived by
-/// wgpu from the bindings the entry point uses.
-fn compute_pipeline(device: &wgpu::Device, wgsl: &str, label: &str, entry: &str) -> Result<wgpu::ComputePipeline, RenderError> {
-    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let module =
-        device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(wgsl.into()) });
-    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(label),
-        layout: None,
-        module: &module,
-        entry_point: Some(entry),
-        compilation_options: Default::default(),
-        cache: None,
-    });
-    match pollster::block_on(scope.pop()) {
-        Some(err) => Err(RenderError::Gpu(format!("{label} ({entry}): {err}"))),
-        None => Ok(pipeline),
-    }
 }
