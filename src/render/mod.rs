@@ -11,6 +11,7 @@
 
 mod against;
 mod device;
+mod prepass;
 mod resources;
 mod volume_pass;
 
@@ -80,17 +81,6 @@ struct CachedPipeline {
     volume_passes: Vec<PassPipelines>,
 }
 
-/// Format of the textures pre-passes write (a depth and a length per pixel need floats).
-const PASS_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
-
-/// A prepared graph's pre-pass textures at one image size, and the group-3
-/// bind group that shows them to the ray caster. Made on first draw at a size.
-struct PassTargets {
-    size: [u32; 2],
-    views: Vec<wgpu::TextureView>,
-    bind_group: Option<wgpu::BindGroup>,
-}
-
 /// A graph made ready to draw: its pipeline, buffers, textures, bind groups.
 pub struct Prepared {
     pub compiled: Compiled,
@@ -113,7 +103,7 @@ pub struct Prepared {
     /// The size the frame uniform was last written for.
     size: [u32; 2],
     /// Pre-pass textures (none without pre-passes); drawing needs only `&self`, hence the lock.
-    pass_targets: std::sync::Mutex<Option<PassTargets>>,
+    pass_targets: std::sync::Mutex<Option<prepass::PassTargets>>,
 }
 
 impl Prepared {
@@ -369,7 +359,8 @@ impl Renderer {
         self.draw_with(&self.pipelines[p.structure_hash()].pipeline, p, g, encoder, view, size);
     }
 
-    /// The ray-casting pass with any pipeline compatible with `p`'s bind groups.
+    /// The ray-casting pass with any pipeline compatible with `p`'s bind
+    /// groups, after the pre-passes it reads.
     fn draw_with(
         &self,
         pipeline: &wgpu::RenderPipeline,
@@ -381,33 +372,7 @@ impl Renderer {
     ) {
         self.write_frame(p, g, size);
         let cached = &self.pipelines[p.structure_hash()];
-        let mut targets = p.pass_targets.lock().unwrap_or_else(|e| e.into_inner());
-        if !cached.prepasses.is_empty() {
-            if targets.as_ref().is_none_or(|t| t.size != size) {
-                *targets = Some(self.pass_targets(cached, size));
-            }
-            let t = targets.as_ref().expect("just made");
-            for ((_, prepass), target) in cached.prepasses.iter().zip(&t.views) {
-                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("pre-pass"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: target,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
-                    })],
-                    depth_stencil_attachment: None,
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                });
-                pass.set_pipeline(prepass);
-                for (i, bg) in p.bind_groups.iter().enumerate() {
-                    pass.set_bind_group(i as u32, bg, &[]);
-                }
-                pass.draw(0..3, 0..1);
-            }
-        }
+        let pass_textures = self.record_prepasses(cached, p, encoder, size);
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("raycast"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -425,42 +390,10 @@ impl Renderer {
         for (i, bg) in p.bind_groups.iter().enumerate() {
             pass.set_bind_group(i as u32, bg, &[]);
         }
-        if let Some(bg) = targets.as_ref().and_then(|t| t.bind_group.as_ref()) {
+        if let Some(bg) = &pass_textures {
             pass.set_bind_group(3, bg, &[]);
         }
         pass.draw(0..3, 0..1);
-    }
-
-    /// Pre-pass textures of `size` pixels and the bind group showing them.
-    fn pass_targets(&self, cached: &CachedPipeline, size: [u32; 2]) -> PassTargets {
-        let device = &self.gpu.device;
-        let views: Vec<wgpu::TextureView> = cached
-            .prepasses
-            .iter()
-            .map(|_| {
-                device
-                    .create_texture(&wgpu::TextureDescriptor {
-                        label: Some("pre-pass target"),
-                        size: wgpu::Extent3d { width: size[0].max(1), height: size[1].max(1), depth_or_array_layers: 1 },
-                        mip_level_count: 1,
-                        sample_count: 1,
-                        dimension: wgpu::TextureDimension::D2,
-                        format: PASS_FORMAT,
-                        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
-                        view_formats: &[],
-                    })
-                    .create_view(&wgpu::TextureViewDescriptor::default())
-            })
-            .collect();
-        let bind_group = cached.layouts.get(3).map(|layout| {
-            let entries: Vec<wgpu::BindGroupEntry> = views
-                .iter()
-                .enumerate()
-                .map(|(j, v)| wgpu::BindGroupEntry { binding: j as u32, resource: wgpu::BindingResource::TextureView(v) })
-                .collect();
-            device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("pre-pass textures"), layout, entries: &entries })
-        });
-        PassTargets { size, views, bind_group }
     }
 
     /// Renders one frame of `size` pixels and reads it back.
@@ -602,15 +535,7 @@ fn build_pipeline(device: &wgpu::Device, c: &Compiled) -> Result<CachedPipeline,
         })
         .collect();
     let pipeline = raycast_pipeline(device, &layouts, &c.wgsl, "volgraph raycast")?;
-    // A pre-pass reads groups 0–2 only: it must not see the texture it writes.
-    let mut prepasses = Vec::new();
-    for node in c.plan.passes.iter().filter(|p| p.writes == "texture").filter_map(|p| p.node) {
-        let label = format!("volgraph pre-pass {node}");
-        prepasses.push((
-            node,
-            fullscreen_pipeline(device, &layouts[..layouts.len().min(3)], &c.wgsl, &label, &format!("fs_pass{node}"), PASS_FORMAT)?,
-        ));
-    }
+    let prepasses = prepass::pipelines(device, c, &layouts)?;
     let volume_passes = volume_pass::pipelines(device, c)?;
     Ok(CachedPipeline { pipeline, layouts, prepasses, volume_passes })
 }
