@@ -26,7 +26,7 @@ impl Renderer {
             .pipelines
             .get(p.structure_hash())
             .ok_or_else(|| RenderError::Gpu(format!("no pipeline cached for structure {}", p.structure_hash())))?;
-        let pipeline = super::raycast_pipeline(&self.gpu.device, &cached.layouts, wgsl, "hand-written shader")?;
+        let pipeline = super::raycast::raycast_pipeline(&self.gpu.device, &cached.layouts, wgsl, "hand-written shader")?;
         Ok(HandWritten { pipeline, structure_hash: p.structure_hash().to_string() })
     }
 

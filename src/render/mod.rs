@@ -8,10 +8,17 @@
 //! changes — never because the scene camera moved.
 //! Bind group layouts come from naga's reflection of the compiled module.
 //! Never parses graph files.
+//!
+//! This module owns the [`Renderer`] and its orchestration (preparing a
+//! graph, bringing it up to date) and the [`Prepared`] graph; the GPU itself
+//! is in `device`, per-slot textures and their upkeep in `resources`, the
+//! ray caster's pipelines and drawing in `raycast`, pre-passes in `prepass`
+//! and volume passes (masks) in `volume_pass`.
 
 mod against;
 mod device;
 mod prepass;
+mod raycast;
 mod resources;
 mod volume_pass;
 
@@ -25,11 +32,12 @@ use crate::encoding;
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::volume::{Volume, VolumeError};
+use raycast::CachedPipeline;
 use resources::{SlotResources, TextureCache};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
-use volume_pass::{MaskState, PassPipelines};
+use volume_pass::MaskState;
 
 /// Format of the colour target (straight 8-bit RGBA, not sRGB-encoded:
 /// the ray caster's values are written as they are).
@@ -69,16 +77,6 @@ pub fn save_png(img: &image::RgbaImage, path: &std::path::Path) -> Result<(), Re
     let mut bytes = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| fail(format!("cannot encode PNG: {e}")))?;
     crate::graph::file::write_atomic(path, &bytes).map_err(|e| fail(e.to_string()))
-}
-
-struct CachedPipeline {
-    pipeline: wgpu::RenderPipeline,
-    layouts: Vec<wgpu::BindGroupLayout>,
-    /// Pre-passes (node, pipeline), in plan order: each renders its node's
-    /// `pre_pass` into a texture the ray caster reads (group 3).
-    prepasses: Vec<(u32, wgpu::RenderPipeline)>,
-    /// Volume passes, in `plan.volume_passes` order.
-    volume_passes: Vec<PassPipelines>,
 }
 
 /// A graph made ready to draw: its pipeline, buffers, textures, bind groups.
@@ -224,7 +222,7 @@ impl Renderer {
         let device = &self.gpu.device;
         let hash = compiled.plan.structure_hash.clone();
         if !self.pipelines.contains_key(&hash) {
-            let built = build_pipeline(device, &compiled)?;
+            let built = raycast::build_pipeline(device, &compiled)?;
             self.builds += 1;
             self.pipelines.insert(hash.clone(), built);
         }
@@ -281,43 +279,6 @@ impl Renderer {
         Ok(p)
     }
 
-    /// Bind groups for the cached pipeline's layouts, from naga's reflection.
-    fn bind_groups(&self, p: &Prepared) -> Result<Vec<wgpu::BindGroup>, RenderError> {
-        let compiled = &p.compiled;
-        let cached = &self.pipelines[p.structure_hash()];
-        let mut bind_groups = Vec::new();
-        // Group 3 (pre-pass textures) depends on the image size: made at draw time.
-        for (group, layout) in cached.layouts.iter().enumerate().take(3) {
-            let mut entries = Vec::new();
-            for (handle, var) in compiled.module.global_variables.iter() {
-                let Some(b) = &var.binding else { continue };
-                if b.group as usize != group || !is_used(compiled, handle) {
-                    continue;
-                }
-                let slot = |prefix: &str, name: &str| -> Result<usize, RenderError> {
-                    name[prefix.len()..].parse().map_err(|_| RenderError::Gpu(format!("unexpected binding {name}")))
-                };
-                let resource = match var.name.as_deref() {
-                    Some("frame") => p.frame_buf.as_entire_binding(),
-                    Some("params") => p.params_buf.as_entire_binding(),
-                    Some("lut_atlas") => wgpu::BindingResource::TextureView(&p.lut_view),
-                    Some(name) if name.starts_with("vol") => wgpu::BindingResource::TextureView(&p.slots[slot("vol", name)?].view),
-                    Some(name) if name.starts_with("grad") => {
-                        wgpu::BindingResource::TextureView(&p.slots[slot("grad", name)?].gradients.view)
-                    }
-                    other => return Err(RenderError::Gpu(format!("unexpected binding {other:?}"))),
-                };
-                entries.push(wgpu::BindGroupEntry { binding: b.binding, resource });
-            }
-            bind_groups.push(self.gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("volgraph"),
-                layout,
-                entries: &entries,
-            }));
-        }
-        Ok(bind_groups)
-    }
-
     /// Writes parameters and LUT rows, binds precomputed gradients when a
     /// parameter asks for them, and rewrites a 4D volume's texture in place
     /// when its `time` changed (no pipeline, no compile, no new texture).
@@ -347,195 +308,4 @@ impl Renderer {
         self.sync_masks(p, g, reg, &times)?;
         Ok(())
     }
-
-    fn write_frame(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) {
-        let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-        let f = encoding::frame_data(g, &p.compiled.plan, &vols, size);
-        self.gpu.queue.write_buffer(&p.frame_buf, 0, &encoding::frame_bytes(&f));
-    }
-
-    /// Records the ray-casting pass into `view` (a TARGET_FORMAT texture of `size`).
-    pub fn draw(&self, p: &Prepared, g: &SceneGraph, encoder: &mut wgpu::CommandEncoder, view: &wgpu::TextureView, size: [u32; 2]) {
-        self.draw_with(&self.pipelines[p.structure_hash()].pipeline, p, g, encoder, view, size);
-    }
-
-    /// The ray-casting pass with any pipeline compatible with `p`'s bind
-    /// groups, after the pre-passes it reads.
-    fn draw_with(
-        &self,
-        pipeline: &wgpu::RenderPipeline,
-        p: &Prepared,
-        g: &SceneGraph,
-        encoder: &mut wgpu::CommandEncoder,
-        view: &wgpu::TextureView,
-        size: [u32; 2],
-    ) {
-        self.write_frame(p, g, size);
-        let cached = &self.pipelines[p.structure_hash()];
-        let pass_textures = self.record_prepasses(cached, p, encoder, size);
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("raycast"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
-            })],
-            depth_stencil_attachment: None,
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
-        pass.set_pipeline(pipeline);
-        for (i, bg) in p.bind_groups.iter().enumerate() {
-            pass.set_bind_group(i as u32, bg, &[]);
-        }
-        if let Some(bg) = &pass_textures {
-            pass.set_bind_group(3, bg, &[]);
-        }
-        pass.draw(0..3, 0..1);
-    }
-
-    /// Renders one frame of `size` pixels and reads it back.
-    pub fn render_image(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) -> Result<image::RgbaImage, RenderError> {
-        self.render_image_with(&self.pipelines[p.structure_hash()].pipeline, p, g, size)
-    }
-
-    /// Renders and reads back one frame drawn by `pipeline`.
-    fn render_image_with(
-        &self,
-        pipeline: &wgpu::RenderPipeline,
-        p: &Prepared,
-        g: &SceneGraph,
-        size: [u32; 2],
-    ) -> Result<image::RgbaImage, RenderError> {
-        let device = &self.gpu.device;
-        let max = device.limits().max_texture_dimension_2d;
-        if size[0] > max || size[1] > max || size[0] == 0 || size[1] == 0 {
-            return Err(RenderError::Limits(format!(
-                "an image of {}×{} pixels exceeds this GPU's limit of {max} per side",
-                size[0], size[1]
-            )));
-        }
-        let extent = wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 };
-        let target = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("target"),
-            size: extent,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: TARGET_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let view = target.create_view(&wgpu::TextureViewDescriptor::default());
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
-        self.draw_with(pipeline, p, g, &mut encoder, &view, size);
-        let pixels = resources::read_texture(&self.gpu, encoder, &target, 4 * size[0], size[1], "readback")?;
-        image::RgbaImage::from_raw(size[0], size[1], pixels).ok_or_else(|| RenderError::Gpu("readback size mismatch".into()))
-    }
-}
-
-/// A ray-casting render pipeline (entry points `vs_main`, `fs_main`) over
-/// `layouts`; shader and pipeline validation errors come back as errors.
-fn raycast_pipeline(
-    device: &wgpu::Device,
-    layouts: &[wgpu::BindGroupLayout],
-    wgsl: &str,
-    label: &str,
-) -> Result<wgpu::RenderPipeline, RenderError> {
-    fullscreen_pipeline(device, layouts, wgsl, label, "fs_main", TARGET_FORMAT)
-}
-
-/// A pipeline drawing one full-screen triangle with fragment entry `entry`.
-fn fullscreen_pipeline(
-    device: &wgpu::Device,
-    layouts: &[wgpu::BindGroupLayout],
-    wgsl: &str,
-    label: &str,
-    entry: &str,
-    format: wgpu::TextureFormat,
-) -> Result<wgpu::RenderPipeline, RenderError> {
-    let layout_refs: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(Some).collect();
-    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some(label),
-        bind_group_layouts: &layout_refs,
-        immediate_size: 0,
-    });
-    let module =
-        device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(wgsl.into()) });
-    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some(label),
-        layout: Some(&pipeline_layout),
-        vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_main"), compilation_options: Default::default(), buffers: &[] },
-        primitive: wgpu::PrimitiveState::default(),
-        depth_stencil: None,
-        multisample: wgpu::MultisampleState::default(),
-        fragment: Some(wgpu::FragmentState {
-            module: &module,
-            entry_point: Some(entry),
-            compilation_options: Default::default(),
-            targets: &[Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })],
-        }),
-        multiview_mask: None,
-        cache: None,
-    });
-    match pollster::block_on(scope.pop()) {
-        Some(err) => Err(RenderError::Gpu(format!("{label}: {err}"))),
-        None => Ok(pipeline),
-    }
-}
-
-/// Whether the fragment entry point uses a global (naga drops unused
-/// bindings from the pipeline layout wgpu derives, so we do the same).
-fn is_used(c: &Compiled, handle: naga::Handle<naga::GlobalVariable>) -> bool {
-    c.module.entry_points.iter().enumerate().any(|(i, _)| !c.info.get_entry_point(i)[handle].is_empty())
-}
-
-/// Builds the pipeline and its bind group layouts from naga's reflection.
-fn build_pipeline(device: &wgpu::Device, c: &Compiled) -> Result<CachedPipeline, RenderError> {
-    let mut groups: BTreeMap<u32, Vec<wgpu::BindGroupLayoutEntry>> = BTreeMap::new();
-    for (handle, var) in c.module.global_variables.iter() {
-        let Some(b) = &var.binding else { continue };
-        groups.entry(b.group).or_default();
-        if !is_used(c, handle) {
-            continue;
-        }
-        let ty = match &c.module.types[var.ty].inner {
-            naga::TypeInner::Struct { span, .. } if var.space == naga::AddressSpace::Uniform => wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
-                min_binding_size: std::num::NonZeroU64::new(*span as u64),
-            },
-            naga::TypeInner::Image { dim, class: naga::ImageClass::Sampled { .. }, .. } => wgpu::BindingType::Texture {
-                sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                view_dimension: match dim {
-                    naga::ImageDimension::D3 => wgpu::TextureViewDimension::D3,
-                    _ => wgpu::TextureViewDimension::D2,
-                },
-                multisampled: false,
-            },
-            other => return Err(RenderError::Gpu(format!("unsupported binding type {other:?}"))),
-        };
-        groups.entry(b.group).or_default().push(wgpu::BindGroupLayoutEntry {
-            binding: b.binding,
-            visibility: wgpu::ShaderStages::FRAGMENT,
-            ty,
-            count: None,
-        });
-    }
-    let max_group = groups.keys().next_back().copied().unwrap_or(0);
-    let layouts: Vec<wgpu::BindGroupLayout> = (0..=max_group)
-        .map(|gi| {
-            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("volgraph"),
-                entries: groups.get(&gi).map_or(&[][..], |v| v.as_slice()),
-            })
-        })
-        .collect();
-    let pipeline = raycast_pipeline(device, &layouts, &c.wgsl, "volgraph raycast")?;
-    let prepasses = prepass::pipelines(device, c, &layouts)?;
-    let volume_passes = volume_pass::pipelines(device, c)?;
-    Ok(CachedPipeline { pipeline, layouts, prepasses, volume_passes })
 }

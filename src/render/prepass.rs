@@ -3,7 +3,7 @@
 //! pipelines, their targets ([`PassTargets`], made on the first draw at a
 //! size) and recording them ahead of the ray-casting pass.
 
-use super::{CachedPipeline, fullscreen_pipeline};
+use super::raycast::{CachedPipeline, fullscreen_pipeline};
 use super::{Prepared, RenderError, Renderer};
 use crate::compile::Compiled;
 
