@@ -513,7 +513,7 @@ fn avm_case_parameter_sweep_and_structure_edits() {
         g.node_mut(id).unwrap().params.insert(name.into(), v);
         r.sync(&mut prepared, &g, &reg).unwrap();
         let img = r.render_image(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap();
-        assert!(img != last, "editing {id}.{name} changed nothing");
+        assert_edit_matches_fresh_prepare(&mut r, &g, &reg, &img, &last, &format!("editing {id}.{name}"));
         last = img;
     }
     assert_eq!(r.pipeline_builds(), builds, "parameter edits built pipelines");

@@ -116,3 +116,102 @@ pub fn blob_and_tube(dir: &Path) {
     v.fill(|w, _| if ((w.x - 3.0).powi(2) + (w.y + 2.0).powi(2)).sqrt() < 3.0 { 1.0 } else { 0.0 });
     v.write_nifti(&dir.join("tube.nii")).unwrap();
 }
+
+/// A camera from first principles, for ground truth independent of the
+/// library's glam matrices: the basis forward = normalize(target − eye),
+/// right = normalize(forward × up), up′ = right × forward; a pixel centre's
+/// normalized device coordinates; a perspective ray crosses the plane one mm
+/// ahead of the eye at (ndc.x · tan(fov/2) · aspect, ndc.y · tan(fov/2)); an
+/// orthographic ray is parallel to forward, offset by (ndc.x · w/2, ndc.y · h/2).
+pub struct Pinhole {
+    pub eye: glam::DVec3,
+    pub forward: glam::DVec3,
+    pub right: glam::DVec3,
+    pub up: glam::DVec3,
+    pub size: [u32; 2],
+    /// Half extents of the image plane: at 1 mm for perspective, in mm for orthographic.
+    pub half: (f64, f64),
+    pub ortho: bool,
+}
+
+impl Pinhole {
+    pub fn of(g: &SceneGraph, size: [u32; 2]) -> Pinhole {
+        use glam::DVec3;
+        let c = &g.camera;
+        let eye = DVec3::from(c.eye.map(f64::from));
+        let forward = (DVec3::from(c.target.map(f64::from)) - eye).normalize();
+        let right = forward.cross(DVec3::from(c.up.map(f64::from))).normalize();
+        let up = right.cross(forward);
+        let aspect = size[0] as f64 / size[1] as f64;
+        let ortho = c.projection == volgraph::graph::Projection::Orthographic;
+        let half = if ortho {
+            let hh = c.ortho_height as f64 / 2.0;
+            (c.ortho_width.map_or(hh * aspect, |w| w as f64 / 2.0), hh)
+        } else {
+            let t = (c.fov_y as f64).to_radians().tan_half();
+            (t * aspect, t)
+        };
+        Pinhole { eye, forward, right, up, size, half, ortho }
+    }
+
+    /// NDC of a pixel position (pixel units, top-left origin).
+    pub fn ndc(&self, pixel: [f64; 2]) -> (f64, f64) {
+        (2.0 * pixel[0] / self.size[0] as f64 - 1.0, 1.0 - 2.0 * pixel[1] / self.size[1] as f64)
+    }
+
+    /// The unit direction of the ray through a pixel position.
+    pub fn dir(&self, pixel: [f64; 2]) -> glam::DVec3 {
+        if self.ortho {
+            return self.forward;
+        }
+        let (x, y) = self.ndc(pixel);
+        (self.forward + x * self.half.0 * self.right + y * self.half.1 * self.up).normalize()
+    }
+
+    /// Where a world point projects, in pixel units (continuous; pixel (c, r)
+    /// covers [c, c + 1) × [r, r + 1)); None behind a perspective eye.
+    pub fn project(&self, p: glam::DVec3) -> Option<[f64; 2]> {
+        let d = p - self.eye;
+        let z = d.dot(self.forward);
+        let (mut x, mut y) = (d.dot(self.right), d.dot(self.up));
+        if !self.ortho {
+            if z <= 0.0 {
+                return None;
+            }
+            x /= z;
+            y /= z;
+        }
+        let (nx, ny) = (x / self.half.0, y / self.half.1);
+        Some([(nx + 1.0) / 2.0 * self.size[0] as f64, (1.0 - ny) / 2.0 * self.size[1] as f64])
+    }
+}
+
+trait TanHalf {
+    fn tan_half(self) -> f64;
+}
+
+impl TanHalf for f64 {
+    fn tan_half(self) -> f64 {
+        (self / 2.0).tan()
+    }
+}
+
+/// After an edit was applied by `Renderer::sync` (a uniform or table write),
+/// the image must be exactly what preparing the edited graph afresh draws, and
+/// differ from the image before the edit: an edit written to the wrong place
+/// (a wrong uniform offset, a stale table row) fails the first check, an edit
+/// that is lost fails both.
+pub fn assert_edit_matches_fresh_prepare(
+    r: &mut Renderer,
+    g: &SceneGraph,
+    reg: &Registry,
+    edited: &image::RgbaImage,
+    before: &image::RgbaImage,
+    what: &str,
+) {
+    let fresh = r.prepare(g, reg).unwrap_or_else(|e| panic!("{what}: prepare: {e}"));
+    let want = r.render_image(&fresh, g, [edited.width(), edited.height()]).unwrap_or_else(|e| panic!("{what}: render: {e}"));
+    let d = max_diff(edited, &want);
+    assert_eq!(d, 0, "{what}: the synced image differs by {d}/255 from a fresh prepare of the edited graph");
+    assert!(edited != before, "{what}: the edit changed nothing");
+}

@@ -190,6 +190,7 @@ fn crop_edits_build_no_pipeline() {
         let img = r.render_image(p, &g, [32, 32]).unwrap();
         assert_eq!(r.pipeline_builds(), builds, "editing {name} built a pipeline");
         assert!(max_diff(&img, &last) > 10, "editing {name} changed nothing");
+        assert_edit_matches_fresh_prepare(&mut r, &g, &reg, &img, &last, &format!("editing {name}"));
         last = img;
     }
 }

@@ -59,23 +59,110 @@ fn two_volumes(cut: &[(u32, &str, &str, &str)], intervals: &str, sections: &str)
     g.node(9, "composite.front_to_back", &inputs, "")
 }
 
+/// Where a cutting object lies, for checking what its cut may change.
+enum Object {
+    Sphere {
+        c: [f64; 3],
+        r: f64,
+    },
+    /// Centre, edge lengths, rotation (degrees about x, then y, then z).
+    Cuboid {
+        c: [f64; 3],
+        size: [f64; 3],
+        rotate: [f64; 3],
+    },
+    /// Half-spaces n·x ≤ d.
+    Convex(Vec<[f64; 4]>),
+    Union(Vec<Object>),
+}
+
+impl Object {
+    /// Whether the ray from `o` along unit `d` passes within `pad` mm of the object.
+    fn hit(&self, o: glam::DVec3, d: glam::DVec3, pad: f64) -> bool {
+        use glam::{DMat3, DVec3};
+        match self {
+            Object::Sphere { c, r } => {
+                let oc = DVec3::from(*c) - o;
+                let t = oc.dot(d).max(0.0);
+                (oc - t * d).length() <= r + pad
+            }
+            Object::Cuboid { c, size, rotate } => {
+                let [rx, ry, rz] = rotate.map(f64::to_radians);
+                let rot = DMat3::from_rotation_z(rz) * DMat3::from_rotation_y(ry) * DMat3::from_rotation_x(rx);
+                let (lo, ld) = (rot.transpose() * (o - DVec3::from(*c)), rot.transpose() * d);
+                let h = DVec3::from(*size) / 2.0 + DVec3::splat(pad);
+                let (ta, tb) = ((-h - lo) / ld, (h - lo) / ld);
+                let (t0, t1) = (ta.min(tb).max_element(), ta.max(tb).min_element());
+                t0 <= t1 && t1 >= 0.0
+            }
+            Object::Convex(planes) => {
+                let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+                for p in planes {
+                    let n = DVec3::new(p[0], p[1], p[2]);
+                    let (e, fd) = (n.dot(o) - p[3] - pad * n.length(), n.dot(d));
+                    if fd.abs() < 1e-12 {
+                        if e > 0.0 {
+                            return false;
+                        }
+                    } else if fd > 0.0 {
+                        t1 = t1.min(-e / fd);
+                    } else {
+                        t0 = t0.max(-e / fd);
+                    }
+                }
+                t0 <= t1
+            }
+            Object::Union(parts) => parts.iter().any(|p| p.hit(o, d, pad)),
+        }
+    }
+}
+
 #[test]
-fn every_interval_kind_matches_the_reference() {
+fn every_interval_kind_matches_the_reference_and_shows_its_cut() {
     let dir = tempfile::tempdir().unwrap();
     phantoms(dir.path());
-    type Case<'a> = (&'a str, Vec<(u32, &'a str, &'a str, &'a str)>, &'a str);
+    /// (name, cutting nodes, the composite's intervals, the object cut and
+    /// whether the cut keeps its inside; None for unbounded cuts: planes, CVR).
+    type Case<'a> = (&'a str, Vec<(u32, &'a str, &'a str, &'a str)>, &'a str, Option<(Object, bool)>);
+    let wedge = vec![[1.0, 1.0, 0.0, 6.0], [-1.0, 1.0, 0.0, 6.0], [0.0, -1.0, 0.0, 9.0], [0.0, 0.0, 1.0, 8.0], [0.0, 0.0, -1.0, 10.0]];
     let cases: Vec<Case> = vec![
-        ("plane_front", vec![(40, "interval.plane", "", "point = [0.0, 0.0, 2.0], normal = [0.3, -0.4, 1.0], mode = \"front\"")], "40"),
-        ("plane_back", vec![(40, "interval.plane", "", "point = [2.0, 0.0, 0.0], normal = [1.0, -1.0, 0.2], mode = \"back\"")], "40"),
+        (
+            "plane_front",
+            vec![(40, "interval.plane", "", "point = [0.0, 0.0, 2.0], normal = [0.3, -0.4, 1.0], mode = \"front\"")],
+            "40",
+            None,
+        ),
+        ("plane_back", vec![(40, "interval.plane", "", "point = [2.0, 0.0, 0.0], normal = [1.0, -1.0, 0.2], mode = \"back\"")], "40", None),
         (
             "plane_both",
             vec![(40, "interval.plane", "", "point = [0.0, 0.0, 4.0], normal = [0.0, 0.0, 1.0], mode = \"both\", thickness = 7.0")],
             "40",
+            None,
         ),
-        ("box_in", vec![(40, "interval.box", "", "center = [2.0, 0.0, 1.0], size = [14.0, 20.0, 16.0], rotate = [0.0, 20.0, 30.0]")], "40"),
-        ("box_out", vec![(40, "interval.box", "", "center = [4.0, -4.0, 4.0], size = [12.0, 12.0, 12.0], mode = \"exclusion\"")], "40"),
-        ("sphere_in", vec![(40, "interval.sphere", "", "center = [1.0, 2.0, 0.0], radius = 9.0")], "40"),
-        ("sphere_out", vec![(40, "interval.sphere", "", "center = [3.0, -3.0, 3.0], radius = 8.0, mode = \"exclusion\"")], "40"),
+        (
+            "box_in",
+            vec![(40, "interval.box", "", "center = [2.0, 0.0, 1.0], size = [14.0, 20.0, 16.0], rotate = [0.0, 20.0, 30.0]")],
+            "40",
+            Some((Object::Cuboid { c: [2.0, 0.0, 1.0], size: [14.0, 20.0, 16.0], rotate: [0.0, 20.0, 30.0] }, true)),
+        ),
+        (
+            "box_out",
+            vec![(40, "interval.box", "", "center = [4.0, -4.0, 4.0], size = [12.0, 12.0, 12.0], mode = \"exclusion\"")],
+            "40",
+            Some((Object::Cuboid { c: [4.0, -4.0, 4.0], size: [12.0; 3], rotate: [0.0; 3] }, false)),
+        ),
+        (
+            "sphere_in",
+            vec![(40, "interval.sphere", "", "center = [1.0, 2.0, 0.0], radius = 9.0")],
+            "40",
+            Some((Object::Sphere { c: [1.0, 2.0, 0.0], r: 9.0 }, true)),
+        ),
+        (
+            "sphere_out",
+            vec![(40, "interval.sphere", "", "center = [3.0, -3.0, 3.0], radius = 8.0, mode = \"exclusion\"")],
+            "40",
+            Some((Object::Sphere { c: [3.0, -3.0, 3.0], r: 8.0 }, false)),
+        ),
         (
             "convex_wedge",
             vec![(
@@ -85,6 +172,7 @@ fn every_interval_kind_matches_the_reference() {
                 "plane0 = [1.0, 1.0, 0.0, 6.0], plane1 = [-1.0, 1.0, 0.0, 6.0], plane2 = [0.0, -1.0, 0.0, 9.0], plane3 = [0.0, 0.0, 1.0, 8.0], plane4 = [0.0, 0.0, -1.0, 10.0], mode = \"exclusion\"",
             )],
             "40",
+            Some((Object::Convex(wedge), false)),
         ),
         (
             "union",
@@ -94,12 +182,20 @@ fn every_interval_kind_matches_the_reference() {
                 (40, "interval.union", "a = 41, b = 42", ""),
             ],
             "40",
+            Some((
+                Object::Union(vec![
+                    Object::Sphere { c: [-5.0, 0.0, 0.0], r: 6.0 },
+                    Object::Cuboid { c: [6.0, 0.0, 0.0], size: [8.0, 30.0, 30.0], rotate: [0.0; 3] },
+                ]),
+                true,
+            )),
         ),
         (
             // Only the blob is cut; the tube stays whole.
             "apply_to_blob_only",
             vec![(40, "interval.sphere", "apply_to = [1]", "center = [3.0, -3.0, 3.0], radius = 10.0, mode = \"exclusion\"")],
             "40",
+            Some((Object::Sphere { c: [3.0, -3.0, 3.0], r: 10.0 }, false)),
         ),
         (
             // Two nodes intersect: a slab, then a sphere removed from the tube only.
@@ -109,17 +205,43 @@ fn every_interval_kind_matches_the_reference() {
                 (41, "interval.sphere", "apply_to = [2]", "center = [3.0, -2.0, 0.0], radius = 6.0, mode = \"exclusion\""),
             ],
             "40, 41",
+            None,
         ),
         // CVR: the blob's 0.45 surface starts a 6 mm band 1 mm deep, cutting the tube.
-        ("cvr", vec![(40, "interval.cvr", "band = 1, apply_to = [2]", "value = 0.45, d1 = 1.0, d2 = 6.0")], "40"),
+        ("cvr", vec![(40, "interval.cvr", "band = 1, apply_to = [2]", "value = 0.45, d1 = 1.0, d2 = 6.0")], "40", None),
     ];
-    for (name, nodes, intervals) in cases {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let uncut_graph = graph_in(dir.path(), "uncut.toml", &two_volumes(&[], "", "").text);
+    let p = r.prepare(&uncut_graph, &reg).unwrap();
+    let uncut = r.render_image(&p, &uncut_graph, [40, 40]).unwrap();
+    let pin = Pinhole::of(&uncut_graph, [40, 40]);
+    for (name, nodes, intervals, object) in cases {
         let g = graph_in(dir.path(), "g.toml", &two_volumes(&nodes, intervals, "").text);
-        let img = compare(name, &g);
-        if let Some(img) = img {
-            let lit = img.pixels().filter(|p| p.0[0] > 8 || p.0[1] > 8 || p.0[2] > 8).count();
-            assert!(lit > 40, "{name}: the image is nearly blank ({lit} lit pixels)");
+        let Some(img) = compare(name, &g) else { return };
+        let lit = img.pixels().filter(|p| p.0[0] > 8 || p.0[1] > 8 || p.0[2] > 8).count();
+        assert!(lit > 40, "{name}: the image is nearly blank ({lit} lit pixels)");
+        // The cut shows: pixels changed against the uncut scene…
+        let mut changed = 0;
+        for (x, y, px) in img.enumerate_pixels() {
+            let d = px.0.iter().zip(uncut.get_pixel(x, y).0).map(|(a, b)| a.abs_diff(b)).max().unwrap_or(0);
+            let Some((object, keeps_inside)) = &object else {
+                changed += usize::from(d > 2);
+                continue;
+            };
+            let pixel = [x as f64 + 0.5, y as f64 + 0.5];
+            let ray_hits = object.hit(pin.eye, pin.dir(pixel), 1.0);
+            if d > 2 {
+                changed += 1;
+                // …removing by exclusion changes only pixels whose ray meets the object,
+                assert!(*keeps_inside || ray_hits, "{name}: pixel ({x}, {y}) changed by {d}/255, but its ray misses the cut-away object");
+            }
+            // …and keeping by inclusion leaves nothing where the ray misses it.
+            if *keeps_inside && !ray_hits {
+                assert!(px.0[..3].iter().all(|c| *c <= 2), "{name}: pixel ({x}, {y}) lies outside the kept object but shows {:?}", px.0);
+            }
         }
+        assert!(changed >= 20, "{name}: only {changed} pixels differ from the uncut scene: the cut does (nearly) nothing");
     }
 }
 
@@ -328,6 +450,7 @@ fn moving_a_cutting_object_or_the_probe_builds_no_pipeline() {
     let after = r.render_image(&p, &g, [32, 32]).unwrap();
     assert_eq!(r.pipeline_builds(), builds, "moving the sphere built a pipeline");
     assert!(max_diff(&before, &after) > 40, "moving the sphere changed nothing");
+    assert_edit_matches_fresh_prepare(&mut r, &g, &reg, &after, &before, "moving the sphere and switching it to inclusion");
 }
 
 /// IDVR frustum cutaway (two passes): an opaque solid hides a small sphere

@@ -19,6 +19,7 @@ mod crop;
 mod cutting;
 mod fuzz;
 mod graphs_render;
+mod ground_truth;
 mod nodes;
 mod objects;
 mod peeling;

@@ -224,6 +224,7 @@ fn editing_objects_writes_uniforms_and_atlas_rows_only() {
     let after = r.render_image(&p, &g, [40, 40]).unwrap();
     assert_eq!(r.pipeline_builds(), builds, "an object edit built a pipeline");
     assert!(max_diff(&before, &after) > 40, "the edit changed nothing");
+    assert_edit_matches_fresh_prepare(&mut r, &g, &reg, &after, &before, "the object edit");
     let vols: Vec<&volgraph::volume::Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
     let cpu = volgraph::reference::to_image(&volgraph::reference::render(&g, &reg, p.plan(), &vols, [40, 40]).unwrap(), [40, 40]);
     assert!(max_diff(&after, &cpu) <= 2);

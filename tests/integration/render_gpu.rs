@@ -209,12 +209,13 @@ fn parameter_edits_build_no_pipeline_and_change_the_image() {
         g.node_mut(id).unwrap().params.insert(name.into(), v);
         r.sync(&mut prepared, &g, &reg).unwrap();
         let img = r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap();
-        assert!(img != last, "editing {id}.{name} changed nothing");
+        assert_edit_matches_fresh_prepare(&mut r, &g, &reg, &img, &last, &format!("editing {id}.{name}"));
         last = img;
     }
     g.camera.eye = [-40.0, -55.0, 30.0];
     r.sync(&mut prepared, &g, &reg).unwrap();
-    assert!(r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap() != last, "moving the camera changed nothing");
+    let moved = r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap();
+    assert_edit_matches_fresh_prepare(&mut r, &g, &reg, &moved, &last, "moving the camera");
     assert_eq!(r.pipeline_builds(), builds, "parameter edits built pipelines");
 }
 

@@ -201,7 +201,7 @@ fn time_edits_rewrite_the_texture_and_build_no_pipeline() {
         if held == last_held {
             assert_eq!(max_diff(&img, &last), 0, "time {t} clamps to {held}: the same picture");
         } else {
-            assert!(img != last, "time {t}: the image did not change");
+            assert_edit_matches_fresh_prepare(&mut r, &g, &reg, &img, &last, &format!("time {t}"));
         }
         (last, last_held) = (img, held);
     }
