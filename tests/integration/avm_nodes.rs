@@ -36,28 +36,62 @@ fn blob_chain(g: G, classify_inputs: &str) -> G {
     g.node(1, "volume", "", "file = \"blob.nii\"")
 }
 
+/// Every clip kind against the oracle, and showing its cut: pixels differ
+/// from the unclipped chain, and a clip that removes a bounded object (a box
+/// or sphere kept outside) changes only pixels whose ray meets it.
 #[test]
-fn clip_plane_and_box_match_reference() {
+fn clip_kinds_match_the_reference_and_show_their_cut() {
     let dir = tempfile::tempdir().unwrap();
     blob(dir.path());
+    let cube = |c: [f64; 3], size: [f64; 3]| Object::Cuboid { c, size, rotate: [0.0; 3] };
     let cases = [
-        ("plane", "clip.plane", "in = 1, plane = 20", "offset = 2.0"),
-        ("plane_flipped", "clip.plane", "in = 1, plane = 20", "offset = -3.0, flip = true"),
-        ("box_inside", "clip.box", "in = 1", "center = [2.0, 0.0, 0.0], size = [14.0, 30.0, 18.0], rotate = [0.0, 0.0, 30.0]"),
-        ("box_outside", "clip.box", "in = 1", "center = [4.0, -4.0, 4.0], size = [12.0, 12.0, 12.0], keep = \"outside\""),
-        ("sphere_inside", "clip.sphere", "in = 1", "center = [2.0, -1.0, 3.0], radius = 9.0, keep = \"inside\""),
-        ("sphere_outside", "clip.sphere", "in = 1", "center = [4.0, -4.0, 6.0], radius = 7.0"),
+        ("plane", "clip.plane", "in = 1, plane = 20", "offset = 2.0", None),
+        ("plane_flipped", "clip.plane", "in = 1, plane = 20", "offset = -3.0, flip = true", None),
+        ("box_inside", "clip.box", "in = 1", "center = [2.0, 0.0, 0.0], size = [14.0, 30.0, 18.0], rotate = [0.0, 0.0, 30.0]", None),
+        (
+            "box_outside",
+            "clip.box",
+            "in = 1",
+            "center = [4.0, -4.0, 4.0], size = [12.0, 12.0, 12.0], keep = \"outside\"",
+            Some(cube([4.0, -4.0, 4.0], [12.0; 3])),
+        ),
+        ("sphere_inside", "clip.sphere", "in = 1", "center = [2.0, -1.0, 3.0], radius = 9.0, keep = \"inside\"", None),
+        (
+            "sphere_outside",
+            "clip.sphere",
+            "in = 1",
+            "center = [4.0, -4.0, 6.0], radius = 7.0",
+            Some(Object::Sphere { c: [4.0, -4.0, 6.0], r: 7.0 }),
+        ),
     ];
-    for (name, kind, inputs, params) in cases {
-        let g = blob_chain(G::new(48, "perspective", PERSP, UPZ, ""), "")
-            .node(20, "control.plane", "", "normal = [1.0, -0.5, 0.3], point = [0.0, 0.0, 0.0]")
-            .node(2, kind, inputs, params)
-            .node(3, "classify.lut1d", "in = 2", "tf = \"hot\", window_center = 0.4, window_width = 0.8")
-            .node(4, "shade.phong", "in = 3", "")
-            .node(5, "combine.linear", "in = [4]", "")
-            .node(6, "composite.front_to_back", "in = 5", "");
-        let g = graph_in(dir.path(), "g.toml", &g.text);
+    let scene = |clip: Option<(&str, &str, &str)>| {
+        let g = blob_chain(G::new(48, "perspective", PERSP, UPZ, ""), "").node(
+            20,
+            "control.plane",
+            "",
+            "normal = [1.0, -0.5, 0.3], point = [0.0, 0.0, 0.0]",
+        );
+        let g = match clip {
+            Some((kind, inputs, params)) => {
+                g.node(2, kind, inputs, params).node(3, "classify.lut1d", "in = 2", "tf = \"hot\", window_center = 0.4, window_width = 0.8")
+            }
+            None => g.node(3, "classify.lut1d", "in = 1", "tf = \"hot\", window_center = 0.4, window_width = 0.8"),
+        };
+        g.node(4, "shade.phong", "in = 3", "").node(5, "combine.linear", "in = [4]", "").node(6, "composite.front_to_back", "in = 5", "")
+    };
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let uncut_graph = graph_in(dir.path(), "uncut.toml", &scene(None).text);
+    let p = r.prepare(&uncut_graph, &reg).unwrap();
+    let uncut = r.render_image(&p, &uncut_graph, [48, 48]).unwrap();
+    let pin = Pinhole::of(&uncut_graph, [48, 48]);
+    for (name, kind, inputs, params, removed) in cases {
+        let g = graph_in(dir.path(), "g.toml", &scene(Some((kind, inputs, params))).text);
         compare(name, &g);
+        let prepared = r.prepare(&g, &reg).unwrap();
+        let img = r.render_image(&prepared, &g, [48, 48]).unwrap();
+        let changed = changed_by_cut(name, &img, &uncut, &pin, removed.as_ref());
+        assert!(changed >= 20, "{name}: only {changed} pixels differ from the unclipped chain: the clip does (nearly) nothing");
     }
 }
 

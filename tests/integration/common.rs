@@ -215,3 +215,82 @@ pub fn assert_edit_matches_fresh_prepare(
     assert_eq!(d, 0, "{what}: the synced image differs by {d}/255 from a fresh prepare of the edited graph");
     assert!(edited != before, "{what}: the edit changed nothing");
 }
+
+/// Where a cutting object lies, for checking what its cut may change.
+pub enum Object {
+    Sphere {
+        c: [f64; 3],
+        r: f64,
+    },
+    /// Centre, edge lengths, rotation (degrees about x, then y, then z).
+    Cuboid {
+        c: [f64; 3],
+        size: [f64; 3],
+        rotate: [f64; 3],
+    },
+    /// Half-spaces n·x ≤ d.
+    Convex(Vec<[f64; 4]>),
+    Union(Vec<Object>),
+}
+
+impl Object {
+    /// Whether the ray from `o` along unit `d` passes within `pad` mm of the object.
+    pub fn hit(&self, o: glam::DVec3, d: glam::DVec3, pad: f64) -> bool {
+        use glam::{DMat3, DVec3};
+        match self {
+            Object::Sphere { c, r } => {
+                let oc = DVec3::from(*c) - o;
+                let t = oc.dot(d).max(0.0);
+                (oc - t * d).length() <= r + pad
+            }
+            Object::Cuboid { c, size, rotate } => {
+                let [rx, ry, rz] = rotate.map(f64::to_radians);
+                let rot = DMat3::from_rotation_z(rz) * DMat3::from_rotation_y(ry) * DMat3::from_rotation_x(rx);
+                let (lo, ld) = (rot.transpose() * (o - DVec3::from(*c)), rot.transpose() * d);
+                let h = DVec3::from(*size) / 2.0 + DVec3::splat(pad);
+                let (ta, tb) = ((-h - lo) / ld, (h - lo) / ld);
+                let (t0, t1) = (ta.min(tb).max_element(), ta.max(tb).min_element());
+                t0 <= t1 && t1 >= 0.0
+            }
+            Object::Convex(planes) => {
+                let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+                for p in planes {
+                    let n = DVec3::new(p[0], p[1], p[2]);
+                    let (e, fd) = (n.dot(o) - p[3] - pad * n.length(), n.dot(d));
+                    if fd.abs() < 1e-12 {
+                        if e > 0.0 {
+                            return false;
+                        }
+                    } else if fd > 0.0 {
+                        t1 = t1.min(-e / fd);
+                    } else {
+                        t0 = t0.max(-e / fd);
+                    }
+                }
+                t0 <= t1
+            }
+            Object::Union(parts) => parts.iter().any(|p| p.hit(o, d, pad)),
+        }
+    }
+}
+
+/// How many pixels of `cut` differ by more than 2/255 from `uncut`; panics
+/// when a changed pixel's first-principles ray misses `removed` (the object
+/// a cut takes away), when given.
+pub fn changed_by_cut(name: &str, cut: &image::RgbaImage, uncut: &image::RgbaImage, pin: &Pinhole, removed: Option<&Object>) -> usize {
+    let mut changed = 0;
+    for (x, y, px) in cut.enumerate_pixels() {
+        let d = px.0.iter().zip(uncut.get_pixel(x, y).0).map(|(a, b)| a.abs_diff(b)).max().unwrap_or(0);
+        if d > 2 {
+            changed += 1;
+            if let Some(object) = removed {
+                let pixel = [x as f64 + 0.5, y as f64 + 0.5];
+                assert!(
+                    object.hit(pin.eye, pin.dir(pixel), 1.0),
+                    "{name}: pixel ({x}, {y}) changed by {d}/255, but its ray misses the cut-away object"
+                );
+            }
+        }
+    }
+    changed
+}

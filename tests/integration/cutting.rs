@@ -59,64 +59,6 @@ fn two_volumes(cut: &[(u32, &str, &str, &str)], intervals: &str, sections: &str)
     g.node(9, "composite.front_to_back", &inputs, "")
 }
 
-/// Where a cutting object lies, for checking what its cut may change.
-enum Object {
-    Sphere {
-        c: [f64; 3],
-        r: f64,
-    },
-    /// Centre, edge lengths, rotation (degrees about x, then y, then z).
-    Cuboid {
-        c: [f64; 3],
-        size: [f64; 3],
-        rotate: [f64; 3],
-    },
-    /// Half-spaces n·x ≤ d.
-    Convex(Vec<[f64; 4]>),
-    Union(Vec<Object>),
-}
-
-impl Object {
-    /// Whether the ray from `o` along unit `d` passes within `pad` mm of the object.
-    fn hit(&self, o: glam::DVec3, d: glam::DVec3, pad: f64) -> bool {
-        use glam::{DMat3, DVec3};
-        match self {
-            Object::Sphere { c, r } => {
-                let oc = DVec3::from(*c) - o;
-                let t = oc.dot(d).max(0.0);
-                (oc - t * d).length() <= r + pad
-            }
-            Object::Cuboid { c, size, rotate } => {
-                let [rx, ry, rz] = rotate.map(f64::to_radians);
-                let rot = DMat3::from_rotation_z(rz) * DMat3::from_rotation_y(ry) * DMat3::from_rotation_x(rx);
-                let (lo, ld) = (rot.transpose() * (o - DVec3::from(*c)), rot.transpose() * d);
-                let h = DVec3::from(*size) / 2.0 + DVec3::splat(pad);
-                let (ta, tb) = ((-h - lo) / ld, (h - lo) / ld);
-                let (t0, t1) = (ta.min(tb).max_element(), ta.max(tb).min_element());
-                t0 <= t1 && t1 >= 0.0
-            }
-            Object::Convex(planes) => {
-                let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-                for p in planes {
-                    let n = DVec3::new(p[0], p[1], p[2]);
-                    let (e, fd) = (n.dot(o) - p[3] - pad * n.length(), n.dot(d));
-                    if fd.abs() < 1e-12 {
-                        if e > 0.0 {
-                            return false;
-                        }
-                    } else if fd > 0.0 {
-                        t1 = t1.min(-e / fd);
-                    } else {
-                        t0 = t0.max(-e / fd);
-                    }
-                }
-                t0 <= t1
-            }
-            Object::Union(parts) => parts.iter().any(|p| p.hit(o, d, pad)),
-        }
-    }
-}
-
 #[test]
 fn every_interval_kind_matches_the_reference_and_shows_its_cut() {
     let dir = tempfile::tempdir().unwrap();
@@ -221,24 +163,20 @@ fn every_interval_kind_matches_the_reference_and_shows_its_cut() {
         let Some(img) = compare(name, &g) else { return };
         let lit = img.pixels().filter(|p| p.0[0] > 8 || p.0[1] > 8 || p.0[2] > 8).count();
         assert!(lit > 40, "{name}: the image is nearly blank ({lit} lit pixels)");
-        // The cut shows: pixels changed against the uncut scene…
-        let mut changed = 0;
-        for (x, y, px) in img.enumerate_pixels() {
-            let d = px.0.iter().zip(uncut.get_pixel(x, y).0).map(|(a, b)| a.abs_diff(b)).max().unwrap_or(0);
-            let Some((object, keeps_inside)) = &object else {
-                changed += usize::from(d > 2);
-                continue;
-            };
-            let pixel = [x as f64 + 0.5, y as f64 + 0.5];
-            let ray_hits = object.hit(pin.eye, pin.dir(pixel), 1.0);
-            if d > 2 {
-                changed += 1;
-                // …removing by exclusion changes only pixels whose ray meets the object,
-                assert!(*keeps_inside || ray_hits, "{name}: pixel ({x}, {y}) changed by {d}/255, but its ray misses the cut-away object");
-            }
-            // …and keeping by inclusion leaves nothing where the ray misses it.
-            if *keeps_inside && !ray_hits {
-                assert!(px.0[..3].iter().all(|c| *c <= 2), "{name}: pixel ({x}, {y}) lies outside the kept object but shows {:?}", px.0);
+        // The cut shows: pixels changed against the uncut scene; removing by
+        // exclusion changes only pixels whose ray meets the object…
+        let removed = object.as_ref().and_then(|(o, keeps_inside)| (!keeps_inside).then_some(o));
+        let changed = changed_by_cut(name, &img, &uncut, &pin, removed);
+        // …and keeping by inclusion leaves nothing where the ray misses it.
+        if let Some((object, true)) = &object {
+            for (x, y, px) in img.enumerate_pixels() {
+                if !object.hit(pin.eye, pin.dir([x as f64 + 0.5, y as f64 + 0.5]), 1.0) {
+                    assert!(
+                        px.0[..3].iter().all(|c| *c <= 2),
+                        "{name}: pixel ({x}, {y}) lies outside the kept object but shows {:?}",
+                        px.0
+                    );
+                }
             }
         }
         assert!(changed >= 20, "{name}: only {changed} pixels differ from the uncut scene: the cut does (nearly) nothing");
