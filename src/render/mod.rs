@@ -170,7 +170,7 @@ impl Renderer {
         let plan = crate::compile::plan::plan(g, reg).map_err(RenderError::Graph)?;
         if let Some(p) = prepared.as_mut()
             && p.compiled.plan == plan
-            && self.volumes_match(p, g)
+            && self.volumes_match(p, g, reg)
         {
             return self.update(p, g, reg);
         }
@@ -178,10 +178,10 @@ impl Renderer {
         Ok(())
     }
 
-    fn volumes_match(&self, p: &Prepared, g: &SceneGraph) -> bool {
+    fn volumes_match(&self, p: &Prepared, g: &SceneGraph, reg: &Registry) -> bool {
         p.compiled.plan.volumes.iter().zip(&p.volumes).all(|(slot, v)| {
             matches!(g.node(slot.node).and_then(|n| n.params.get("file")), Some(crate::value::Value::Str(f)) if match slot.derived {
-                Some(node) if g.node(node).is_some_and(|n| n.kind.starts_with("pass.")) => {
+                Some(node) if crate::mask::is_pass(g, reg, node) => {
                     crate::mask::derived_source(&g.resolve_path(f), &g.node(node).map(|n| n.kind.clone()).unwrap_or_default(), node) == v.source
                 }
                 Some(node) => crate::crop::derived_source(&g.resolve_path(f), node) == v.source,

@@ -176,7 +176,8 @@ impl Renderer {
     pub(super) fn sync_derived(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry, times: &[f32]) -> Result<(), RenderError> {
         let slots = p.compiled.plan.volumes.clone();
         for (k, slot) in slots.iter().enumerate() {
-            let Some(node) = slot.derived else { continue };
+            // A pass's mask is derived on the GPU (`sync_masks`), not here.
+            let Some(node) = slot.derived.filter(|n| !crate::mask::is_pass(g, reg, *n)) else { continue };
             let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
             let key = crate::crop::key_for(&p.compiled.plan, g, reg, &vols, node, times[k])?;
             if p.slots[k].derived_key.as_ref() != Some(&key) {

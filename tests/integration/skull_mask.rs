@@ -190,11 +190,14 @@ fn camera_moves_recompute_nothing_capture_edits_recompute_the_mask() {
     let builds = r.pipeline_builds();
     let computes = prepared.as_ref().unwrap().mask_computes();
     assert_eq!(computes, 1);
+    // The mask slot is derived by its pass alone, never by the CPU's crop derivation.
+    assert_eq!(prepared.as_ref().unwrap().derived_updates(), 0, "a CPU derivation ran on the mask slot");
     let first = gpu_mask(prepared.as_ref().unwrap());
     g.camera.eye = [60.0, -50.0, 20.0];
     r.sync(&mut prepared, &g, &reg).unwrap();
     r.render_image(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap();
     assert_eq!(prepared.as_ref().unwrap().mask_computes(), computes, "moving the camera recomputed the mask");
+    assert_eq!(prepared.as_ref().unwrap().derived_updates(), 0, "moving the camera ran a CPU derivation on the mask slot");
     assert_eq!(r.pipeline_builds(), builds, "moving the camera built a pipeline");
     // The capture view from above instead of the side.
     g.node_mut(3).unwrap().params.insert("eye".into(), Value::List(vec![Value::Float(0.0), Value::Float(0.0), Value::Float(80.0)]));
