@@ -13,7 +13,8 @@
 #   data-extra/invesalius/matrix.dat     (14 155 776 bytes, from the package)
 #
 # Used by graphs/skull_peeling_ct.toml and the real-CT test in tests/integration/peeling.rs
-# (which skip when the files are absent). About 19 MB is downloaded once.
+# (which skip when the files are absent, and fail instead when CI is set; .ci/run
+# runs this script before the tests). About 19 MB is downloaded once.
 #
 # Usage: scripts/fetch-real-ct.sh          (from anywhere; idempotent)
 # Needs: apt-get (Debian) or curl; dpkg-deb, tar, sha256sum.

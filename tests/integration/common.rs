@@ -57,9 +57,27 @@ pub fn gpu_and_reference(r: &mut Renderer, g: &SceneGraph, reg: &Registry) -> (i
     (gpu, volgraph::reference::to_image(&px, g.scene.size))
 }
 
+/// Whether this run is CI: the environment variable `CI` is set (to anything
+/// but "", "0" or "false"). The CI runner sets `CI=true`; `.ci/run` exports
+/// `CI=1` as well.
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !matches!(v.trim().to_ascii_lowercase().as_str(), "" | "0" | "false"))
+}
+
+/// A test (or one case of it) that cannot run here, and why. In CI this
+/// fails the test with the reason: what did not run must not pass there.
+/// Elsewhere it prints the reason, and the caller skips.
+#[track_caller]
+pub fn cannot_run(reason: impl std::fmt::Display) {
+    if in_ci() {
+        panic!("cannot run: {reason}\n(CI is set, so a test that cannot run fails instead of being skipped)");
+    }
+    eprintln!("skipped: {reason} (in CI, with CI set, this fails)");
+}
+
 /// The first volume file of `g` that lies in the git-ignored `data-extra/`
 /// (real data fetched on demand, e.g. by scripts/fetch-real-ct.sh) and is
-/// absent: tests skip such graphs.
+/// absent: tests skip such graphs through [`cannot_run`] (in CI they fail).
 pub fn absent_extra_data(g: &SceneGraph) -> Option<PathBuf> {
     g.graph
         .node_weights()

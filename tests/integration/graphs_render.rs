@@ -22,7 +22,7 @@ fn every_graph_renders_and_matches_the_reference() {
         let mut g = graph_file::load(path.strip_prefix(root()).unwrap()).unwrap();
         // Real data fetched on demand lives in the git-ignored data-extra/.
         if let Some(f) = absent_extra_data(&g) {
-            eprintln!("{}: skipped, {} absent (scripts/fetch-real-ct.sh fetches it)", path.display(), f.display());
+            cannot_run(format!("{}: {} is absent (scripts/fetch-real-ct.sh fetches it)", path.display(), f.display()));
             continue;
         }
         // Small and coarse: the reference runs on the CPU.

@@ -178,7 +178,7 @@ fn real_ct_skull_peeling_removes_the_skull_in_front_of_the_brain() {
     // The real CT is fetched on demand into the git-ignored data-extra/.
     let ct = root().join("data-extra/invesalius/cranium.nhdr");
     if !ct.exists() {
-        eprintln!("skipped: {} is absent (scripts/fetch-real-ct.sh fetches it)", ct.display());
+        cannot_run(format!("{} is absent (scripts/fetch-real-ct.sh fetches it)", ct.display()));
         return;
     }
     let Some(mut r) = renderer() else { return };

@@ -51,11 +51,14 @@ fn xvfb() -> Result<Xvfb, String> {
         .stderr(Stdio::null())
         .spawn()
         .map_err(|e| format!("cannot start Xvfb ({e}); install it with apt-get install -y xvfb"))?;
-    let x = Xvfb(child, n);
+    let mut x = Xvfb(child, n);
     let start = Instant::now();
     while !Path::new(&format!("/tmp/.X11-unix/X{n}")).exists() {
+        if let Ok(Some(status)) = x.0.try_wait() {
+            return Err(format!("Xvfb :{n} exited at start ({status})"));
+        }
         if start.elapsed() > Duration::from_secs(10) {
-            return Err("Xvfb did not come up".into());
+            return Err(format!("Xvfb :{n} did not come up within 10 s"));
         }
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -82,7 +85,7 @@ fn view_screenshot_under_xvfb() {
     let x = match xvfb() {
         Ok(x) => x,
         Err(e) => {
-            eprintln!("skipping the window test: {e}");
+            common::cannot_run(format!("the window test needs Xvfb: {e}"));
             return;
         }
     };
