@@ -2,8 +2,10 @@
 //! (and each volume pass's compute module) and plan are snapshot-tested (tests/out/graphs/, like naga's tests/out);
 //! emission is deterministic; load → save → load is lossless; and every
 //! broken graph in tests/in/broken/ gives the diagnostic text in
-//! tests/out/broken/. Set VOLGRAPH_BLESS=1 to rewrite snapshots — then read
-//! the diff before committing it.
+//! tests/out/broken/. A mismatch prints a unified diff and the bless command;
+//! a snapshot file that no current input produces (an orphan) fails too. Set
+//! VOLGRAPH_BLESS=1 to rewrite snapshots — then read the diff before
+//! committing it.
 
 use crate::common;
 use common::*;
@@ -14,21 +16,54 @@ fn bless() -> bool {
     std::env::var_os("VOLGRAPH_BLESS").is_some()
 }
 
-/// Compares `actual` with the file at `expected`, or writes it when blessing.
+/// The command that rewrites the snapshots, for failure messages.
+const BLESS: &str = "VOLGRAPH_BLESS=1 cargo test --test integration compile::";
+
+/// At most this many lines of unified diff per mismatching snapshot.
+const MAX_DIFF_LINES: usize = 80;
+
+/// A unified diff of `want` (the snapshot `name`) against `got` (the
+/// output), three lines of context, cut after [`MAX_DIFF_LINES`] lines.
+fn unified_diff(name: &str, want: &str, got: &str) -> String {
+    let diff = similar::TextDiff::from_lines(want, got);
+    let text = diff.unified_diff().context_radius(3).header(&format!("{name} (snapshot)"), "output").to_string();
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = lines[..lines.len().min(MAX_DIFF_LINES)].join("\n");
+    if lines.len() > MAX_DIFF_LINES {
+        out.push_str(&format!("\n… {} more diff lines", lines.len() - MAX_DIFF_LINES));
+    }
+    out
+}
+
+/// Compares `actual` with the file at `expected`, or writes it when
+/// blessing. A mismatch is reported with a unified diff.
 fn snapshot(expected: &Path, actual: &str) -> Result<(), String> {
     if bless() {
         std::fs::create_dir_all(expected.parent().unwrap()).unwrap();
         std::fs::write(expected, actual).unwrap();
         return Ok(());
     }
-    let want =
-        std::fs::read_to_string(expected).map_err(|e| format!("{}: {e} (run with VOLGRAPH_BLESS=1 to create it)", expected.display()))?;
+    let name = rel(expected).display().to_string();
+    let want = std::fs::read_to_string(expected).map_err(|e| {
+        let head: Vec<&str> = actual.lines().take(20).collect();
+        format!("{name}: {e} (run with VOLGRAPH_BLESS=1 to create it); the output begins:\n{}", head.join("\n"))
+    })?;
     if want == actual {
         return Ok(());
     }
     let line =
         want.lines().zip(actual.lines()).position(|(a, b)| a != b).map_or(want.lines().count().min(actual.lines().count()) + 1, |l| l + 1);
-    Err(format!("{} differs from the output at line {line}", expected.display()))
+    Err(format!("{name} differs from the output at line {line}:\n{}", unified_diff(&name, &want, actual)))
+}
+
+/// Fails with every snapshot failure, then the bless command.
+fn assert_no_failures(failures: &[String]) {
+    assert!(
+        failures.is_empty(),
+        "{}\n\n{} snapshot problem(s). If the new output is intended: {BLESS} (then read the diff before committing it)",
+        failures.join("\n\n"),
+        failures.len()
+    );
 }
 
 fn files_in(dir: &str) -> Vec<PathBuf> {
@@ -45,45 +80,135 @@ fn rel(p: &Path) -> PathBuf {
     p.strip_prefix(root()).unwrap_or(p).to_path_buf()
 }
 
+/// What the snapshots of one graph in graphs/ hold: its file name under
+/// tests/out/graphs/ and its text, for the shader, each volume pass's
+/// compute module and the plan.
+enum GraphOutputs {
+    Files(Vec<(String, String)>),
+    /// Real data in data-extra/ is absent (the reason).
+    NoData(String),
+    /// It does not compile (the rendered diagnostics).
+    Failed(String),
+}
+
+fn graph_outputs(path: &Path, reg: &volgraph::registry::Registry) -> GraphOutputs {
+    let g = graph_file::load(&rel(path)).unwrap_or_else(|d| panic!("{}", d.render(&[])));
+    // Real data fetched on demand (data-extra/): its snapshot is checked where it is present.
+    if let Some(f) = absent_extra_data(&g) {
+        return GraphOutputs::NoData(format!(
+            "{}: {} is absent (scripts/fetch-real-ct.sh fetches it)",
+            rel(path).display(),
+            rel(&f).display()
+        ));
+    }
+    let c = match volgraph::compile::compile(&g, reg) {
+        Ok(c) => c,
+        Err(d) => return GraphOutputs::Failed(d.render(&[(g.path.clone(), g.source.clone().unwrap_or_default())])),
+    };
+    let again = volgraph::compile::compile(&g, reg).unwrap();
+    assert_eq!(c.wgsl, again.wgsl, "{}: emission is not deterministic", path.display());
+    assert_eq!(c.plan, again.plan);
+    let stem = path.file_stem().unwrap().to_string_lossy();
+    let mut files = vec![(format!("{stem}.wgsl"), c.wgsl.clone())];
+    for pass in &c.passes {
+        files.push((format!("{stem}.pass{}.wgsl", pass.node), pass.wgsl.clone()));
+    }
+    files.push((format!("{stem}.plan.json"), serde_json::to_string_pretty(&c.plan).unwrap() + "\n"));
+    GraphOutputs::Files(files)
+}
+
 #[test]
 fn every_graph_compiles_validates_and_matches_its_snapshot() {
     let reg = registry();
     let graphs = files_in("graphs");
     assert!(!graphs.is_empty());
     let mut failures = Vec::new();
+    let out = root().join("tests/out/graphs");
     for path in &graphs {
-        let g = graph_file::load(&rel(path)).unwrap_or_else(|d| panic!("{}", d.render(&[])));
-        // Real data fetched on demand (data-extra/): its snapshot is checked where it is present.
-        if let Some(f) = absent_extra_data(&g) {
-            eprintln!("{}: skipped, {} absent (scripts/fetch-real-ct.sh fetches it)", path.display(), f.display());
-            continue;
-        }
-        let c = match volgraph::compile::compile(&g, &reg) {
-            Ok(c) => c,
-            Err(d) => {
-                failures.push(d.render(&[(g.path.clone(), g.source.clone().unwrap_or_default())]));
-                continue;
+        match graph_outputs(path, &reg) {
+            GraphOutputs::NoData(reason) => cannot_run(reason),
+            GraphOutputs::Failed(d) => failures.push(d),
+            GraphOutputs::Files(files) => {
+                for (name, text) in files {
+                    if let Err(e) = snapshot(&out.join(name), &text) {
+                        failures.push(e);
+                    }
+                }
             }
-        };
-        let again = volgraph::compile::compile(&g, &reg).unwrap();
-        assert_eq!(c.wgsl, again.wgsl, "{}: emission is not deterministic", path.display());
-        assert_eq!(c.plan, again.plan);
-        let stem = path.file_stem().unwrap().to_string_lossy();
-        let out = root().join("tests/out/graphs");
-        if let Err(e) = snapshot(&out.join(format!("{stem}.wgsl")), &c.wgsl) {
-            failures.push(e);
-        }
-        for pass in &c.passes {
-            if let Err(e) = snapshot(&out.join(format!("{stem}.pass{}.wgsl", pass.node)), &pass.wgsl) {
-                failures.push(e);
-            }
-        }
-        let plan = serde_json::to_string_pretty(&c.plan).unwrap() + "\n";
-        if let Err(e) = snapshot(&out.join(format!("{stem}.plan.json")), &plan) {
-            failures.push(e);
         }
     }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert_no_failures(&failures);
+}
+
+/// Every file under tests/out/graphs/ and tests/out/broken/ is one that a
+/// current input writes: a graph's `<stem>.wgsl`, `<stem>.plan.json` and
+/// `<stem>.pass<node>.wgsl` for each of its volume passes; a broken graph's
+/// `<stem>.txt`. A snapshot left behind by a deleted or renamed graph, or by
+/// a pass that is gone, fails here (it would otherwise be checked by nothing).
+#[test]
+fn every_snapshot_file_has_a_current_input() {
+    let reg = registry();
+    let mut expected = std::collections::BTreeSet::new();
+    // Graphs that do not compile (the snapshot test reports them) or lack
+    // their data: any file of the snapshot's shape for their stem counts.
+    let mut unknown_passes = Vec::new();
+    for path in files_in("graphs") {
+        let stem = path.file_stem().unwrap().to_string_lossy().into_owned();
+        match graph_outputs(&path, &reg) {
+            GraphOutputs::Files(files) => expected.extend(files.into_iter().map(|(name, _)| format!("tests/out/graphs/{name}"))),
+            GraphOutputs::NoData(reason) => {
+                cannot_run(format!("{reason}: its volume passes are unknown"));
+                unknown_passes.push(stem);
+            }
+            GraphOutputs::Failed(_) => unknown_passes.push(stem),
+        }
+    }
+    for path in files_in("tests/in/broken") {
+        expected.insert(format!("tests/out/broken/{}.txt", path.file_stem().unwrap().to_string_lossy()));
+    }
+    let of_unknown = |name: &str| {
+        unknown_passes.iter().any(|stem| {
+            name == format!("{stem}.wgsl")
+                || name == format!("{stem}.plan.json")
+                || name
+                    .strip_prefix(&format!("{stem}.pass"))
+                    .and_then(|r| r.strip_suffix(".wgsl"))
+                    .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+        })
+    };
+    let mut found = Vec::new();
+    for dir in ["tests/out/graphs", "tests/out/broken"] {
+        walk(&root().join(dir), &mut found);
+    }
+    found.sort();
+    let orphans: Vec<String> = found
+        .iter()
+        .map(|p| rel(p).to_string_lossy().replace('\\', "/"))
+        .filter(|name| {
+            !expected.contains(name) && !(name.starts_with("tests/out/graphs/") && of_unknown(name.trim_start_matches("tests/out/graphs/")))
+        })
+        .collect();
+    assert!(
+        orphans.is_empty(),
+        "{} snapshot file(s) that no input in graphs/ or tests/in/broken/ produces:\n  {}\nDelete them (git rm {}) or restore their inputs.",
+        orphans.len(),
+        orphans.join("\n  "),
+        orphans.join(" ")
+    );
+    // The check sees the snapshots at all.
+    assert!(found.iter().any(|p| p.extension().is_some_and(|e| e == "wgsl")), "no snapshot found under tests/out/graphs/");
+}
+
+/// Every file under `dir`, recursively.
+fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            walk(&p, out);
+        } else {
+            out.push(p);
+        }
+    }
 }
 
 #[test]
@@ -125,10 +250,10 @@ fn every_broken_graph_gives_its_expected_diagnostics() {
         assert!(text.contains(&format!("{}:", p.display())), "{}: no file:line in\n{text}", p.display());
         let stem = path.file_stem().unwrap().to_string_lossy();
         if let Err(e) = snapshot(&root().join(format!("tests/out/broken/{stem}.txt")), &text) {
-            failures.push(format!("{e}\n--- got ---\n{text}"));
+            failures.push(e);
         }
     }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert_no_failures(&failures);
 }
 
 /// A naga error in the composed shader is reported on the node whose code
