@@ -301,12 +301,18 @@ fn section_probe_and_lens_match_the_reference() {
     compare("lens", &graph_in(dir.path(), "lens.toml", &text));
 }
 
+/// Moving a cutting sphere, and moving the probe, are uniform writes: no
+/// pipeline is built, the image changes, and it is exactly what a fresh
+/// prepare of the edited graph draws. The probe's edit changes only pixels
+/// whose ray passes through its old or its new sphere (rim included), and
+/// the new place lights up.
 #[test]
 fn moving_a_cutting_object_or_the_probe_builds_no_pipeline() {
     let Some(mut r) = renderer() else { return };
     let reg = registry();
     let dir = tempfile::tempdir().unwrap();
     phantoms(dir.path());
+    let vec3 = |x: f64, y: f64, z: f64| volgraph::value::Value::List([x, y, z].into_iter().map(volgraph::value::Value::Float).collect());
     let mut g = graph_in(
         dir.path(),
         "g.toml",
@@ -315,19 +321,73 @@ fn moving_a_cutting_object_or_the_probe_builds_no_pipeline() {
     let mut p = r.prepare(&g, &reg).unwrap();
     let before = r.render_image(&p, &g, [32, 32]).unwrap();
     let builds = r.pipeline_builds();
-    g.node_mut(40).unwrap().params.insert(
-        "center".into(),
-        volgraph::value::Value::List(vec![
-            volgraph::value::Value::Float(-3.0),
-            volgraph::value::Value::Float(2.0),
-            volgraph::value::Value::Float(0.0),
-        ]),
-    );
+    g.node_mut(40).unwrap().params.insert("center".into(), vec3(-3.0, 2.0, 0.0));
     g.node_mut(40).unwrap().params.insert("mode".into(), volgraph::value::Value::Str("inclusion".into()));
     r.update(&mut p, &g, &reg).unwrap();
     let after = r.render_image(&p, &g, [32, 32]).unwrap();
     assert_eq!(r.pipeline_builds(), builds, "moving the sphere built a pipeline");
     assert!(max_diff(&before, &after) > 40, "moving the sphere changed nothing");
+    let fresh = r.prepare(&g, &reg).unwrap();
+    assert_eq!(
+        max_diff(&after, &r.render_image(&fresh, &g, [32, 32]).unwrap()),
+        0,
+        "after moving the sphere: not the edited graph's image"
+    );
+
+    // The probe on the blob (radius 7, rim 2 mm wide).
+    let (radius, edge) = (7.0f32, 2.0f32);
+    let text = G::new(40, "perspective", PERSP, UPZ, "")
+        .node(1, "volume", "", "file = \"blob.nii\"")
+        .node(2, "volume", "", "file = \"tube.nii\"")
+        .node(3, "classify.lut1d", "in = 1", "tf = \"gray\", window_center = 0.4, window_width = 0.8, opacity = 0.5")
+        .node(
+            4,
+            "modulate.probe",
+            "in = 3",
+            &format!("center = [-4.0, 3.0, 2.0], radius = {radius:?}, edge = {edge:?}, tf = \"hot\", window_center = 0.5, window_width = 0.6, context_opacity = 0.4"),
+        )
+        .node(5, "shade.phong", "in = 4", "")
+        .node(7, "classify.lut1d", "in = 2", "tf = \"winter\", window_center = 0.5, window_width = 0.5")
+        .node(8, "combine.linear", "in = [5, 7]", "")
+        .node(9, "composite.front_to_back", "in = 8", "")
+        .text;
+    let mut g = graph_in(dir.path(), "probe.toml", &text);
+    let mut p = r.prepare(&g, &reg).unwrap();
+    let before = r.render_image(&p, &g, [32, 32]).unwrap();
+    keep(&before, "cut_probe_before.png");
+    let builds = r.pipeline_builds();
+    let (old, new) = (glam::Vec3::new(-4.0, 3.0, 2.0), glam::Vec3::new(5.0, -4.0, 1.0));
+    g.node_mut(4).unwrap().params.insert("center".into(), vec3(new.x as f64, new.y as f64, new.z as f64));
+    r.update(&mut p, &g, &reg).unwrap();
+    let after = r.render_image(&p, &g, [32, 32]).unwrap();
+    keep(&after, "cut_probe_after.png");
+    assert_eq!(r.pipeline_builds(), builds, "moving the probe built a pipeline");
+    let fresh = r.prepare(&g, &reg).unwrap();
+    assert_eq!(max_diff(&after, &r.render_image(&fresh, &g, [32, 32]).unwrap()), 0, "after moving the probe: not the edited graph's image");
+    // Where each pixel's ray passes the probe's old and new centres.
+    let f = volgraph::encoding::frame_data(&g, p.plan(), &[], [32, 32]);
+    let reach = radius + 0.5 * edge + 0.05;
+    let (mut changed, mut lit_up) = (0, 0);
+    for y in 0..32u32 {
+        for x in 0..32u32 {
+            let (o, d) = volgraph::encoding::camera_ray(&f, glam::Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+            let miss = |c: glam::Vec3| {
+                let v = c - o;
+                (v - v.dot(d) * d).length()
+            };
+            let (near_old, near_new) = (miss(old) < reach, miss(new) < reach);
+            let diff = before.get_pixel(x, y).0.iter().zip(after.get_pixel(x, y).0).map(|(a, b)| a.abs_diff(b)).max().unwrap();
+            if diff > 0 {
+                changed += 1;
+                assert!(near_old || near_new, "pixel ({x}, {y}) changed by {diff}/255, but its ray misses both probe spheres");
+            }
+            if near_new && !near_old && diff > 20 {
+                lit_up += 1;
+            }
+        }
+    }
+    assert!(changed > 40, "moving the probe changed only {changed} pixels");
+    assert!(lit_up > 20, "only {lit_up} pixels changed where the probe now is (and was not)");
 }
 
 /// IDVR frustum cutaway (two passes): an opaque solid hides a small sphere

@@ -36,6 +36,11 @@ fn user_dir(files: &[(&str, &str)]) -> tempfile::TempDir {
 
 const GOOD_MANIFEST: &str = "kind = \"classify.ramp\"\nstage = \"classify\"\ndoc = \"A grey ramp.\"\nbody = \"ramp.wgsl\"\n[params.gain]\ntype = \"f32\"\ndefault = 1.0\ndoc = \"Gain.\"\n";
 
+/// A kind from a user folder is data: loaded with no rebuild of volgraph, it
+/// compiles into the shader as its own instance function (the user's body,
+/// namespaced) and draws what its body says — on a constant volume of 0.5
+/// seen from above, every pixel is the grey `value × gain` of the first
+/// (opaque) sample, and editing `gain` is a uniform write.
 #[test]
 fn a_user_folder_adds_a_kind_without_rebuilding() {
     let dir = user_dir(&[
@@ -45,6 +50,41 @@ fn a_user_folder_adds_a_kind_without_rebuilding() {
     let reg = Registry::with_dirs(&[dir.path().to_path_buf()]).unwrap_or_else(|d| panic!("{d}"));
     let k = reg.kind("classify.ramp").expect("user kind loaded");
     assert_eq!(k.stage, Stage::Classify);
+
+    let data = tempfile::tempdir().unwrap();
+    let mut half = volgraph::phantom::Phantom::centred([32, 32, 32], [1.0; 3]);
+    half.fill(|_, _| 0.5);
+    half.write_nifti(&data.path().join("half.nii")).unwrap();
+    let text = G::new(32, "orthographic", [0.0, 0.0, 60.0], [0.0, 1.0, 0.0], "")
+        .node(1, "volume", "", "file = \"half.nii\"")
+        .node(2, "classify.ramp", "in = 1", "gain = 1.0")
+        .node(3, "combine.linear", "in = [2]", "")
+        .node(4, "composite.front_to_back", "in = 3", "")
+        .text;
+    let mut g = graph_in(data.path(), "ramp.toml", &text);
+    let c = volgraph::compile::compile(&g, &reg).unwrap_or_else(|d| panic!("{}", d.render(&[])));
+    assert!(c.wgsl.contains("fn n2_classify(s: Sample, p: n2_Params) -> vec4f"), "no instance function of node 2 in the shader");
+    assert!(c.wgsl.contains("return vec4f(vec3f(s.value * p.gain), 1.0);"), "the user's body is not in the shader");
+    assert!(c.plan.instances.iter().any(|i| i.node == 2 && i.kind == "classify.ramp"), "node 2 is no classify.ramp instance in the plan");
+
+    let Some(mut r) = renderer() else { return };
+    let mut prepared = None;
+    r.sync(&mut prepared, &g, &reg).unwrap_or_else(|e| panic!("{e}"));
+    let builds = r.pipeline_builds();
+    for gain in [1.0f32, 0.5] {
+        g.node_mut(2).unwrap().params.insert("gain".into(), volgraph::value::Value::Float(gain as f64));
+        r.sync(&mut prepared, &g, &reg).unwrap();
+        let img = r.render_image(prepared.as_ref().unwrap(), &g, [32, 32]).unwrap();
+        keep(&img, &format!("user_kind_ramp_gain{gain}.png"));
+        let want = (0.5 * gain * 255.0).round() as i32;
+        for (x, y, px) in img.enumerate_pixels() {
+            assert!(
+                px.0[..3].iter().all(|c| (*c as i32 - want).abs() <= 1),
+                "gain {gain}: pixel ({x}, {y}) is {px:?}, the ramp gives grey {want}"
+            );
+        }
+    }
+    assert_eq!(r.pipeline_builds(), builds, "editing the user kind's gain built a pipeline");
 }
 
 #[test]

@@ -268,8 +268,18 @@ fn viewer_opens_a_broken_graph_and_recovers_when_it_is_fixed() {
     settle(&mut h);
     assert!(h.state().error().is_none(), "{:?}", h.state().error());
     assert_eq!(h.state().pipeline_builds(), builds, "a new file is data, not structure");
+    // What the viewer draws is a fresh prepare of the case with the new file …
+    let drawn = h.state().render_image([48, 48]).unwrap();
+    let fresh = {
+        let mut r = common::renderer().unwrap();
+        let g = h.state().graph().unwrap().clone();
+        let p = r.prepare(&g, &common::registry()).unwrap();
+        r.render_image(&p, &g, [48, 48]).unwrap()
+    };
+    assert_eq!(common::max_diff(&drawn, &fresh), 0, "the new file is what is drawn (a fresh prepare of the edited case)");
+    // … and not the old file's picture.
     assert_ne!(
-        common::max_diff(&h.state().render_image([48, 48]).unwrap(), &{
+        common::max_diff(&drawn, &{
             let mut r = common::renderer().unwrap();
             let g = h.state().graph().unwrap().clone();
             let mut g0 = g.clone();
@@ -283,32 +293,60 @@ fn viewer_opens_a_broken_graph_and_recovers_when_it_is_fixed() {
             r.render_image(&p, &g0, [48, 48]).unwrap()
         }),
         0,
-        "the new file is what is drawn"
+        "the old file is no longer drawn"
     );
 }
 
 /// Issue 6 in the viewer: with Shift held, moving the pointer over the 3D
 /// view moves the probe's centre to the visible surface under it (2D → 3D
-/// picking), as a uniform edit (no pipeline).
+/// picking), as a uniform edit (no pipeline): at each move the centre
+/// changes, and after the last it is the point `reference::pick` finds
+/// under the pointer (with the probe where the move before left it), where
+/// the crosshair is too.
 #[test]
 fn viewer_probe_follows_the_pointer_with_shift() {
     let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/probe.toml"))) else { return };
     let builds = h.state().pipeline_builds();
     let centre = |h: &Harness<'static, Viewer>| h.state().graph().unwrap().node(3).unwrap().params.get("center").cloned();
     let before = centre(&h);
-    let c = h.state().view3d_rect().center();
+    let rect = h.state().view3d_rect();
+    let c = rect.center();
     h.hover_at(c);
     h.step();
     h.event(egui::Event::ModifiersChanged(egui::Modifiers::SHIFT));
+    let mut trail = vec![before.clone()];
+    let mut last_pos = c;
     for k in 1..=3 {
-        h.event(egui::Event::PointerMoved(c + egui::vec2(4.0 * k as f32, 2.0 * k as f32)));
+        last_pos = c + egui::vec2(4.0 * k as f32, 2.0 * k as f32);
+        h.event(egui::Event::PointerMoved(last_pos));
         h.step();
+        let now = centre(&h);
+        assert_ne!(trail.last().unwrap(), &now, "move {k}: the probe did not follow the pointer ({})", h.state().status());
+        trail.push(now);
     }
     h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
     h.step();
     let after = centre(&h);
     assert_ne!(before, after, "the probe followed the pointer ({})", h.state().status());
     assert!(h.state().status().starts_with("picked"), "{}", h.state().status());
+    assert_eq!(&after, trail.last().unwrap(), "releasing Shift moved the probe");
+    // The last centre is the surface point under the pointer, picked as the viewer picks
+    // (the view's size in points, the probe where the second move put it).
+    let vec3 = |v: &Option<volgraph::value::Value>| -> glam::Vec3 {
+        let l = v.as_ref().and_then(|v| v.as_f64_list()).expect("a centre");
+        glam::Vec3::new(l[0] as f32, l[1] as f32, l[2] as f32)
+    };
+    let mut g = h.state().graph().unwrap().clone();
+    g.node_mut(3).unwrap().params.insert("center".into(), trail[2].clone().unwrap());
+    let reg = common::registry();
+    let mut r = common::renderer().unwrap();
+    let p = r.prepare(&g, &reg).unwrap();
+    let vols: Vec<&volgraph::volume::Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
+    let size = [rect.width() as u32, rect.height() as u32];
+    let pixel = [(last_pos.x - rect.left()) as u32, (last_pos.y - rect.top()) as u32];
+    let picked = volgraph::reference::pick(&g, &reg, p.plan(), &vols, size, pixel).unwrap().expect("a surface under the pointer");
+    assert!(vec3(&after).distance(picked) < 1e-3, "the probe is at {:?}, the surface under the pointer at {picked:?}", vec3(&after));
+    assert!(h.state().crosshair().as_vec3().distance(picked) < 1e-3, "the crosshair {:?} is not at the pick", h.state().crosshair());
     settle(&mut h);
     assert_eq!(h.state().pipeline_builds(), builds, "moving the probe builds no pipeline");
 }
