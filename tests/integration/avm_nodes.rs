@@ -37,7 +37,7 @@ fn blob_chain(g: G, classify_inputs: &str) -> G {
 }
 
 #[test]
-fn clip_plane_and_box_match_reference() {
+fn clip_plane_box_and_sphere_match_reference() {
     let dir = tempfile::tempdir().unwrap();
     blob(dir.path());
     let cases = [

@@ -90,9 +90,11 @@ proptest! {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("g.toml");
         std::fs::write(&p, &bytes).unwrap();
+        // Loading refuses it, or (a few bytes of valid TOML) compiling does: never a panic, never a shader.
         if let Ok(g) = graph_file::load(&p) {
             let reg = registry();
-            let _ = volgraph::compile::compile(&g, &reg);
+            let c = volgraph::compile::compile(&g, &reg);
+            prop_assert!(c.is_err(), "random bytes compiled: {:?}", String::from_utf8_lossy(&bytes));
         }
     }
 
@@ -102,7 +104,8 @@ proptest! {
         std::fs::create_dir_all(dir.path().join("classify")).unwrap();
         std::fs::write(dir.path().join("classify/x.toml"), format!("kind = \"classify.x\"\nstage = \"classify\"\ndoc = \"x\"\nbody = \"x.wgsl\"\n{manifest}")).unwrap();
         std::fs::write(dir.path().join("classify/x.wgsl"), &body).unwrap();
-        let _ = volgraph::registry::Registry::with_dirs(&[dir.path().to_path_buf()]);
+        let loaded = volgraph::registry::Registry::with_dirs(&[dir.path().to_path_buf()]);
+        prop_assert!(loaded.is_err(), "random text loaded as a node kind:\n{}\n{}", manifest, body);
         let _ = Path::new("");
     }
 }

@@ -211,6 +211,8 @@ fn editing_objects_writes_uniforms_and_atlas_rows_only() {
     let mut p = r.prepare(&g, &reg).unwrap();
     let before = r.render_image(&p, &g, [40, 40]).unwrap();
     let builds = r.pipeline_builds();
+    let textures: Vec<_> = (0..p.volumes.len()).map(|k| p.volume_texture(k).clone()).collect();
+    let derived = p.derived_updates();
     let edited =
         ALL_MODES.replace("\"shaded\"", "\"mip\"").replace("tf = \"hot\"", "tf = \"winter\"").replace("[[2, 3]]", "[[2, 3], 1000]");
     let text = graph("classify.smooth_boundaries", &edited, SIDE.0, SIDE.1, "enabled = false\n");
@@ -223,6 +225,9 @@ fn editing_objects_writes_uniforms_and_atlas_rows_only() {
     p = prepared.unwrap();
     let after = r.render_image(&p, &g, [40, 40]).unwrap();
     assert_eq!(r.pipeline_builds(), builds, "an object edit built a pipeline");
+    // Nor any volume texture or derived volume: the edit is uniforms and atlas rows.
+    assert!((0..textures.len()).all(|k| p.volume_texture(k) == &textures[k]), "an object edit made a new volume texture");
+    assert_eq!(p.derived_updates(), derived, "an object edit recomputed a derived volume");
     assert!(max_diff(&before, &after) > 40, "the edit changed nothing");
     let vols: Vec<&volgraph::volume::Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
     let cpu = volgraph::reference::to_image(&volgraph::reference::render(&g, &reg, p.plan(), &vols, [40, 40]).unwrap(), [40, 40]);
@@ -331,7 +336,7 @@ fn bad_objects_give_typed_errors_with_file_line_and_node() {
 }
 
 #[test]
-fn the_viewer_switches_smooth_boundaries_off_while_interacting_without_a_pipeline() {
+fn while_interacting_switches_smooth_boundaries_off_without_a_pipeline() {
     let Some(mut r) = renderer() else { return };
     let reg = registry();
     let dir = tempfile::tempdir().unwrap();

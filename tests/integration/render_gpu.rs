@@ -370,5 +370,9 @@ fn camera_rays_are_accurate_to_a_few_ulp() {
             }
         }
         assert!(worst < 1e-3, "{projection:?}: the camera ray is {worst:.2e} mm off at 530 mm");
+        // "A few ulp": at most 6 × (530 mm × f32::EPSILON ≈ 6.3e-5 mm), the rounding
+        // of an f32 coordinate there (1.5 and 3.2 measured, perspective and orthographic).
+        let ulp = 530f64 * f32::EPSILON as f64;
+        assert!(worst <= 6.0 * ulp, "{projection:?}: the camera ray is {:.1} ulp off at 530 mm", worst / ulp);
     }
 }
