@@ -185,7 +185,8 @@ fn every_snapshot_file_has_a_current_input() {
         .iter()
         .map(|p| rel(p).to_string_lossy().replace('\\', "/"))
         .filter(|name| {
-            !expected.contains(name) && !(name.starts_with("tests/out/graphs/") && of_unknown(name.trim_start_matches("tests/out/graphs/")))
+            let produced = expected.contains(name) || name.strip_prefix("tests/out/graphs/").is_some_and(of_unknown);
+            !produced
         })
         .collect();
     assert!(
