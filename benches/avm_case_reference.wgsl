@@ -31,6 +31,13 @@
 // as in the generated shader so the images agree to a couple of 1/255.
 
 const NV: u32 = 4u;
+
+// PCG's integer hash, as in the prelude (the pixel's jitter).
+fn pcg_hash(v: u32) -> u32 {
+    let state = v * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
 const LUT_WIDTH: u32 = 256u;
 
 struct VolumeInfo {
@@ -47,6 +54,7 @@ struct Frame {
     size: vec4f,
     background: vec4f,
     step: vec4f, // x: sample distance (mm); y: opacity reference length (mm); z: max samples per ray
+    options: vec4f, // x: 1 = jitter the samples per pixel; y: 1 = skip empty space
     volumes: array<VolumeInfo, NV>,
 }
 
@@ -348,7 +356,13 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
 
     // ---- march ----
     var acc = vec4f(0.0);
-    var t = ta + 0.5 * step;
+    // The generated shader's sample offset: ½, or the pixel's jitter.
+    var jit = 0.5;
+    if (frame.options.x > 0.5) {
+        let p = vec2u(frag.xy);
+        jit = f32(pcg_hash(p.x + pcg_hash(p.y)) >> 8u) * (1.0 / 16777216.0);
+    }
+    var t = ta + jit * step;
     var index = 0u;
     // Empty space before the first chain's range: advance exactly as the
     // sampling loop would, without sampling.

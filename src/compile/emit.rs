@@ -604,6 +604,8 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
         o.line(1, &format!("if (r{c}.x <= r{c}.y) {{ amin = min(amin, r{c}.x); amax = max(amax, r{c}.y); }}"), Some(v));
     }
     o.line(1, "let step = frame.step.x;", None);
+    o.line(1, "// Samples sit at a + (k + jit)·step: ½, or a per-pixel offset (scene.jitter).", None);
+    o.line(1, "let jit = sample_offset(frag.xy);", None);
     // Field handles for per-ray nodes: they sample those volumes themselves.
     for r in &plan.per_ray {
         for (j, e) in r.extras.iter().enumerate() {
@@ -658,12 +660,12 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(1, "var index = 0u;", None);
     o.line(1, "var done = false;", None);
     o.line(1, "for (var iv = 0u; iv < ivs.count && !done; iv++) {", None);
-    o.line(2, "// Samples sit at a + (k + 1/2) step; skip those before any chain is active.", None);
+    o.line(2, "// Skip the samples before any chain is active.", None);
     o.line(2, "let a = ivs.a[iv];", None);
     o.line(2, "let t_end = min(ivs.b[iv], amax);", None);
-    o.line(2, "var k = u32(max(ceil((amin - a) / step - 0.5), 0.0));", None);
+    o.line(2, "var k = u32(max(ceil((amin - a) / step - jit), 0.0));", None);
     o.line(2, "loop {", None);
-    o.line(3, "let t = a + (f32(k) + 0.5) * step;", None);
+    o.line(3, "let t = a + (f32(k) + jit) * step;", None);
     o.line(3, "if (t > t_end || index >= max_samples) { break; }", None);
     o.line(3, "let pos = ray.origin + t * ray.dir;", None);
     for sec in &plan.sections {

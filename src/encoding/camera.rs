@@ -47,6 +47,25 @@ pub fn camera_matrices(cam: &Camera, size: [u32; 2]) -> CameraMatrices {
     CameraMatrices { clip_from_world, forward, world_from_clip: clip_from_world.inverse(), eye_from_clip }
 }
 
+/// PCG's integer hash (Jarzynski & Olano 2020), the prelude's `pcg_hash`.
+pub fn pcg_hash(v: u32) -> u32 {
+    let state = v.wrapping_mul(747796405).wrapping_add(2891336453);
+    let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277803737);
+    (word >> 22) ^ word
+}
+
+/// Pixel `(x, y)`'s sample offset in [0, 1) (the prelude's `pixel_jitter`):
+/// with `scene.jitter`, its ray samples at a + (k + offset)·step, which
+/// turns the rings a binary shape shows at a fixed step into fine noise.
+pub fn pixel_jitter(x: u32, y: u32) -> f32 {
+    (pcg_hash(x.wrapping_add(pcg_hash(y))) >> 8) as f32 * (1.0 / 16_777_216.0)
+}
+
+/// The sample offset of pixel `(x, y)` in `frame`: ½, or its jitter.
+pub fn sample_offset(frame: &FrameData, x: u32, y: u32) -> f32 {
+    if frame.jitter { pixel_jitter(x, y) } else { 0.5 }
+}
+
 /// The camera ray through the point `pixel` (pixel units, top-left origin) of
 /// the frame's image: the CPU twin of the prelude's `camera_ray`, operation for
 /// operation. It starts on the near plane; a perspective ray points away from

@@ -38,6 +38,10 @@ pub struct FrameData {
     pub step_mm: f32,
     pub opacity_unit: f32,
     pub max_samples: u32,
+    /// Samples at a + (k + jitter(pixel))·step instead of a + (k + ½)·step.
+    pub jitter: bool,
+    /// Empty-space skipping on (where the shader has it).
+    pub skip: bool,
     pub volumes: Vec<VolumeGeom>,
 }
 
@@ -104,6 +108,8 @@ pub fn frame_data_with(cam: &Camera, scene: &Scene, volumes: &[&Volume], size: [
         step_mm,
         opacity_unit: scene.opacity_unit,
         max_samples,
+        jitter: scene.jitter,
+        skip: scene.skip,
         volumes: geoms,
     }
 }
@@ -139,6 +145,8 @@ pub struct FrameHeader {
     pub background: [f32; 4],
     /// x: sample distance (mm); y: opacity reference length (mm); z: samples per ray at most.
     pub step: [f32; 4],
+    /// x: 1 to jitter the samples per pixel ([`super::jitter`]); y: 1 to skip empty space.
+    pub options: [f32; 4],
 }
 
 /// Bytes of the `Frame` uniform for `volumes` slots (a shader declares at least one).
@@ -158,6 +166,7 @@ impl FrameData {
             size: [w, h, 1.0 / w, 1.0 / h],
             background: self.background,
             step: [self.step_mm, self.opacity_unit, self.max_samples as f32, 0.0],
+            options: [f32::from(u8::from(self.jitter)), f32::from(u8::from(self.skip)), 0.0, 0.0],
         }
     }
 
@@ -217,6 +226,7 @@ mod tests {
             ("size", offset_of!(FrameHeader, size)),
             ("background", offset_of!(FrameHeader, background)),
             ("step", offset_of!(FrameHeader, step)),
+            ("options", offset_of!(FrameHeader, options)),
             ("volumes", size_of::<FrameHeader>()),
         ];
         let ours: Vec<(String, usize)> = ours.iter().map(|(n, o)| (n.to_string(), *o)).collect();

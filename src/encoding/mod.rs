@@ -15,7 +15,7 @@ pub mod params;
 pub mod tables;
 
 pub use crate::value::tf::{LUT_WIDTH, LUT2D_ROWS};
-pub use camera::{CameraMatrices, camera_matrices, camera_ray};
+pub use camera::{CameraMatrices, camera_matrices, camera_ray, pixel_jitter, sample_offset};
 pub use frame::{FrameData, FrameHeader, MAX_SAMPLES_CAP, VolumeGeom, VolumeInfo, frame_bytes, frame_data, frame_data_with, frame_size};
 pub use gradients::{central_gradients, central_gradients_at, central_gradients_with};
 pub use params::{node_params, object_table_bytes, params_bytes, volume_times};

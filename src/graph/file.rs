@@ -9,6 +9,8 @@
 //! step_unit = "voxel"               # ... in "mm" or as a fraction of the smallest voxel
 //! opacity_unit = 1.0                # mm over which a TF's opacity is reached
 //! light = [0.3, -1.0, 0.6]          # fixed light direction (world)
+//! jitter = true                     # per-pixel sample offset (no wood-grain rings); false: a + (k + ½)·step
+//! skip = true                       # empty-space skipping (the same image, faster)
 //!
 //! [camera]
 //! projection = "perspective"        # or "orthographic"
@@ -227,6 +229,13 @@ fn floats<const N: usize>(v: &Value) -> Result<[f32; N], String> {
     }
 }
 
+fn boolean(v: &Value) -> Result<bool, String> {
+    match v {
+        Value::Bool(b) => Ok(*b),
+        _ => Err(format!("expected true or false, found {v}")),
+    }
+}
+
 fn positive(v: &Value) -> Result<f32, String> {
     match v.as_f64() {
         Some(x) if x.is_finite() && x > 0.0 => Ok(x as f32),
@@ -261,6 +270,8 @@ pub fn set_setting(g: &mut SceneGraph, name: &str, v: &Value) -> Result<(), Stri
         }
         "scene.opacity_unit" => g.scene.opacity_unit = positive(v)?,
         "scene.light" => g.scene.light = nonzero(floats::<3>(v)?)?,
+        "scene.jitter" => g.scene.jitter = boolean(v)?,
+        "scene.skip" => g.scene.skip = boolean(v)?,
         "camera.projection" => {
             g.camera.projection = match v {
                 Value::Str(s) if s == "perspective" => Projection::Perspective,
@@ -309,6 +320,7 @@ pub fn to_string(g: &SceneGraph) -> String {
     ));
     s.push_str(&format!("opacity_unit = {}\n", Value::Float(sc.opacity_unit as f64)));
     s.push_str(&format!("light = {}\n", f3(sc.light)));
+    s.push_str(&format!("jitter = {}\nskip = {}\n", sc.jitter, sc.skip));
     let c: &Camera = &g.camera;
     s.push_str("\n[camera]\n");
     s.push_str(&format!(

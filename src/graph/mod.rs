@@ -80,6 +80,14 @@ pub struct Scene {
     pub opacity_unit: f32,
     /// Direction towards a fixed light (world), used by shading nodes in fixed mode.
     pub light: [f32; 3],
+    /// Offset each pixel's samples along its ray by a per-pixel hash (a
+    /// fraction of a step), which turns the wood-grain rings of binary shapes
+    /// into fine noise. Off, samples sit at a + (k + ½)·step.
+    pub jitter: bool,
+    /// Jump over runs of samples that no chain can make visible (empty-space
+    /// skipping, where every stage of the graph allows it). The image is the
+    /// same either way; off is for tests that compare the two.
+    pub skip: bool,
 }
 
 impl Default for Scene {
@@ -91,6 +99,8 @@ impl Default for Scene {
             step_unit: StepUnit::Voxel,
             opacity_unit: 1.0,
             light: [0.3, -1.0, 0.6],
+            jitter: true,
+            skip: true,
         }
     }
 }

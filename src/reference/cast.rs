@@ -50,7 +50,8 @@ pub fn cast(scene: &Scene, size: [u32; 2], only: Option<[u32; 2]>) -> Result<(Ve
         }
         let pixel = Vec2::new(px as f32 + 0.5, py as f32 + 0.5);
         let mut comp = scene.composite.begin(pixel, Vec2::new(w as f32, h as f32));
-        let mut march = March { scene, ray, sample, comp: comp.as_mut(), trace: trace.as_mut(), index: 0, done: false };
+        let jit = crate::encoding::sample_offset(&scene.frame, px as u32, py as u32);
+        let mut march = March { scene, ray, sample, comp: comp.as_mut(), trace: trace.as_mut(), index: 0, done: false, jit };
         march.run(&ivs, &cut, &union);
         out.push(over_background(comp.finish()));
     }
@@ -182,6 +183,8 @@ struct March<'a, 'c> {
     trace: Option<&'c mut Trace>,
     index: u32,
     done: bool,
+    /// The pixel's sample offset: samples at a + (k + jit)·step.
+    jit: f32,
 }
 
 impl March<'_, '_> {
@@ -234,7 +237,7 @@ impl March<'_, '_> {
                 break;
             }
             let mut k = 0u32;
-            let mut t = a + 0.5 * step;
+            let mut t = a + (k as f32 + self.jit) * step;
             while t <= b && self.index < scene.frame.max_samples {
                 self.sections(&mut sections, t);
                 if self.done {
@@ -256,7 +259,7 @@ impl March<'_, '_> {
                 }
                 self.index += 1;
                 k += 1;
-                t = a + (k as f32 + 0.5) * step;
+                t = a + (k as f32 + self.jit) * step;
             }
         }
         // Sections behind every sample.

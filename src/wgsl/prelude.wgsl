@@ -18,6 +18,28 @@ struct Ray {
 // per-ray bodies that read a pass texture at their pixel.
 var<private> frag_pixel: vec2f;
 
+// PCG's integer hash (Jarzynski & Olano 2020): the same bits on every GPU
+// and in the CPU oracle (`encoding::pixel_jitter`).
+fn pcg_hash(v: u32) -> u32 {
+    let state = v * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+// A pixel's sample offset in [0, 1): its ray samples at a + (k + offset)·step.
+fn pixel_jitter(pixel: vec2f) -> f32 {
+    let p = vec2u(pixel);
+    return f32(pcg_hash(p.x + pcg_hash(p.y)) >> 8u) * (1.0 / 16777216.0);
+}
+
+// ½ (samples at step centres), or the pixel's jitter when the scene asks for it.
+fn sample_offset(pixel: vec2f) -> f32 {
+    if (frame.options.x > 0.5) {
+        return pixel_jitter(pixel);
+    }
+    return 0.5;
+}
+
 // A volume a per-ray body (interval, ray, section) samples along the ray
 // itself, through `field_value`. Built by the compiler from an extra input.
 struct FieldRef {
@@ -132,6 +154,7 @@ struct Frame {
     size: vec4f,               // width, height, 1/width, 1/height (pixels)
     background: vec4f,         // straight RGBA
     step: vec4f,               // x: sample distance (mm); y: opacity reference length (mm); z: max samples per ray
+    options: vec4f,            // x: 1 = jitter the samples per pixel; y: 1 = skip empty space
     volumes: array<VolumeInfo, NV>,
 }
 

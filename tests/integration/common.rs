@@ -88,6 +88,15 @@ pub fn absent_extra_data(g: &SceneGraph) -> Option<PathBuf> {
         .find(|f| f.components().any(|c| c.as_os_str() == "data-extra") && !f.exists())
 }
 
+/// `[scene]` line for tests that compare the GPU with the oracle at sharp
+/// thresholds (clip planes, interval ends, peeling, label boundaries, iso
+/// values): samples on the a + (k + ½)·step grid. At jittered (generic)
+/// positions the GPU's and the CPU's f32 arithmetic differ in the last bit
+/// (fused multiply-adds), which can flip such a threshold at an isolated
+/// pixel; jittered rendering is held to the oracle by its own tests
+/// (`ground_truth::jitter…`) and by every graph in `graphs/`.
+pub const ON_THE_GRID: &str = "jitter = false";
+
 /// Graph text builder: a scene and a camera looking at the origin, then
 /// nodes as (id, kind, inputs, params) TOML fragments.
 pub struct G {
@@ -96,10 +105,13 @@ pub struct G {
 
 impl G {
     /// `extra_scene`: more `[scene]` lines (e.g. `opacity_unit = 1.0`).
+    /// Samples stay on the a + (k + ½)·step grid ([`ON_THE_GRID`]) unless
+    /// `extra_scene` sets `jitter` itself.
     pub fn new(size: u32, projection: &str, eye: [f32; 3], up: [f32; 3], extra_scene: &str) -> G {
+        let grid = if extra_scene.contains("jitter") { "" } else { ON_THE_GRID };
         G {
             text: format!(
-                "[scene]\nsize = [{size}, {size}]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\n{extra_scene}\n\
+                "[scene]\nsize = [{size}, {size}]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\n{grid}\n{extra_scene}\n\
                  [camera]\nprojection = \"{projection}\"\neye = {eye:?}\ntarget = [0.0, 0.0, 0.0]\nup = {up:?}\nfov_y = 40.0\northo_height = 32.0\n"
             ),
         }

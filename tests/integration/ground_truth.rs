@@ -454,3 +454,65 @@ fn the_oracle_shades_a_plane_as_blinn_phong_says() {
         }
     }
 }
+
+/// `scene.jitter`: each pixel's samples sit at a + (k + j)·step with j the
+/// pixel's hash. A ramp seen head-on with a first-hit composite shows, per
+/// pixel, the value of its first sample past 0 — a function of j — so the
+/// GPU and the oracle agree pixel by pixel only if their hashes do; the
+/// offsets spread over the whole step, and with jitter off every pixel is
+/// the same.
+#[test]
+fn jitter_offsets_match_the_oracle_pixel_by_pixel() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    // value = −z (mm) on a 1 mm grid; opaque from 0 on; red = the first opaque
+    // sample's value over one step (0.5 mm), i.e. where in the step it fell.
+    let mut p = Phantom::centred([33, 33, 33], [1.0; 3]);
+    p.fill(|w, _| -w.z as f32);
+    p.write_nifti(&dir.path().join("ramp.nii")).unwrap();
+    let graph = |jitter: bool| {
+        let g = G::new(32, "orthographic", [0.0, 0.0, 60.0], [0.0, 1.0, 0.0], &format!("jitter = {jitter}"))
+            .node(1, "volume", "", "file = \"ramp.nii\"")
+            .node(2, "classify.lut1d", "in = 1", "tf = [[0.0, 0.0, 0.0, 0.0, 0.0], [0.002, 0.002, 0.0, 0.0, 1.0], [1.0, 1.0, 0.0, 0.0, 1.0]], window_center = 0.25, window_width = 0.5")
+            .node(3, "combine.linear", "in = [2]", "")
+            .node(4, "composite.first_hit", "in = 3", "threshold = 0.5");
+        graph_in(dir.path(), &format!("jitter{jitter}.toml"), &g.text)
+    };
+    let (gpu, cpu) = gpu_and_reference(&mut r, &graph(true), &reg);
+    keep(&gpu, "jitter_ramp_gpu.png");
+    let d = max_diff(&gpu, &cpu);
+    assert!(d <= 2, "jittered first hits: GPU and oracle differ by {d}/255 (their pixel hashes disagree)");
+    let reds: Vec<u8> = gpu.pixels().map(|p| p.0[0]).collect();
+    let (lo, hi) = (*reds.iter().min().unwrap(), *reds.iter().max().unwrap());
+    let distinct = reds.iter().collect::<std::collections::BTreeSet<_>>().len();
+    assert!(lo < 40 && hi > 215 && distinct > 100, "jitter should spread first hits over the step: red {lo}…{hi}, {distinct} levels");
+    let (flat, _) = gpu_and_reference(&mut r, &graph(false), &reg);
+    let first = flat.get_pixel(0, 0).0[0];
+    assert!(flat.pixels().all(|p| p.0[0] == first), "without jitter every ray samples the same offsets");
+}
+
+/// Jittered rendering against the oracle on smooth data (a shaded blob and a
+/// tube, perspective): within 2/255 everywhere.
+#[test]
+fn jittered_renders_match_the_oracle() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    blob_and_tube(dir.path());
+    for (name, eye) in [("oblique", PERSP), ("side", [-50.0, 10.0, 5.0])] {
+        let g = G::new(40, "perspective", eye, UPZ, "jitter = true")
+            .node(1, "volume", "", "file = \"blob.nii\"")
+            .node(2, "volume", "", "file = \"tube.nii\"")
+            .node(3, "classify.lut1d", "in = 1", "tf = \"hot\", window_center = 0.4, window_width = 0.8, opacity = 0.6")
+            .node(4, "shade.phong", "in = 3", "")
+            .node(5, "classify.lut1d", "in = 2", "tf = \"winter\", window_center = 0.5, window_width = 0.5")
+            .node(6, "combine.linear", "in = [4, 5]", "")
+            .node(7, "composite.front_to_back", "in = 6", "");
+        let g = graph_in(dir.path(), "g.toml", &g.text);
+        let (gpu, cpu) = gpu_and_reference(&mut r, &g, &reg);
+        keep(&gpu, &format!("jitter_{name}_gpu.png"));
+        let d = max_diff(&gpu, &cpu);
+        assert!(d <= 2, "{name}: jittered GPU and oracle differ by {d}/255");
+    }
+}

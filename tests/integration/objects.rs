@@ -51,7 +51,7 @@ fn write_scene(dir: &Path) {
 /// A graph: labels (1) → objects node 4 with data volumes a (2) and b (3).
 fn graph(kind: &str, objects: &str, eye: [f32; 3], up: [f32; 3], extra: &str) -> String {
     format!(
-        "[scene]\nsize = [40, 40]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 1.0\nstep_unit = \"mm\"\n\
+        "[scene]\nsize = [40, 40]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 1.0\nstep_unit = \"mm\"\njitter = false\n\
          [camera]\nprojection = \"orthographic\"\neye = {eye:?}\ntarget = [0.0, 0.0, 0.0]\nup = {up:?}\northo_height = 40.0\n\
          [[node]]\nid = 1\nkind = \"volume\"\nparams = {{ file = \"labels.nii\" }}\n\
          [[node]]\nid = 2\nkind = \"volume\"\nparams = {{ file = \"a.nii\" }}\n\

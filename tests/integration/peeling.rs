@@ -28,7 +28,7 @@ fn graph_tf(name: &str, eye: [f32; 3], up: [f32; 3], composite: &str, params: &s
     let inputs = if peel { "in = 3, bone = 2" } else { "in = 3" };
     let ct = if peel { format!("[[node]]\nid = 2\nkind = \"volume\"\nparams = {{ file = \"{name}_ct.nii\" }}\n") } else { String::new() };
     format!(
-        "[scene]\nsize = [40, 40]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\n\
+        "[scene]\nsize = [40, 40]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\njitter = false\n\
          [camera]\nprojection = \"orthographic\"\neye = {eye:?}\ntarget = [0.0, 0.0, 0.0]\nup = {up:?}\northo_height = 48.0\n\
          [[node]]\nid = 1\nkind = \"volume\"\nparams = {{ file = \"{name}_mr.nii\" }}\n\
          {ct}\

@@ -7,7 +7,7 @@ use volgraph::phantom::Phantom;
 
 fn header(size: u32, projection: &str, eye: [f32; 3], extra: &str) -> String {
     format!(
-        "[scene]\nsize = [{size}, {size}]\nbackground = [0.1, 0.1, 0.2, 1.0]\nstep = 0.5\nstep_unit = \"voxel\"\n{extra}\n\
+        "[scene]\nsize = [{size}, {size}]\nbackground = [0.1, 0.1, 0.2, 1.0]\nstep = 0.5\nstep_unit = \"voxel\"\njitter = false\n{extra}\n\
          [camera]\nprojection = \"{projection}\"\neye = [{}, {}, {}]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 0.0, 1.0]\nfov_y = 40.0\northo_height = 40.0\n",
         eye[0], eye[1], eye[2]
     )

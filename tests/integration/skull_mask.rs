@@ -29,7 +29,7 @@ fn write_head(dir: &std::path::Path) {
 /// The MR with the mask's voxels clipped away, seen orthographically from `eye`.
 fn graph(eye: [f32; 3], up: [f32; 3], capture: &str) -> String {
     format!(
-        "[scene]\nsize = [40, 40]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\n\
+        "[scene]\nsize = [40, 40]\nbackground = [0.0, 0.0, 0.0, 1.0]\nstep = 0.5\nstep_unit = \"mm\"\njitter = false\n\
          [camera]\nprojection = \"orthographic\"\neye = {eye:?}\ntarget = [0.0, 0.0, 0.0]\nup = {up:?}\northo_height = 48.0\n\
          [[node]]\nid = 1\nkind = \"volume\"\nparams = {{ file = \"head_mr.nii\" }}\n\
          [[node]]\nid = 2\nkind = \"volume\"\nparams = {{ file = \"head_ct.nii\" }}\n\
