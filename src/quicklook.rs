@@ -248,6 +248,10 @@ pub fn build(files: &[(PathBuf, &Volume)], q: &QuickLook, reg: &Registry, graph_
     // Projections sample every voxel once (one voxel per step); DVR samples finer.
     g.scene.step = if q.mode == Mode::Dvr { 0.5 } else { 1.0 };
     g.scene.step_unit = StepUnit::Voxel;
+    // An orthographic axis view's rays run along voxel columns: samples on
+    // the ½ grid land on voxel centres, so a MIP is exactly each column's
+    // maximum. Jitter would sample between centres and lower it.
+    g.scene.jitter = !(q.ortho && plane.is_some());
     Ok(g)
 }
 
