@@ -445,7 +445,9 @@ impl ObjectTable {
     /// Each with the object's index (0: the background).
     pub fn unconnected_volumes(&self, connected: impl Fn(u32) -> bool) -> Vec<(usize, String)> {
         let mut out = Vec::new();
-        for (i, o) in self.objects.iter().enumerate() {
+        // The background no entry configures (invisible) names no volume:
+        // an unconnected `volume0` is a null FieldRef there, sampling nothing.
+        for (i, o) in self.objects.iter().enumerate().filter(|(_, o)| o.entry.is_some()) {
             for c in &o.components {
                 if c.volume >= MAX_VOLUMES {
                     out.push((

@@ -202,3 +202,37 @@ proptest! {
         prop_assert_eq!(c.unwrap().wgsl, again.wgsl);
     }
 }
+
+/// Found by the well-formed graph generator: an object table whose entries
+/// name only `volume1` — or the kind's own default, `objects = []`, written
+/// out — was refused with E019 "the background object names volume0, which
+/// is not connected": the implicit, invisible background that no entry
+/// configures. A background entry the file writes is still checked.
+#[test]
+fn the_background_no_entry_configures_names_no_volume() {
+    let reg = registry();
+    for (objects, refused) in [
+        ("[{ labels = [1], volume = 1 }]", false),
+        ("[]", false),
+        ("[{ labels = [1], volume = 1 }, { background = true, visible = false }]", true),
+        ("[{ labels = [1], volume = 0 }]", true),
+    ] {
+        let text = format!(
+            "[[node]]\nid = 1\nkind = \"volume\"\nparams = {{ file = \"../data/phantoms/mni_objects.nii.gz\" }}\n\n\
+             [[node]]\nid = 2\nkind = \"volume\"\nparams = {{ file = \"../data/phantoms/head_mr.nii.gz\" }}\n\n\
+             [[node]]\nid = 3\nkind = \"classify.objects\"\ninputs = {{ in = 1, volume1 = 2 }}\nparams = {{ objects = {objects} }}\n\n\
+             [[node]]\nid = 4\nkind = \"combine.linear\"\ninputs = {{ in = [3] }}\n\n\
+             [[node]]\nid = 5\nkind = \"composite.front_to_back\"\ninputs = {{ in = 4 }}\n"
+        );
+        let g = graph_file::parse(&root().join("graphs/fuzz.toml"), &text).unwrap();
+        let r = volgraph::compile::compile(&g, &reg);
+        match (refused, r) {
+            (false, Err(d)) => panic!("objects = {objects}: {d}"),
+            (true, Ok(_)) => panic!("objects = {objects} names volume0, which is not connected, but compiled"),
+            (true, Err(d)) => {
+                assert!(d.iter().all(|x| x.code == volgraph::diag::Code::ObjectVolumeNotConnected && x.node == Some(3)), "{d}")
+            }
+            (false, Ok(_)) => {}
+        }
+    }
+}
