@@ -249,7 +249,10 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         )]));
     }
     let ray = g.inputs(composite, "ray").first().copied();
-    let sections = g.inputs(composite, "sections");
+    // A section listed twice is one surface: drawn once (its code is per node).
+    let mut sections = g.inputs(composite, "sections");
+    let mut listed = std::collections::BTreeSet::new();
+    sections.retain(|s| listed.insert(*s));
 
     let mut volumes: Vec<VolumeSlot> = Vec::new();
     let mut chains = Vec::new();

@@ -236,3 +236,28 @@ fn the_background_no_entry_configures_names_no_volume() {
         }
     }
 }
+
+/// Found by the random typed graph generator: a section listed twice on the
+/// composite's `sections` (`sections = [3, 3]`) passed `check` and the plan,
+/// then naga refused the shader (C001 "redefinition of `st3`"). It is one
+/// surface, drawn once — as the CPU reference already did.
+#[test]
+fn a_section_listed_twice_compiles_and_is_drawn_once() {
+    let reg = registry();
+    let graph = |sections: &str| {
+        format!(
+            "[[node]]\nid = 1\nkind = \"volume\"\nparams = {{ file = \"../data/nibabel/standard.nii.gz\" }}\n\n\
+             [[node]]\nid = 2\nkind = \"classify.lut1d\"\ninputs = {{ in = 1 }}\n\n\
+             [[node]]\nid = 3\nkind = \"section.plane\"\ninputs = {{ volume = 1 }}\n\n\
+             [[node]]\nid = 4\nkind = \"combine.linear\"\ninputs = {{ in = [2] }}\n\n\
+             [[node]]\nid = 5\nkind = \"composite.front_to_back\"\ninputs = {{ in = 4, sections = {sections} }}\n"
+        )
+    };
+    let compile = |sections: &str| {
+        let g = graph_file::parse(&root().join("graphs/fuzz.toml"), &graph(sections)).unwrap();
+        volgraph::compile::compile(&g, &reg).unwrap_or_else(|d| panic!("sections = {sections}: {d}"))
+    };
+    let (once, twice) = (compile("[3]"), compile("[3, 3]"));
+    assert_eq!(twice.plan.sections, vec![3]);
+    assert_eq!(twice.wgsl, once.wgsl);
+}
