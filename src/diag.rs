@@ -135,6 +135,8 @@ codes! {
     BadArityDecl = "N014",
     /// a pass kind without a `grid` naming one of its field inputs, or a `grid` on another stage
     BadPassGrid = "N015",
+    /// a bad `[empty_space]` (window, tables, opacity) or `transparent_noop` declaration
+    BadSkipDecl = "N016",
     /// the body does not match its stage contract (naga's message, with the body line)
     ContractMismatch = "N020",
 }

@@ -66,6 +66,9 @@ pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) 
     );
     o.push(&globals(plan.volumes.len()), Origin::Generated { node: None });
     o.push(&gradient_globals(&super::plan::gradient_slots(&plan.chains)), Origin::Generated { node: None });
+    if plan.skip {
+        o.push(&crate::registry::contract::skip_globals(), Origin::Generated { node: None });
+    }
     for (j, pass) in plan.passes.iter().filter(|p| p.writes == "texture").enumerate() {
         o.push(&format!("@group(3) @binding({j}) var {}: texture_2d<f32>;\n", pass.name), Origin::Generated { node: pass.node });
     }
@@ -540,6 +543,32 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, r
     o.line(2, "}", Some(v));
 }
 
+/// Empty-space skipping (`plan.skip`): while every chain's sample at t lies
+/// in an empty region of its brick grid (or outside its box), jump to the
+/// first sample of the grid a + (k + jit)·step past where the nearest of
+/// those regions ends, counting the samples jumped as `index` would have.
+/// The jumps run in a loop of their own before the sample body: a software
+/// rasterizer (lavapipe) executes every branch of a body for all lanes, so a
+/// jump that took a whole body iteration would cost a full sample.
+fn emit_skip(o: &mut Out, plan: &Plan) {
+    o.line(3, "if (frame.options.y > 0.5) {", None);
+    o.line(4, "loop {", None);
+    o.line(5, "if (t > t_end || index >= max_samples) { break; }", None);
+    o.line(5, "var until = T_FAR;", None);
+    for (c, chain) in plan.chains.iter().enumerate() {
+        let k = chain.volume_slot;
+        o.line(5, &format!("until = min(until, empty_until({c}u, o{c}, d{c}, t, b{c}, frame.volumes[{k}].dims.xyz));"), Some(chain.volume));
+    }
+    o.line(5, "if (until <= t) { break; }", None);
+    o.line(5, "let kn = min(max(u32(min(ceil((until - a) / step - jit), 4194304.0)), k + 1u), max(k_end, k + 1u));", None);
+    o.line(5, "skipped += kn - k;", None);
+    o.line(5, "index += kn - k;", None);
+    o.line(5, "k = kn;", None);
+    o.line(5, "t = a + (f32(k) + jit) * step;", None);
+    o.line(4, "}", None);
+    o.line(3, "}", None);
+}
+
 fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     let n = plan.chains.len();
@@ -659,14 +688,29 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(1, &format!("var st = n{comp}_composite_init(params.n{comp});"), Some(comp));
     o.line(1, "var index = 0u;", None);
     o.line(1, "var done = false;", None);
+    if plan.skip {
+        // For `frame.options.z` (bench statistics): samples run and samples skipped.
+        o.line(1, "var evaluated = 0u;", None);
+        o.line(1, "var skipped = 0u;", None);
+    }
     o.line(1, "for (var iv = 0u; iv < ivs.count && !done; iv++) {", None);
     o.line(2, "// Skip the samples before any chain is active.", None);
     o.line(2, "let a = ivs.a[iv];", None);
     o.line(2, "let t_end = min(ivs.b[iv], amax);", None);
     o.line(2, "var k = u32(max(ceil((amin - a) / step - jit), 0.0));", None);
+    if plan.skip {
+        o.line(2, "// The first k past this piece: a jump never counts samples beyond it.", None);
+        o.line(2, "let k_end = u32(max(floor((t_end - a) / step - jit) + 1.0, 0.0));", None);
+    }
     o.line(2, "loop {", None);
-    o.line(3, "let t = a + (f32(k) + jit) * step;", None);
+    o.line(3, if plan.skip { "var t = a + (f32(k) + jit) * step;" } else { "let t = a + (f32(k) + jit) * step;" }, None);
+    if plan.skip {
+        emit_skip(o, plan);
+    }
     o.line(3, "if (t > t_end || index >= max_samples) { break; }", None);
+    if plan.skip {
+        o.line(3, "evaluated += 1u;", None);
+    }
     o.line(3, "let pos = ray.origin + t * ray.dir;", None);
     for sec in &plan.sections {
         emit_section_composite(o, plan, *sec, comp, &format!("t >= st{sec}"), 3, reg);
@@ -699,6 +743,14 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     // Sections behind every sample still show (unless the ray is already opaque).
     for sec in &plan.sections {
         emit_section_composite(o, plan, *sec, comp, "true", 1, reg);
+    }
+    if plan.skip {
+        o.line(1, "if (frame.options.z > 0.5) {", None);
+        o.line(2, "// Statistics instead of colour: samples run (r, g) and skipped (b, a), 16 bits each.", None);
+        o.line(2, "let e = min(evaluated, 65535u);", None);
+        o.line(2, "let s = min(skipped, 65535u);", None);
+        o.line(2, "return vec4f(f32(e & 255u), f32(e >> 8u), f32(s & 255u), f32(s >> 8u)) / 255.0;", None);
+        o.line(1, "}", None);
     }
     o.line(1, &format!("let result = n{comp}_composite_finish(st, params.n{comp});"), Some(comp));
     o.line(1, "let bg = frame.background;", None);

@@ -50,6 +50,11 @@ pub struct Plan {
     /// Rows of the transfer-function atlas, in row order.
     pub luts: Vec<LutSlot>,
     pub bindings: Vec<Binding>,
+    /// Empty-space skipping: every chain's classify declares `[empty_space]`
+    /// and every colour operation, the combine and the composite are
+    /// `transparent_noop`, so the ray caster may jump over samples that no
+    /// chain can make visible (the `skip_grid` binding; `scene.skip` turns it off).
+    pub skip: bool,
     /// Hex digest of the structure (kinds, bodies, wiring, slot counts).
     pub structure_hash: String,
 }
@@ -437,6 +442,20 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
     }
     passes.push(PassPlan { name: "raycast".into(), node: None, writes: "image".into() });
 
+    let skip = !chains.is_empty()
+        && colour_extras.is_empty()
+        && kind_of(combine).transparent_noop
+        && kind_of(composite).transparent_noop
+        && chains.iter().all(|c| kind_of(c.classify).empty_space.is_some() && c.colour_ops.iter().all(|op| kind_of(*op).transparent_noop));
+    if skip {
+        bindings.push(Binding {
+            group: 0,
+            binding: 3,
+            name: "skip_grid".into(),
+            what: "storage array<u32>: per chain, each brick's distance to the nearest brick it may be visible in".into(),
+        });
+    }
+
     // The prelude is part of the structure: a shader built against another
     // prelude must never be taken from the cache.
     let mut structure = format!("prelude:{}\n", blake3::hash(crate::registry::contract::PRELUDE.as_bytes()).to_hex());
@@ -450,7 +469,10 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
             structure.push_str(&format!("  res {}\n", r.name));
         }
     }
-    structure.push_str(&format!("{chains:?}|{combine}|{composite}|{ray:?}|{intervals:?}|{sections:?}|{per_ray:?}|{}\n", volumes.len()));
+    structure.push_str(&format!(
+        "{chains:?}|{combine}|{composite}|{ray:?}|{intervals:?}|{sections:?}|{per_ray:?}|{}|skip {skip}\n",
+        volumes.len()
+    ));
     if !colour_extras.is_empty() {
         structure.push_str(&format!("colour extras {colour_extras:?}\n"));
     }
@@ -476,6 +498,7 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
         uniform,
         luts,
         bindings,
+        skip,
         structure_hash,
     })
 }

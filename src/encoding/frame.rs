@@ -42,6 +42,8 @@ pub struct FrameData {
     pub jitter: bool,
     /// Empty-space skipping on (where the shader has it).
     pub skip: bool,
+    /// Return each pixel's sample counts instead of its colour (shaders that skip).
+    pub statistics: bool,
     pub volumes: Vec<VolumeGeom>,
 }
 
@@ -110,6 +112,7 @@ pub fn frame_data_with(cam: &Camera, scene: &Scene, volumes: &[&Volume], size: [
         max_samples,
         jitter: scene.jitter,
         skip: scene.skip,
+        statistics: false,
         volumes: geoms,
     }
 }
@@ -145,7 +148,8 @@ pub struct FrameHeader {
     pub background: [f32; 4],
     /// x: sample distance (mm); y: opacity reference length (mm); z: samples per ray at most.
     pub step: [f32; 4],
-    /// x: 1 to jitter the samples per pixel ([`super::jitter`]); y: 1 to skip empty space.
+    /// x: 1 to jitter the samples per pixel ([`super::pixel_jitter`]); y: 1 to skip
+    /// empty space; z: 1 to return sample counts instead of colour.
     pub options: [f32; 4],
 }
 
@@ -166,7 +170,7 @@ impl FrameData {
             size: [w, h, 1.0 / w, 1.0 / h],
             background: self.background,
             step: [self.step_mm, self.opacity_unit, self.max_samples as f32, 0.0],
-            options: [f32::from(u8::from(self.jitter)), f32::from(u8::from(self.skip)), 0.0, 0.0],
+            options: [f32::from(u8::from(self.jitter)), f32::from(u8::from(self.skip)), f32::from(u8::from(self.statistics)), 0.0],
         }
     }
 

@@ -249,6 +249,42 @@ pub fn globals(volume_slots: usize) -> String {
     globals_for(&(0..volume_slots).collect::<Vec<_>>())
 }
 
+/// Edge of a skipping brick, in voxels: the grid the CPU side
+/// (`crate::encoding::skip`) builds and `empty_until` walks.
+pub const SKIP_BRICK: usize = 4;
+
+/// The empty-space skipping grid and its lookup, for shaders whose plan
+/// skips (see `crate::encoding::skip` for the data and what it guarantees).
+pub fn skip_globals() -> String {
+    let brick = SKIP_BRICK;
+    let inv = 1.0 / SKIP_BRICK as f32;
+    format!(
+        r#"@group(0) @binding(3) var<storage, read> skip_grid: array<u32>;
+
+// Up to which t the samples of chain `c` (ray o + t·d in its voxel space,
+// `box` its entry and exit of the chain's box of `dims` voxels) are all
+// transparent, from the sample at t; t itself when that sample may be visible.
+fn empty_until(c: u32, o: vec3f, d: vec3f, t: f32, box: vec2f, dims: vec3f) -> f32 {{
+    if (t < box.x) {{ return box.x; }}
+    if (t > box.y) {{ return T_FAR; }}
+    let v = o + t * d;
+    if (any(v < vec3f(-0.5)) || any(v > dims - vec3f(0.5))) {{ return t; }}
+    let bricks = (vec3u(dims) + vec3u({brick}u - 1u)) / {brick}u;
+    let b = min(vec3u(max(floor(v * {inv:?}), vec3f(0.0))), bricks - vec3u(1u));
+    let i = b.x + bricks.x * (b.y + bricks.y * b.z);
+    let dist = (skip_grid[skip_grid[c] + i / 4u] >> (8u * (i % 4u))) & 255u;
+    if (dist == 0u) {{ return t; }}
+    // Every brick within dist − 1 of b is empty: the ray may cross that cube.
+    let r = f32(dist - 1u);
+    let lo = (vec3f(b) - vec3f(r)) * {brick}.0;
+    let hi = (vec3f(b) + vec3f(r + 1.0)) * {brick}.0;
+    let exit = select(vec3f(T_FAR), max((lo - o) / d, (hi - o) / d), abs(d) > vec3f(1e-20));
+    return min(exit.x, min(exit.y, exit.z));
+}}
+"#
+    )
+}
+
 /// [`globals`] declaring only the volume slots `slots` (a pass module must
 /// not see the volume it writes as a sampled texture).
 pub fn globals_for(slots: &[usize]) -> String {

@@ -83,11 +83,33 @@ pub struct NodeKind {
     /// A pass kind: the extra input whose grid (and placement, through its
     /// transforms) the volume it computes lives on.
     pub grid: Option<String>,
+    /// A classify kind whose opacity is a table of the windowed value (scaled
+    /// by an opacity parameter): the ray caster may skip a brick whose value
+    /// range every listed table is transparent over (`[empty_space]`).
+    pub empty_space: Option<EmptySpace>,
+    /// Shade and modulate kinds: a transparent colour stays transparent;
+    /// combine kinds: transparent inputs combine to a transparent colour;
+    /// composite kinds: a transparent sample changes nothing. Empty-space
+    /// skipping needs it of every such node on the way to the pixel.
+    pub transparent_noop: bool,
     /// WGSL source of the body (empty for the `volume` source, whose sampling
     /// code is generated).
     pub body: String,
     pub manifest_path: PathBuf,
     pub body_path: PathBuf,
+}
+
+/// What `[empty_space]` declares: the sample's windowed value
+/// x = window01(value, centre, width) picks texels of each table, and its
+/// opacity is the table's alpha there times the opacity parameter (1 without
+/// one). Where every table has zero alpha over a value range, every sample
+/// in that range is transparent.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EmptySpace {
+    /// The window's centre and width parameters.
+    pub window: (String, String),
+    /// (LUT resource, opacity parameter).
+    pub tables: Vec<(String, Option<String>)>,
 }
 
 impl NodeKind {
@@ -139,6 +161,26 @@ struct RawManifest {
     arity: Option<[u32; 2]>,
     /// For pass kinds: the field input whose grid the computed volume takes.
     grid: Option<String>,
+    /// Classify kinds: how a value range tells that every sample is transparent.
+    empty_space: Option<RawEmptySpace>,
+    /// Shade, modulate, combine and composite kinds: a transparent sample
+    /// passes through unchanged (see `NodeKind::transparent_noop`).
+    #[serde(default)]
+    transparent_noop: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEmptySpace {
+    window: [String; 2],
+    tables: Vec<RawEmptyTable>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEmptyTable {
+    table: String,
+    opacity: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -483,6 +525,47 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
             None
         }
     };
+    let empty_space = match raw.empty_space {
+        None => None,
+        Some(_) if stage != Stage::Classify => {
+            diags.push(Diagnostic::new(Code::BadSkipDecl, path, "only classify kinds declare `[empty_space]`"));
+            None
+        }
+        Some(es) => {
+            let f32_param = |name: &str| params.iter().any(|p| p.name == name && p.ty == ParamType::F32);
+            for w in &es.window {
+                if !f32_param(w) {
+                    diags.push(Diagnostic::new(Code::BadSkipDecl, path, format!("`[empty_space]` window `{w}` is not an f32 parameter")));
+                }
+            }
+            if es.tables.is_empty() {
+                diags.push(Diagnostic::new(Code::BadSkipDecl, path, "`[empty_space]` lists no tables"));
+            }
+            for t in &es.tables {
+                if !resources.iter().any(|r| r.name == t.table && matches!(r.ty, ResourceType::Lut1d | ResourceType::Lut2d)) {
+                    diags.push(Diagnostic::new(
+                        Code::BadSkipDecl,
+                        path,
+                        format!("`[empty_space]` table `{}` is not a lut1d or lut2d resource", t.table),
+                    ));
+                }
+                if let Some(o) = &t.opacity
+                    && !f32_param(o)
+                {
+                    diags.push(Diagnostic::new(Code::BadSkipDecl, path, format!("`[empty_space]` opacity `{o}` is not an f32 parameter")));
+                }
+            }
+            let [c, w] = es.window;
+            Some(EmptySpace { window: (c, w), tables: es.tables.into_iter().map(|t| (t.table, t.opacity)).collect() })
+        }
+    };
+    if raw.transparent_noop && !matches!(stage, Stage::Shade | Stage::Modulate | Stage::Combine | Stage::Composite) {
+        diags.push(Diagnostic::new(
+            Code::BadSkipDecl,
+            path,
+            "only shade, modulate, combine and composite kinds declare `transparent_noop`",
+        ));
+    }
     if !diags.is_empty() {
         return Err(diags);
     }
@@ -497,6 +580,8 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
         has_focal,
         has_pass,
         grid: raw.grid,
+        empty_space,
+        transparent_noop: raw.transparent_noop,
         arity,
         name: raw.kind,
         stage,

@@ -20,11 +20,13 @@ mod device;
 mod prepass;
 mod raycast;
 mod resources;
+mod skip;
 mod volume_pass;
 
 pub use against::HandWritten;
 pub use device::Gpu;
 pub use resources::VolumeCache;
+pub use skip::SampleCounts;
 
 use crate::compile::{Compiled, Plan};
 use crate::diag::{Diagnostic, Diagnostics};
@@ -102,6 +104,10 @@ pub struct Prepared {
     size: [u32; 2],
     /// Pre-pass textures (none without pre-passes); drawing needs only `&self`, hence the lock.
     pass_targets: std::sync::Mutex<Option<prepass::PassTargets>>,
+    /// Empty-space skipping's grid (plans that skip).
+    skip: Option<skip::SkipState>,
+    /// The next frame returns sample counts instead of colour (`sample_counts`).
+    statistics: std::sync::atomic::AtomicBool,
 }
 
 impl Prepared {
@@ -251,6 +257,7 @@ impl Renderer {
         });
         let lut_view = lut.create_view(&wgpu::TextureViewDescriptor::default());
         let masks = volume_pass::mask_states(device, &compiled.plan, encoding::frame_size(volumes.len()));
+        let skip = compiled.plan.skip.then(|| skip::SkipState::new(device, &compiled.plan, &volumes));
         let stand_in = resources::stand_in_gradient(&self.gpu).create_view(&wgpu::TextureViewDescriptor::default());
         let slots = slot_textures
             .into_iter()
@@ -273,6 +280,8 @@ impl Renderer {
             bind_groups: Vec::new(),
             size: [0, 0],
             pass_targets: std::sync::Mutex::new(None),
+            skip,
+            statistics: std::sync::atomic::AtomicBool::new(false),
         };
         p.bind_groups = self.bind_groups(&p)?;
         self.update(&mut p, g, reg)?;
@@ -303,6 +312,7 @@ impl Renderer {
                 wgpu::Extent3d { width: encoding::LUT_WIDTH as u32, height: 1, depth_or_array_layers: 1 },
             );
         }
+        self.sync_skip(p, g, reg, &times, &rows)?;
         p.size = [0, 0]; // camera or scene settings may have changed: rewrite the frame uniform
         // Masks last: their compute modules read the parameters just written.
         self.sync_masks(p, g, reg, &times)?;

@@ -104,6 +104,11 @@ pub(super) fn build_pipeline(device: &wgpu::Device, c: &Compiled) -> Result<Cach
                 },
                 multisampled: false,
             },
+            naga::TypeInner::Array { .. } if matches!(var.space, naga::AddressSpace::Storage { .. }) => wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
             other => return Err(RenderError::Gpu(format!("unsupported binding type {other:?}"))),
         };
         groups.entry(b.group).or_default().push(wgpu::BindGroupLayoutEntry {
@@ -148,6 +153,10 @@ impl Renderer {
                 let resource = match var.name.as_deref() {
                     Some("frame") => p.frame_buf.as_entire_binding(),
                     Some("params") => p.params_buf.as_entire_binding(),
+                    Some("skip_grid") => match &p.skip {
+                        Some(s) => s.buffer.as_entire_binding(),
+                        None => return Err(RenderError::Gpu("the shader skips empty space but no skip grid was made".into())),
+                    },
                     Some("lut_atlas") => wgpu::BindingResource::TextureView(&p.lut_view),
                     Some(name) if name.starts_with("vol") => wgpu::BindingResource::TextureView(&p.slots[slot("vol", name)?].view),
                     Some(name) if name.starts_with("grad") => {
@@ -168,7 +177,8 @@ impl Renderer {
 
     fn write_frame(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) {
         let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-        let f = encoding::frame_data(g, &p.compiled.plan, &vols, size);
+        let mut f = encoding::frame_data(g, &p.compiled.plan, &vols, size);
+        f.statistics = p.statistics.load(std::sync::atomic::Ordering::Relaxed);
         self.gpu.queue.write_buffer(&p.frame_buf, 0, &encoding::frame_bytes(&f));
     }
 

@@ -25,6 +25,7 @@ mod objects;
 mod peeling;
 mod pick;
 mod render_gpu;
+mod skipping;
 mod skull_mask;
 mod time_series;
 mod viewer;

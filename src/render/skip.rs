@@ -1,0 +1,101 @@
+//! Empty-space skipping on the GPU: a prepared graph's `skip_grid` storage
+//! buffer and the brick ranges it is computed from (`crate::encoding::skip`).
+//! The ranges are computed once per chain volume (again when a 4D volume's
+//! time moves); the grid is recomputed and rewritten on every update, since
+//! tables, windows and opacities decide it — a buffer write, never a pipeline.
+
+use super::{Prepared, RenderError, Renderer};
+use crate::compile::Plan;
+use crate::encoding::skip::{BrickRanges, brick_dims, skip_grid, skip_words};
+use crate::graph::SceneGraph;
+use crate::registry::Registry;
+use crate::volume::Volume;
+use std::sync::Arc;
+
+pub(super) struct SkipState {
+    pub buffer: wgpu::Buffer,
+    /// Per volume slot a chain reads: the time its ranges were computed at, and the ranges.
+    ranges: Vec<Option<(f32, BrickRanges)>>,
+}
+
+impl SkipState {
+    /// The buffer, sized for the plan's chains over `volumes`; ranges come with the first update.
+    pub fn new(device: &wgpu::Device, plan: &Plan, volumes: &[Arc<Volume>]) -> SkipState {
+        let grids: Vec<Vec<u8>> = plan
+            .chains
+            .iter()
+            .map(|c| {
+                let [bx, by, bz] = brick_dims(volumes[c.volume_slot].dims);
+                vec![0u8; bx * by * bz]
+            })
+            .collect();
+        let words = skip_words(&grids).len() as u64;
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("skip grid"),
+            size: 4 * words,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        SkipState { buffer, ranges: vec![None; volumes.len()] }
+    }
+}
+
+/// Samples one frame's rays ran and jumped over (empty-space skipping's
+/// statistics, from the shader itself).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct SampleCounts {
+    pub evaluated: u64,
+    pub skipped: u64,
+}
+
+impl SampleCounts {
+    /// The share of samples skipped (0 when there were none).
+    pub fn skipped_fraction(&self) -> f64 {
+        let all = self.evaluated + self.skipped;
+        if all == 0 { 0.0 } else { self.skipped as f64 / all as f64 }
+    }
+}
+
+impl Renderer {
+    /// Renders one frame of `size` in statistics mode and sums each pixel's
+    /// samples run and skipped; None when the plan does not skip.
+    pub fn sample_counts(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) -> Result<Option<SampleCounts>, RenderError> {
+        if !p.compiled.plan.skip {
+            return Ok(None);
+        }
+        p.statistics.store(true, std::sync::atomic::Ordering::Relaxed);
+        let img = self.render_image(p, g, size);
+        p.statistics.store(false, std::sync::atomic::Ordering::Relaxed);
+        let mut counts = SampleCounts::default();
+        for px in img?.pixels() {
+            let [r, gg, b, a] = px.0.map(u64::from);
+            counts.evaluated += r + 256 * gg;
+            counts.skipped += b + 256 * a;
+        }
+        Ok(Some(counts))
+    }
+
+    /// Brings the skip grid up to date with `g` (`rows`: the LUT atlas just written).
+    pub(super) fn sync_skip(
+        &self,
+        p: &mut Prepared,
+        g: &SceneGraph,
+        reg: &Registry,
+        times: &[f32],
+        rows: &[Vec<[f32; 4]>],
+    ) -> Result<(), RenderError> {
+        let Some(state) = p.skip.as_mut() else { return Ok(()) };
+        for c in &p.compiled.plan.chains {
+            let k = c.volume_slot;
+            let v = &p.volumes[k];
+            let t = v.clamp_time(times[k]);
+            if state.ranges[k].as_ref().is_none_or(|(held, _)| *held != t) {
+                state.ranges[k] = Some((t, BrickRanges::of(&v.time_f32(t), v.dims)));
+            }
+        }
+        let ranges: Vec<Option<&BrickRanges>> = state.ranges.iter().map(|r| r.as_ref().map(|(_, b)| b)).collect();
+        let words = skip_grid(&p.compiled.plan, g, reg, &ranges, rows).map_err(RenderError::Graph)?;
+        self.gpu.queue.write_buffer(&state.buffer, 0, bytemuck::cast_slice(&words));
+        Ok(())
+    }
+}
