@@ -8,6 +8,7 @@
 pub mod emit;
 mod layout;
 pub mod plan;
+pub mod prelude;
 pub mod validate;
 mod wiring;
 

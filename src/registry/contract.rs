@@ -428,7 +428,7 @@ fn reserved(name: &str) -> bool {
 
 /// A WGSL token as far as renaming cares: identifiers, and everything else.
 #[derive(Debug, PartialEq)]
-enum Token<'a> {
+pub enum Token<'a> {
     Ident(&'a str),
     Comment(&'a str),
     Other(&'a str),
@@ -436,8 +436,9 @@ enum Token<'a> {
 
 /// Splits WGSL into identifiers and other text (comments, numbers,
 /// punctuation and whitespace are `Other`), so renaming never touches a
-/// comment or a number such as `1e5`.
-fn tokens(src: &str) -> Vec<Token<'_>> {
+/// comment or a number such as `1e5`. The tokens are consecutive slices
+/// of `src` and cover all of it.
+pub fn tokens(src: &str) -> Vec<Token<'_>> {
     let bytes = src.as_bytes();
     let mut out = Vec::new();
     let mut i = 0;
