@@ -33,7 +33,9 @@ use super::ports::{PortSpec, PortType};
 use crate::diag::{Code, Diagnostic, Diagnostics, line_col};
 use std::collections::BTreeSet;
 
-/// The fixed prelude (types and helpers) every compiled shader starts with.
+/// The fixed prelude (types and helpers) every body may use. A compiled
+/// shader holds the items of it that its code reaches
+/// (`crate::compile::prelude`); a body's contract check sees all of it.
 pub const PRELUDE: &str = include_str!("../wgsl/prelude.wgsl");
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]

@@ -27,9 +27,7 @@ fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
 // (`NV`, the number of volume slots, is declared just above by the compiler.)
 
 const MAX_INTERVALS: u32 = 4u;
-const T_FAR: f32 = 3.4e38;
 const LUT_WIDTH: u32 = 256u;
-const PI: f32 = 3.14159265358979;
 
 // A ray in world millimetres; `dir` has unit length, so `t` is in mm.
 struct Ray {
@@ -42,15 +40,6 @@ struct Ray {
 // invocation shades; set first thing by every fragment entry point, for
 // per-ray bodies that read a pass texture at their pixel.
 var<private> frag_pixel: vec2f;
-
-// A volume a per-ray body (interval, ray, section) samples along the ray
-// itself, through `field_value`. Built by the compiler from an extra input.
-struct FieldRef {
-    voxel_from_world: mat4x4f, // voxel index <- world mm (registration included)
-    dims: vec3f,
-    slot: u32,
-    nearest: u32, // 1: nearest-neighbour (label maps), 0: trilinear
-}
 
 // Up to MAX_INTERVALS sorted, disjoint [a, b] ranges of the ray parameter t.
 struct Intervals {
@@ -68,25 +57,6 @@ struct Sample {
     voxel: vec3f,    // continuous voxel index (voxel centres at integers)
     slot: u32,       // which volume slot of the graph
     on_cut: u32,     // 1 when the sample lies on the face cut by a clip node
-}
-
-// What a clip node says about a point: keep it? how far inside (mm)? the cut
-// face's outward normal (used for shading when the sample lies on the cut face).
-struct Clip {
-    keep: bool,
-    dist: f32,
-    normal: vec3f,
-}
-
-// A plane from a control node (e.g. the master clip plane), world mm.
-struct Plane {
-    normal: vec3f,
-    point: vec3f,
-}
-
-// A point from a control node (e.g. a shared focus of attention), world mm.
-struct Point {
-    pos: vec3f,
 }
 
 // What the composite stage sees besides the combined colour.
@@ -109,38 +79,6 @@ struct ObjectHit {
     id: u32,
     mode: u32,
     value: f32,
-}
-
-// Segmented multi-volume rendering (src/objects.rs): an object table in a
-// node's uniform parameters, its TF and label rows in the atlas.
-const MAX_OBJECTS: u32 = 16u;
-const MAX_COMPONENTS: u32 = 32u;
-const OBJECT_LABEL_ROWS: u32 = 256u; // 65536 labels, LUT_WIDTH per row
-
-struct ObjectRecord {
-    info: vec4u,     // x: mode (0 unshaded, 1 shaded, 2 mip, 3 iso), y: first component, z: components, w: visible
-    clip_min: vec4f, // xyz: the object's clip box minimum (world mm); w: iso value (iso mode)
-    clip_max: vec4f, // xyz: clip box maximum; w: opacity
-    boundary: vec4f, // x: boundary iso, y: search steps, z: search step (mm), w: 1 for a blending object
-}
-
-struct ComponentRecord {
-    tf: vec4u,     // x: volume index, y: atlas row (from the resource's first row), z: 1 for a 2D table
-    window: vec4f, // x: window centre, y: window width, z: blend weight, w: gradient magnitude at the table's bottom
-}
-
-struct ObjectTable {
-    count: vec4u, // x: objects (background included), y: components
-    objects: array<ObjectRecord, MAX_OBJECTS>,
-    components: array<ComponentRecord, MAX_COMPONENTS>,
-}
-
-// A screen-space polygon from a `polygon` parameter: `count` vertices (0 or
-// 3..32) in normalized image coordinates ([0, 1]², y down); pts[i] holds
-// vertex 2i in xy and vertex 2i + 1 in zw.
-struct Polygon {
-    count: u32,
-    pts: array<vec4f, 16>,
 }
 
 struct VolumeInfo {
@@ -170,28 +108,6 @@ fn intervals_one(a: f32, b: f32) -> Intervals {
         r.count = 1u;
         r.a[0] = a;
         r.b[0] = b;
-    }
-    return r;
-}
-
-// Appends [a, b] (which must start at or after the last interval) to `r`.
-fn intervals_push(r: ptr<function, Intervals>, a: f32, b: f32) {
-    if (b <= a || (*r).count >= MAX_INTERVALS) {
-        return;
-    }
-    let n = (*r).count;
-    (*r).a[n] = a;
-    (*r).b[n] = b;
-    (*r).count = n + 1u;
-}
-
-// Set intersection of two interval lists (both sorted and disjoint).
-fn intervals_intersect(x: Intervals, y: Intervals) -> Intervals {
-    var r = intervals_empty();
-    for (var i = 0u; i < x.count; i++) {
-        for (var j = 0u; j < y.count; j++) {
-            intervals_push(&r, max(x.a[i], y.a[j]), min(x.b[i], y.b[j]));
-        }
     }
     return r;
 }
@@ -237,54 +153,6 @@ fn intervals_union(x: Intervals, y: Intervals) -> Intervals {
     return r;
 }
 
-// x minus [c0, c1]: cutting by exclusion leaves up to two pieces per interval.
-fn intervals_subtract(x: Intervals, c0: f32, c1: f32) -> Intervals {
-    if (c1 < c0) { return x; }
-    var r = intervals_empty();
-    for (var i = 0u; i < x.count; i++) {
-        intervals_push(&r, x.a[i], min(x.b[i], c0));
-        intervals_push(&r, max(x.a[i], c1), x.b[i]);
-    }
-    return r;
-}
-
-fn intervals_contains(x: Intervals, t: f32) -> bool {
-    for (var i = 0u; i < x.count; i++) {
-        if (t >= x.a[i] && t <= x.b[i]) { return true; }
-    }
-    return false;
-}
-
-// Entry and exit t of a ray through a sphere; t0 > t1 when it misses.
-fn ray_sphere(origin: vec3f, dir: vec3f, center: vec3f, radius: f32) -> vec2f {
-    let oc = origin - center;
-    let b = dot(oc, dir);
-    let disc = b * b - (dot(oc, oc) - radius * radius);
-    if (disc < 0.0) { return vec2f(1.0, -1.0); }
-    let h = sqrt(disc);
-    return vec2f(-b - h, -b + h);
-}
-
-// The t-range where a ray lies in the half-space dot(n, x) <= d
-// (-T_FAR / T_FAR for an unbounded end; x > y when it never does).
-fn ray_halfspace(origin: vec3f, dir: vec3f, n: vec3f, d: f32) -> vec2f {
-    let e = dot(n, origin) - d;
-    let f = dot(n, dir);
-    if (f > 0.0) { return vec2f(-T_FAR, -e / f); }
-    if (f < 0.0) { return vec2f(-e / f, T_FAR); }
-    return select(vec2f(1.0, -1.0), vec2f(-T_FAR, T_FAR), e <= 0.0);
-}
-
-// A cutting object met by the ray on [c.x, c.y] (c.x > c.y: missed):
-// mode 0 (inclusion) keeps that segment, mode 1 (exclusion) removes it.
-fn cut_object(ivs: Intervals, c: vec2f, mode: u32) -> Intervals {
-    if (mode == 0u) {
-        if (c.x > c.y) { return intervals_empty(); }
-        return intervals_intersect(ivs, intervals_one(c.x, c.y));
-    }
-    return intervals_subtract(ivs, c.x, c.y);
-}
-
 // A sample's opacity for a sample distance `step` (mm), corrected against the
 // scene's opacity reference length so the result does not depend on the step.
 fn step_opacity(alpha: f32, step: f32) -> f32 {
@@ -298,111 +166,6 @@ fn step_opacity(alpha: f32, step: f32) -> f32 {
 // Front-to-back "over": colour `c` with (corrected) opacity `a` behind `acc` (premultiplied).
 fn composite_over(acc: vec4f, c: vec4f, a: f32) -> vec4f {
     return acc + (1.0 - acc.a) * vec4f(c.rgb * a, a);
-}
-
-// Vertex i of a polygon, in pixels of an image of `size` pixels.
-fn polygon_vertex(pts: ptr<function, array<vec4f, 16>>, i: u32, size: vec2f) -> vec2f {
-    let q = (*pts)[i / 2u];
-    return select(q.xy, q.zw, (i & 1u) == 1u) * size;
-}
-
-// Even-odd rule: does the polygon contain `pixel` (framebuffer coordinates,
-// centres at +0.5) of an image of `size` pixels? In pixels, and with the
-// edge crossing compared without a division, so a pixel centre that lies
-// off the edge by more than rounding is decided the same everywhere.
-// A polygon of fewer than 3 vertices contains nothing.
-fn polygon_contains(poly: Polygon, pixel: vec2f, size: vec2f) -> bool {
-    let n = min(poly.count, 32u);
-    if (n < 3u) { return false; }
-    var pts = poly.pts;
-    var inside = false;
-    var j = n - 1u;
-    for (var i = 0u; i < n; i++) {
-        let a = polygon_vertex(&pts, i, size);
-        let b = polygon_vertex(&pts, j, size);
-        if ((a.y > pixel.y) != (b.y > pixel.y)) {
-            // pixel.x < the edge's x at pixel.y, times (b.y - a.y).
-            let lhs = (pixel.x - a.x) * (b.y - a.y);
-            let rhs = (b.x - a.x) * (pixel.y - a.y);
-            if ((b.y > a.y && lhs < rhs) || (b.y < a.y && lhs > rhs)) { inside = !inside; }
-        }
-        j = i;
-    }
-    return inside;
-}
-
-// Skull peeling's state machine (Beyer §5.2), shared by the skull-peeling
-// composite and the view-independent skull mask pass. phase: 0 before the
-// skin, 1 between skin and bone (accumulating, may be peeled), 2 inside bone,
-// 3 behind bone (accumulating the brain), 4 no bone in front of the brain
-// (T1): plain front-to-back from the skin on.
-struct SkullPeel {
-    acc: vec4f,       // premultiplied
-    phase: u32,
-    // Distances count samples (index differences times the step), so a
-    // threshold that falls on the sample grid decides the same way everywhere.
-    skin_index: u32,  // sample number of the first skin sample
-    exit_index: u32,  // sample number where the ray last left bone
-    exit_acc: vec4f,  // the accumulation at that point (T2 drops what follows)
-}
-
-// The CT values that decide skin and bone, and the T1 / T2 extensions (mm, 0: off).
-struct SkullThresholds {
-    bone: f32,
-    skin: f32,
-    t1: f32,
-    t2: f32,
-}
-
-fn skull_peel_init() -> SkullPeel {
-    return SkullPeel(vec4f(0.0), 0u, 0u, 0u, vec4f(0.0));
-}
-
-// One sample: straight colour `c`, the CT value `bone` there. Accumulates
-// `c` unless the sample is bone (or the tissue between two pieces of one bone).
-fn skull_peel_step(st: ptr<function, SkullPeel>, c: vec4f, ctx: SampleCtx, bone: f32, th: SkullThresholds) {
-    let is_bone = bone > th.bone;
-    if ((*st).phase == 0u) {
-        if (bone <= th.skin && !is_bone) {
-            // in front of the skin: nothing dense, but keep what is there
-            (*st).acc = composite_over((*st).acc, c, step_opacity(c.a, ctx.step));
-            return;
-        }
-        (*st).phase = 1u;
-        (*st).skin_index = ctx.index;
-    }
-    if ((*st).phase == 1u) {
-        if (th.t1 > 0.0 && f32(ctx.index - (*st).skin_index) * ctx.step > th.t1) {
-            (*st).phase = 4u; // no bone near the skin: none in front of the brain
-        } else if (is_bone) {
-            (*st).acc = vec4f(0.0);
-            (*st).phase = 2u;
-            return;
-        }
-    }
-    if ((*st).phase == 2u) {
-        if (is_bone) { return; }
-        (*st).phase = 3u;
-        (*st).exit_index = ctx.index;
-        (*st).exit_acc = (*st).acc;
-    }
-    if ((*st).phase == 3u && is_bone) {
-        if (th.t2 > 0.0 && f32(ctx.index - (*st).exit_index) * ctx.step <= th.t2) {
-            (*st).acc = (*st).exit_acc; // the same bone: drop the tissue in between
-            (*st).phase = 2u;
-            return;
-        }
-    }
-    (*st).acc = composite_over((*st).acc, c, step_opacity(c.a, ctx.step));
-}
-
-// Whether nothing can reset the accumulation any more, so early termination
-// may end the ray: not before the bone (opaque skin must not end the ray
-// before the skull resets it), not within T2 of the bone's exit (a bone met
-// there drops what was gathered since: the diploe between the skull's
-// tables), but behind the bone once T2 has passed, or with no bone in front (T1).
-fn skull_peel_settled(st: SkullPeel, ctx: SampleCtx, th: SkullThresholds) -> bool {
-    return st.phase == 4u || (st.phase == 3u && (th.t2 <= 0.0 || f32(ctx.index - st.exit_index) * ctx.step > th.t2));
 }
 
 // The smallest gradient (value units per mm) that has a direction, for a
@@ -421,88 +184,6 @@ fn rotation_xyz(deg: vec3f) -> mat3x3f {
     let ry = mat3x3f(vec3f(cy, 0.0, -sy), vec3f(0.0, 1.0, 0.0), vec3f(sy, 0.0, cy));
     let rz = mat3x3f(vec3f(cz, sz, 0.0), vec3f(-sz, cz, 0.0), vec3f(0.0, 0.0, 1.0));
     return rz * ry * rx;
-}
-
-// A volume's value at a world point, 0 outside its grid (see FieldRef).
-fn field_value(f: FieldRef, world: vec3f) -> f32 {
-    let v = (f.voxel_from_world * vec4f(world, 1.0)).xyz;
-    if (any(v < vec3f(-0.5)) || any(v > f.dims - vec3f(0.5))) { return 0.0; }
-    return field_fetch(f.slot, v, f.nearest == 1u);
-}
-
-// A FieldRef that samples nothing (an unconnected optional input): dims 0, so
-// field_value is 0 everywhere.
-fn field_none() -> FieldRef {
-    return FieldRef(mat4x4f(), vec3f(0.0), 0xffffffffu, 0u);
-}
-
-// The same field, nearest-neighbour sampled (labels are exact integers).
-fn field_nearest(f: FieldRef) -> FieldRef {
-    var r = f;
-    r.nearest = 1u;
-    return r;
-}
-
-// World-space gradient (value units per mm) of a field at a world point: the
-// central differences at the eight voxels around it, interpolated
-// trilinearly (the chains' cell_gradient, from 48 exact voxel fetches, so a
-// plateau of equal voxels has exactly no gradient), edges clamped; zero
-// outside the grid.
-fn field_gradient(f: FieldRef, world: vec3f) -> vec3f {
-    let v = (f.voxel_from_world * vec4f(world, 1.0)).xyz;
-    if (any(v < vec3f(-0.5)) || any(v > f.dims - vec3f(0.5))) { return vec3f(0.0); }
-    let b = floor(v);
-    let fr = v - b;
-    var acc = vec3f(0.0);
-    for (var n = 0u; n < 8u; n++) {
-        let o = vec3f(f32(n & 1u), f32((n >> 1u) & 1u), f32((n >> 2u) & 1u));
-        let p = b + o;
-        // Voxel values: nearest fetches at voxel centres.
-        let g = 0.5 * vec3f(
-            field_fetch(f.slot, p + vec3f(1.0, 0.0, 0.0), true) - field_fetch(f.slot, p - vec3f(1.0, 0.0, 0.0), true),
-            field_fetch(f.slot, p + vec3f(0.0, 1.0, 0.0), true) - field_fetch(f.slot, p - vec3f(0.0, 1.0, 0.0), true),
-            field_fetch(f.slot, p + vec3f(0.0, 0.0, 1.0), true) - field_fetch(f.slot, p - vec3f(0.0, 0.0, 1.0), true),
-        );
-        let w = select(1.0 - fr, fr, o > vec3f(0.5));
-        acc += w.x * w.y * w.z * g;
-    }
-    let m = f.voxel_from_world;
-    return transpose(mat3x3f(m[0].xyz, m[1].xyz, m[2].xyz)) * acc;
-}
-
-// The unit shading normal of a gradient of volume slot `slot` (zero below
-// the rounding floor, as for the chains' own gradients).
-fn field_normal(slot: u32, g: vec3f) -> vec3f {
-    let len = length(g);
-    return select(vec3f(0.0), -g / len, len > normal_floor(frame.volumes[min(slot, NV - 1u)].range));
-}
-
-// The object index of a label through the label table starting at atlas row
-// `base` (65536 labels; others, and negative values, are the background 0).
-fn object_of_label(base: u32, label: f32) -> u32 {
-    let l = round(label);
-    if (l < 0.0 || l > 65535.0) { return 0u; }
-    let i = u32(l);
-    return u32(textureLoad(lut_atlas, vec2u(i & 255u, base + (i >> 8u)), 0).x);
-}
-
-// Unit vector from a world point towards the eye (headlight shading in
-// bodies that have no view direction: orthographic cameras look along
-// frame.forward).
-fn view_dir_at(pos: vec3f) -> vec3f {
-    if (frame.eye.w > 0.5) { return -frame.forward.xyz; }
-    return normalize(frame.eye.xyz - pos);
-}
-
-// Two-sided Blinn-Phong with a headlight (the phong node's arithmetic);
-// a zero normal leaves the colour unshaded.
-fn headlight_phong(c: vec4f, normal: vec3f, view: vec3f, k: vec4f) -> vec4f {
-    if (dot(normal, normal) < 0.25) { return c; }
-    let n = select(-normal, normal, dot(normal, view) >= 0.0);
-    let diff = max(dot(n, view), 0.0);
-    let spec = pow(max(dot(n, view), 0.0), k.w);
-    let rgb = c.rgb * (k.x + k.y * diff) + vec3f(k.z * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
 }
 
 // Entry and exit t of a ray through the box [lo, hi]; t0 > t1 when it misses.
@@ -599,14 +280,6 @@ fn cell_gradient(tex: texture_3d<f32>, cell: Cell) -> vec3f {
     return acc;
 }
 
-// Central-difference gradient in voxel-index space.
-fn voxel_gradient(tex: texture_3d<f32>, v: vec3f) -> vec3f {
-    let dx = voxel_trilinear(tex, v + vec3f(1.0, 0.0, 0.0)) - voxel_trilinear(tex, v - vec3f(1.0, 0.0, 0.0));
-    let dy = voxel_trilinear(tex, v + vec3f(0.0, 1.0, 0.0)) - voxel_trilinear(tex, v - vec3f(0.0, 1.0, 0.0));
-    let dz = voxel_trilinear(tex, v + vec3f(0.0, 0.0, 1.0)) - voxel_trilinear(tex, v - vec3f(0.0, 0.0, 1.0));
-    return 0.5 * vec3f(dx, dy, dz);
-}
-
 // Trilinear interpolation of a precomputed gradient texture (xyz: central
 // differences at the voxel centres, voxel-index units).
 fn voxel_gradient_tex(tex: texture_3d<f32>, v: vec3f) -> vec3f {
@@ -634,24 +307,9 @@ fn lut_lookup(row: u32, x: f32) -> vec4f {
     return mix(textureLoad(lut_atlas, vec2u(i0, row), 0), textureLoad(lut_atlas, vec2u(i1, row), 0), f);
 }
 
-const LUT2D_ROWS: u32 = 64u;
-
-// A 2D table starting at atlas row `base`: x across (value), y down
-// (gradient magnitude), both in [0, 1], bilinear.
-fn lut2d_lookup(base: u32, x: f32, y: f32) -> vec4f {
-    let v = clamp(y, 0.0, 1.0) * f32(LUT2D_ROWS - 1u);
-    let r0 = min(u32(floor(v)), LUT2D_ROWS - 1u);
-    let r1 = min(r0 + 1u, LUT2D_ROWS - 1u);
-    return mix(lut_lookup(base + r0, x), lut_lookup(base + r1, x), v - f32(r0));
-}
-
 // Maps a value through a window (centre, width) to [0, 1].
 fn window01(value: f32, center: f32, width: f32) -> f32 {
     return clamp((value - center) / max(width, 1e-20) + 0.5, 0.0, 1.0);
-}
-
-fn luminance(c: vec3f) -> f32 {
-    return dot(c, vec3f(0.2126, 0.7152, 0.0722));
 }
 
 // General 4x4 inverse (cofactor expansion); used once per ray, not per sample.
