@@ -273,3 +273,112 @@ fn naga_errors_are_mapped_back_to_the_node_and_its_file() {
     assert_eq!(d.node, Some(2), "{d}");
     assert!(d.message.contains("nodes/classify/lut1d.wgsl line 2"), "{}", d.message);
 }
+
+/// A one-chain graph over a constant volume with classify kind `classify`.
+fn one_chain(dir: &Path, classify: &str) -> volgraph::graph::SceneGraph {
+    let mut v = volgraph::phantom::Phantom::centred([8, 8, 8], [1.0; 3]);
+    v.fill(|_, _| 0.5);
+    v.write_nifti(&dir.join("half.nii")).unwrap();
+    let text = G::new(16, "orthographic", [0.0, 0.0, 60.0], [0.0, 1.0, 0.0], "")
+        .node(1, "volume", "", "file = \"half.nii\"")
+        .node(2, classify, "in = 1", "")
+        .node(3, "combine.linear", "in = [2]", "")
+        .node(4, "composite.front_to_back", "in = 3", "")
+        .text;
+    graph_in(dir, &format!("{}.toml", classify.replace('.', "_")), &text)
+}
+
+/// Declares `name` at the start of a line (`fn name(`, `const name:`, `struct name {`).
+fn declares(wgsl: &str, decl: &str) -> bool {
+    wgsl.lines().any(|l| l.starts_with(decl))
+}
+
+/// A shader holds the prelude items its code reaches and no others: a
+/// graph with no 2D table has no `lut2d_lookup` (nor its `LUT2D_ROWS`);
+/// one with a `classify.lut2d` has it and what it calls (`lut_lookup`,
+/// which needs `LUT_WIDTH`), and neither has the polygon or skull-peeling
+/// helpers that no node of theirs uses.
+#[test]
+fn a_shader_holds_only_the_prelude_items_its_code_reaches() {
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    let c1 = volgraph::compile::compile(&one_chain(dir.path(), "classify.lut1d"), &reg).unwrap_or_else(|d| panic!("{}", d.render(&[])));
+    let c2 = volgraph::compile::compile(&one_chain(dir.path(), "classify.lut2d"), &reg).unwrap_or_else(|d| panic!("{}", d.render(&[])));
+    assert!(!declares(&c1.wgsl, "fn lut2d_lookup(") && !declares(&c1.wgsl, "const LUT2D_ROWS:"), "a 1D-only shader has lut2d_lookup");
+    for decl in ["fn lut_lookup(", "const LUT_WIDTH:", "fn window01("] {
+        assert!(declares(&c1.wgsl, decl), "the lut1d shader lacks `{decl}`");
+    }
+    for decl in ["fn lut2d_lookup(", "const LUT2D_ROWS:", "fn lut_lookup(", "const LUT_WIDTH:"] {
+        assert!(declares(&c2.wgsl, decl), "the lut2d shader lacks `{decl}`");
+    }
+    for c in [&c1, &c2] {
+        for decl in ["fn polygon_contains(", "struct Polygon {", "fn skull_peel_step(", "struct SkullPeel {", "const PI:"] {
+            assert!(!declares(&c.wgsl, decl), "a shader that never uses it has `{decl}`");
+        }
+        // What every ray caster needs is there.
+        for decl in ["struct Frame {", "struct VolumeInfo {", "fn camera_ray(", "fn ray_box(", "var<private> frag_pixel:"] {
+            assert!(declares(&c.wgsl, decl), "the shader lacks `{decl}`");
+        }
+    }
+}
+
+/// In every graph's shader and volume pass: the prelude spans are whole
+/// items of the prelude, verbatim, in prelude order, each one its own
+/// `Origin::Prelude` span; and every named item kept is named by code
+/// outside it (no item rides along unnamed).
+#[test]
+fn every_shader_holds_whole_prelude_items_in_order() {
+    use volgraph::compile::{Origin, prelude::prelude};
+    let reg = registry();
+    let p = prelude();
+    // How often each identifier occurs (comments dropped line by line: the
+    // prelude and the generated code have no block comments).
+    let counts = |s: &str| -> std::collections::HashMap<String, usize> {
+        let mut m = std::collections::HashMap::new();
+        for w in s
+            .lines()
+            .map(|l| l.split("//").next().unwrap())
+            .flat_map(|l| l.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_')))
+            .filter(|w| !w.is_empty())
+        {
+            *m.entry(w.to_string()).or_insert(0) += 1;
+        }
+        m
+    };
+    let mut checked = 0;
+    for path in files_in("graphs") {
+        let g = graph_file::load(&rel(&path)).unwrap();
+        if absent_extra_data(&g).is_some() {
+            continue;
+        }
+        let c = volgraph::compile::compile(&g, &reg).unwrap();
+        let mut modules = vec![(&c.wgsl, &c.source_map)];
+        modules.extend(c.passes.iter().map(|m| (&m.wgsl, &m.source_map)));
+        for (wgsl, map) in modules {
+            let all = counts(wgsl);
+            let mut last = None;
+            let mut kept = 0;
+            for (range, origin) in &map.spans {
+                if *origin != Origin::Prelude {
+                    continue;
+                }
+                let text = &wgsl[range.clone()];
+                let at = p
+                    .items
+                    .iter()
+                    .position(|it| text == it.text || text.strip_prefix('\n') == Some(it.text))
+                    .unwrap_or_else(|| panic!("{}: a prelude span that is no item:\n{text}", path.display()));
+                assert!(last.is_none_or(|l| l < at), "{}: prelude items out of order", path.display());
+                last = Some(at);
+                kept += 1;
+                if let Some(name) = p.items[at].name {
+                    let own = counts(text).get(name).copied().unwrap_or(0);
+                    assert!(all[name] > own, "{}: `{name}` is kept but nothing else names it", path.display());
+                }
+            }
+            assert!(kept > 5, "{}: only {kept} prelude items", path.display());
+            checked += 1;
+        }
+    }
+    assert!(checked >= 20, "only {checked} shaders checked");
+}
