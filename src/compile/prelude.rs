@@ -5,9 +5,9 @@
 //! the comment lines right above it and the blank lines before those. A
 //! comment block that stands alone (the prelude's heading) is an item
 //! without a name, which every shader keeps. Each item knows the other
-//! items its text names: identifiers on [`tokens`], so comments, numbers
-//! and member accesses (`s.normal`) name nothing, and a name is never
-//! matched as a prefix of a longer one.
+//! items its text names: whole identifiers as [`tokens`] reads them, so
+//! comments, numbers and member accesses (`s.normal`) name nothing, and a
+//! name is never matched as a prefix of a longer one.
 //!
 //! [`Prelude::select`] takes the code a shader holds besides the prelude
 //! (generated code, node bodies, parameter structs, globals), finds the
@@ -40,6 +40,8 @@ pub struct Item {
 pub struct Prelude {
     pub items: Vec<Item>,
     by_name: HashMap<&'static str, usize>,
+    /// Bit [`quick_key`] of every item's name.
+    keys: [u64; 16],
 }
 
 /// [`PRELUDE`] split into items (once per process).
@@ -48,25 +50,70 @@ pub fn prelude() -> &'static Prelude {
     SPLIT.get_or_init(|| Prelude::split(PRELUDE))
 }
 
-/// The identifiers `src` uses: no comments, no member names after `.`.
-fn used_identifiers(src: &str) -> impl Iterator<Item = &str> {
-    let toks = tokens(src);
-    let mut out = Vec::new();
-    let mut member = false;
-    for t in toks {
-        match t {
-            Token::Ident(name) => {
-                if !member {
-                    out.push(name);
-                }
-                member = false;
+/// Calls `f` on each identifier `src` uses: comments, numbers (`1e5`,
+/// `0xffu`) and member names after `.` (`s.normal`, `(*st).acc`) are no
+/// uses. The same tokens as [`tokens`], without building them: this runs
+/// over every shader's code.
+fn for_each_used<'a>(src: &'a str, mut f: impl FnMut(&'a str)) {
+    let b = src.as_bytes();
+    let n = b.len();
+    let mut i = 0;
+    // Whether the last byte before `i` that is no white space and in no comment is `.`.
+    let mut dot = false;
+    while i < n {
+        let c = b[i];
+        if c.is_ascii_alphabetic() || c == b'_' {
+            let start = i;
+            i += 1;
+            while i < n && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
+                i += 1;
             }
-            Token::Other(text) => member = text.trim_end().ends_with('.'),
-            // A comment between `.` and the member leaves it a member.
-            Token::Comment(_) => {}
+            if !dot {
+                f(&src[start..i]);
+            }
+            dot = false;
+        } else if c <= b' ' {
+            i += 1;
+        } else if c == b'/' && b.get(i + 1) == Some(&b'/') {
+            i = b[i..].iter().position(|&x| x == b'\n').map_or(n, |p| i + p);
+        } else if c == b'/' && b.get(i + 1) == Some(&b'*') {
+            // Block comments nest in WGSL.
+            let mut depth = 0usize;
+            while i < n {
+                if b[i] == b'/' && b.get(i + 1) == Some(&b'*') {
+                    depth += 1;
+                    i += 2;
+                } else if b[i] == b'*' && b.get(i + 1) == Some(&b'/') {
+                    depth -= 1;
+                    i += 2;
+                    if depth == 0 {
+                        break;
+                    }
+                } else {
+                    i += 1;
+                }
+            }
+        } else if c.is_ascii_digit() {
+            while i < n && (b[i].is_ascii_alphanumeric() || b[i] == b'_' || b[i] == b'.') {
+                // an exponent sign belongs to the number
+                if (b[i] == b'e' || b[i] == b'E') && matches!(b.get(i + 1), Some(b'+' | b'-')) {
+                    i += 1;
+                }
+                dot = b[i] == b'.';
+                i += 1;
+            }
+        } else {
+            dot = c == b'.';
+            i += 1;
         }
     }
-    out.into_iter()
+}
+
+/// A cheap key of a name (its length and first and last bytes) for
+/// [`Prelude::may_name`], which rules out most identifiers before hashing.
+fn quick_key(name: &str) -> usize {
+    let b = name.as_bytes();
+    (b.len() * 31 + b[0] as usize * 7 + b[b.len() - 1] as usize) % 1024
 }
 
 /// The declarations of `src` at module scope: (keyword start, end after
@@ -180,12 +227,27 @@ impl Prelude {
             .collect();
         let by_name: HashMap<&'static str, usize> = items.iter().enumerate().filter_map(|(i, it)| it.name.map(|n| (n, i))).collect();
         for (i, item) in items.iter_mut().enumerate() {
-            let mut deps: Vec<usize> = used_identifiers(item.text).filter_map(|n| by_name.get(n).copied()).filter(|&j| j != i).collect();
+            let mut deps = Vec::new();
+            for_each_used(item.text, |n| deps.extend(by_name.get(n).copied().filter(|&j| j != i)));
             deps.sort_unstable();
             deps.dedup();
             item.deps = deps;
         }
-        Prelude { items, by_name }
+        let mut keys = [0u64; 16];
+        for name in by_name.keys() {
+            let k = quick_key(name);
+            keys[k / 64] |= 1 << (k % 64);
+        }
+        Prelude { items, by_name, keys }
+    }
+
+    /// The item `name` names, if any.
+    fn lookup(&self, name: &str) -> Option<usize> {
+        let k = quick_key(name);
+        if self.keys[k / 64] & (1 << (k % 64)) == 0 {
+            return None;
+        }
+        self.by_name.get(name).copied()
     }
 
     /// Which items `code` (everything the shader holds but the prelude)
@@ -195,14 +257,14 @@ impl Prelude {
         let mut keep: Vec<bool> = self.items.iter().map(|it| it.name.is_none()).collect();
         let mut work: Vec<usize> = Vec::new();
         for src in code {
-            for name in used_identifiers(src) {
-                if let Some(&i) = self.by_name.get(name)
+            for_each_used(src, |name| {
+                if let Some(i) = self.lookup(name)
                     && !keep[i]
                 {
                     keep[i] = true;
                     work.push(i);
                 }
-            }
+            });
         }
         while let Some(i) = work.pop() {
             for &j in &self.items[i].deps {
@@ -250,6 +312,55 @@ impl Prelude {
 mod tests {
     use super::*;
     use crate::registry::contract::declared_names;
+
+    /// [`for_each_used`] on [`tokens`]: the reference it must agree with.
+    fn used_by_tokens(src: &str) -> Vec<&str> {
+        let mut out = Vec::new();
+        let mut member = false;
+        for t in tokens(src) {
+            match t {
+                Token::Ident(name) => {
+                    if !member {
+                        out.push(name);
+                    }
+                    member = false;
+                }
+                // A comment (and the white space around it) between `.` and
+                // the member leaves it a member.
+                Token::Other(text) if text.trim().is_empty() => {}
+                Token::Other(text) => member = text.trim_end().ends_with('.'),
+                Token::Comment(_) => {}
+            }
+        }
+        out
+    }
+
+    fn used(src: &str) -> Vec<&str> {
+        let mut out = Vec::new();
+        for_each_used(src, |n| out.push(n));
+        out
+    }
+
+    #[test]
+    fn the_scanner_agrees_with_the_tokens() {
+        let tricky = "a.b (*st).acc x. /* y */ z 1e-5 0xffu 1.0f w // v\n/* /* nested */ q */ r s[0].t 2.u\n_u8 vec3f(1.0).xyz";
+        assert_eq!(used(tricky), used_by_tokens(tricky));
+        assert_eq!(used(tricky), vec!["a", "st", "x", "w", "r", "s", "_u8", "vec3f"]);
+        let mut sources = vec![PRELUDE.to_string()];
+        let nodes = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("nodes");
+        for stage in std::fs::read_dir(nodes).unwrap() {
+            for f in std::fs::read_dir(stage.unwrap().path()).into_iter().flatten() {
+                let f = f.unwrap().path();
+                if f.extension().is_some_and(|e| e == "wgsl") {
+                    sources.push(std::fs::read_to_string(f).unwrap());
+                }
+            }
+        }
+        assert!(sources.len() > 20);
+        for src in &sources {
+            assert_eq!(used(src), used_by_tokens(src));
+        }
+    }
 
     #[test]
     fn the_items_are_the_prelude() {
