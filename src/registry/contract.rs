@@ -33,7 +33,9 @@ use super::ports::{PortSpec, PortType};
 use crate::diag::{Code, Diagnostic, Diagnostics, line_col};
 use std::collections::BTreeSet;
 
-/// The fixed prelude (types and helpers) every compiled shader starts with.
+/// The fixed prelude (types and helpers) every body may use. A compiled
+/// shader holds the items of it that its code reaches
+/// (`crate::compile::prelude`); a body's contract check sees all of it.
 pub const PRELUDE: &str = include_str!("../wgsl/prelude.wgsl");
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -464,7 +466,7 @@ fn reserved(name: &str) -> bool {
 
 /// A WGSL token as far as renaming cares: identifiers, and everything else.
 #[derive(Debug, PartialEq)]
-enum Token<'a> {
+pub enum Token<'a> {
     Ident(&'a str),
     Comment(&'a str),
     Other(&'a str),
@@ -472,8 +474,9 @@ enum Token<'a> {
 
 /// Splits WGSL into identifiers and other text (comments, numbers,
 /// punctuation and whitespace are `Other`), so renaming never touches a
-/// comment or a number such as `1e5`.
-fn tokens(src: &str) -> Vec<Token<'_>> {
+/// comment or a number such as `1e5`. The tokens are consecutive slices
+/// of `src` and cover all of it.
+pub fn tokens(src: &str) -> Vec<Token<'_>> {
     let bytes = src.as_bytes();
     let mut out = Vec::new();
     let mut i = 0;
