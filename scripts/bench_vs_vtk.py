@@ -642,7 +642,8 @@ def main() -> None:
               f"({vtk_scene.renderer_string}) vs volgraph ({device}): VTK {vtk_med:.0f} ms, volgraph {vg_med:.0f} ms, "
               f"**ratio VTK / volgraph {ratio:.2f}**; per round "
               + ", ".join(f"{r['vtk_median_ms']:.0f} / {r['volgraph_median_ms']:.0f}" for r in rounds)
-              + f" ms; images differ by mean {diff['mean_abs']} / max {diff['max_abs']} (of 255, R G B).")
+              + " ms (VTK / volgraph); images differ per channel (R/G/B, of 255) by mean "
+              + "/".join(f"{x:g}" for x in diff["mean_abs"]) + ", max " + "/".join(str(x) for x in diff["max_abs"]) + ".")
     say(f"README line:\n{readme}")
 
     results = {
