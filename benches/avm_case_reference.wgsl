@@ -105,6 +105,9 @@ struct Params {
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var<uniform> params: Params;
 @group(0) @binding(2) var lut_atlas: texture_2d<f32>;
+// Empty-space skipping: per chain (T1, arteries, veins), each 4³ brick's
+// chessboard distance to the nearest brick it may be visible in (0: may be).
+@group(0) @binding(3) var<storage, read> skip_grid: array<u32>;
 @group(1) @binding(0) var vol0: texture_3d<f32>; // T1
 @group(1) @binding(1) var vol1: texture_3d<f32>; // brain mask
 @group(1) @binding(2) var vol2: texture_3d<f32>; // arteries
@@ -275,6 +278,26 @@ fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4f {
     return vec4f(uv * 2.0 - 1.0, 0.0, 1.0);
 }
 
+// Up to which t chain c's samples are all transparent from t (t itself
+// where the sample at t may be visible): the brick grid's empty cube around
+// the sample's brick, left where the ray exits it.
+fn empty_until(c: u32, o: vec3f, d: vec3f, t: f32, box: vec2f, dims: vec3f) -> f32 {
+    if (t < box.x) { return box.x; }
+    if (t > box.y) { return BIG; }
+    let v = o + t * d;
+    if (any(v < vec3f(-0.5)) || any(v > dims - vec3f(0.5))) { return t; }
+    let bricks = (vec3u(dims) + vec3u(3u)) / 4u;
+    let b = min(vec3u(max(floor(v * 0.25), vec3f(0.0))), bricks - vec3u(1u));
+    let i = b.x + bricks.x * (b.y + bricks.y * b.z);
+    let dist = (skip_grid[skip_grid[c] + i / 4u] >> (8u * (i % 4u))) & 255u;
+    if (dist == 0u) { return t; }
+    let r = f32(dist - 1u);
+    let lo = (vec3f(b) - vec3f(r)) * 4.0;
+    let hi = (vec3f(b) + vec3f(r + 1.0)) * 4.0;
+    let exit = select(vec3f(BIG), max((lo - o) / d, (hi - o) / d), abs(d) > vec3f(1e-20));
+    return min(exit.x, min(exit.y, exit.z));
+}
+
 @fragment
 fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     // ---- per ray ----
@@ -362,17 +385,35 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         let p = vec2u(frag.xy);
         jit = f32(pcg_hash(p.x + pcg_hash(p.y)) >> 8u) * (1.0 / 16777216.0);
     }
+    // Samples at ta + (k + jit)·step, as in the generated shader.
+    var k = 0u;
     var t = ta + jit * step;
     var index = 0u;
     // Empty space before the first chain's range: advance exactly as the
     // sampling loop would, without sampling.
     loop {
         if (t >= t_first || t > tmax || index >= max_samples) { break; }
-        t += step;
+        k += 1u;
+        t = ta + (f32(k) + jit) * step;
         index += 1u;
     }
     var fdist = -1.0; // distance to the focus point, computed on first use per sample
     loop {
+        // Jump over bricks empty in all three chains (scene.skip).
+        if (frame.options.y > 0.5) {
+            loop {
+                if (t > t_end || index >= max_samples) { break; }
+                let until = min(
+                    empty_until(0u, o0, d0, t, b0, frame.volumes[0].dims.xyz),
+                    min(empty_until(1u, o2, d2, t, b2, frame.volumes[2].dims.xyz), empty_until(2u, o3, d3, t, b3, frame.volumes[3].dims.xyz)),
+                );
+                if (until <= t) { break; }
+                let kn = max(u32(min(ceil((until - ta) / step - jit), 4194304.0)), k + 1u);
+                index += kn - k;
+                k = kn;
+                t = ta + (f32(k) + jit) * step;
+            }
+        }
         if (t > t_end || index >= max_samples) { break; }
         let pos = origin + t * dir;
         var rgb = vec3f(0.0);
@@ -538,7 +579,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             acc += (1.0 - acc.a) * vec4f(rgb / alpha * a, a);
         }
         if (!(acc.a < ert)) { break; }
-        t += step;
+        k += 1u;
+        t = ta + (f32(k) + jit) * step;
         index += 1u;
     }
     return acc + (1.0 - acc.a) * vec4f(bg.rgb * bg.a, bg.a);

@@ -36,8 +36,16 @@ pub struct BenchReport {
     /// The same, phase by phase: check, plan, emit, naga parse, naga validate.
     pub phases_ms: BTreeMap<String, f64>,
     pub pipeline_ms: Option<f64>,
+    /// The first frame after the pipeline build: on llvmpipe it includes
+    /// compiling the fragment shader to machine code, which happens at first draw.
+    pub first_frame_ms: Option<f64>,
     pub frames: usize,
     pub median_frame_ms: Option<f64>,
+    /// One frame's samples run and jumped over by empty-space skipping
+    /// (None where the plan does not skip, or with `scene.skip = false`).
+    pub samples: Option<crate::render::SampleCounts>,
+    /// `samples`' skipped share.
+    pub skipped_fraction: Option<f64>,
     pub params_edited: usize,
     /// Must be 0: parameter edits never rebuild a pipeline.
     pub pipelines_built_by_param_edits: Option<u64>,
@@ -81,6 +89,8 @@ pub struct AgainstReport {
     pub shader: String,
     /// Median hand-written frame time, from the same interleaved run as `median_frame_ms`.
     pub median_frame_ms: f64,
+    /// Its first frame, which includes any compile the driver does at first draw.
+    pub first_frame_ms: f64,
     /// Generated / hand-written median frame time (below 1: the composed shader is faster).
     pub ratio: f64,
     /// Largest per-channel difference (of 255) between the two images.
@@ -182,8 +192,11 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
         compile_ms: median(compile_times),
         phases_ms: phases.into_iter().map(|(k, v)| (k, median(v))).collect(),
         pipeline_ms: None,
+        first_frame_ms: None,
         frames,
         median_frame_ms: None,
+        samples: None,
+        skipped_fraction: None,
         params_edited: 0,
         pipelines_built_by_param_edits: None,
         structural_edit_first_frame_ms: None,
@@ -206,8 +219,13 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
     let size = g.scene.size;
     let p = prepared.as_ref().expect("just prepared");
     let hand_written = against.map(|a| r.hand_written(p, &a.wgsl)).transpose()?;
-    let generated_image = r.render_image(p, g, size)?; // warm-up
+    // Warm-up; a driver may compile the shader at its first draw (llvmpipe does).
+    let t = Instant::now();
+    let generated_image = r.render_image(p, g, size)?;
+    report.first_frame_ms = Some(ms(t));
+    let t = Instant::now();
     let hand_written_image = hand_written.as_ref().map(|hw| r.render_image_hand_written(p, g, size, hw)).transpose()?;
+    let hw_first_frame = ms(t);
     let mut times = Vec::new();
     let mut hw_times = Vec::new();
     for _ in 0..frames.max(1) {
@@ -223,12 +241,17 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
     }
     let median_frame = median(times);
     report.median_frame_ms = Some(median_frame);
+    if g.scene.skip {
+        report.samples = r.sample_counts(p, g, size)?;
+        report.skipped_fraction = report.samples.map(|c| c.skipped_fraction());
+    }
     if let (Some(a), Some(img)) = (against, &hand_written_image) {
         let hw_median = median(hw_times);
         let (max_channel_diff, pixels_over_2) = image_agreement(&generated_image, img);
         report.against = Some(AgainstReport {
             shader: a.shader.clone(),
             median_frame_ms: hw_median,
+            first_frame_ms: hw_first_frame,
             ratio: median_frame / hw_median,
             max_channel_diff,
             pixels_over_2,
@@ -299,7 +322,17 @@ impl std::fmt::Display for BenchReport {
         let phases: Vec<String> = r.phases_ms.iter().map(|(k, v)| format!("{} {v:.3}", &k[2..])).collect();
         writeln!(f, "  phases (ms): {}", phases.join(", "))?;
         writeln!(f, "pipeline:     {}", opt(r.pipeline_ms))?;
+        writeln!(f, "first frame:  {} (after the pipeline; includes a driver's compile at first draw)", opt(r.first_frame_ms))?;
         writeln!(f, "frame:        {} (median of {})", opt(r.median_frame_ms), r.frames)?;
+        match r.samples {
+            Some(c) => {
+                writeln!(f, "samples:      {} run, {} skipped ({:.1} % skipped)", c.evaluated, c.skipped, 100.0 * c.skipped_fraction())?
+            }
+            None if r.median_frame_ms.is_some() => {
+                writeln!(f, "samples:      no empty-space skipping in this plan (or scene.skip = false)")?
+            }
+            None => {}
+        }
         if let Some(b) = r.pipelines_built_by_param_edits {
             writeln!(f, "param edits:  {} edited, {} pipelines built", r.params_edited, b)?;
         }
@@ -310,8 +343,8 @@ impl std::fmt::Display for BenchReport {
                 writeln!(f, "against:      {} (hand-written, frames interleaved with the composed shader's)", a.shader)?;
                 writeln!(
                     f,
-                    "  frame:      {:.2} ms (median of {}); generated / hand-written = {:.3}",
-                    a.median_frame_ms, r.frames, a.ratio
+                    "  frame:      {:.2} ms (median of {}; first {:.2} ms); generated / hand-written = {:.3}",
+                    a.median_frame_ms, r.frames, a.first_frame_ms, a.ratio
                 )?;
                 writeln!(
                     f,

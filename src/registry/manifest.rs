@@ -39,6 +39,20 @@
 //! `object_component(i: u32) -> ComponentRecord` (straight from the uniform:
 //! indexing the by-value `p` would copy the whole table). `body` may be a
 //! list of files (shared helpers first), concatenated in order.
+//!
+//! Empty-space skipping (`crate::encoding::skip`) asks two things of kinds:
+//!
+//! ```toml
+//! [empty_space]                         # classify kinds: when a sample is transparent
+//! window = ["window_center", "window_width"]   # the table's x spans this window of values
+//! tables = [{ table = "lut", opacity = "opacity" }]   # lut1d/lut2d resources, and the param scaling their alpha
+//! transparent_noop = true               # shade, modulate, combine, composite kinds: a transparent
+//!                                       # sample leaves the result as it was (skipping may jump it)
+//! ```
+//!
+//! A plan skips only where the classify of every chain declares
+//! `[empty_space]` and every other stage on the way to the pixel is a
+//! `transparent_noop`; a kind that says neither is never skipped over.
 
 use super::contract::Stage;
 use super::params::{ParamSpec, ParamType, ResourceSpec, ResourceType};

@@ -104,3 +104,37 @@ fn window_edits_rewrite_the_grid_not_the_pipeline() {
     let d = max_diff(&edited, &without);
     assert!(d <= 1, "after the edit, skipping changed the image by {d}/255");
 }
+
+/// The jumps account for exactly the samples they pass over: under a MIP
+/// (no early ray termination), samples run plus samples skipped with
+/// skipping on equal the samples run with it off, up to one sample per
+/// pixel where a jump's end and the loop's end round differently; and a
+/// table transparent everywhere lets every ray jump its whole length.
+#[test]
+fn jumps_count_the_samples_they_pass_over() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let demo = std::fs::read_to_string(root().join("graphs/demo.toml")).unwrap();
+    let text = demo.replace("composite.front_to_back", "composite.mip");
+    let path = root().join("graphs/demo.toml");
+    let mut g = volgraph::graph::file::parse(&path, &text).unwrap_or_else(|d| panic!("{}", d.render(&[])));
+    g.scene.size = [40, 40];
+    let p = r.prepare(&g, &reg).unwrap();
+    let on = r.sample_counts(&p, &g, [40, 40]).unwrap().expect("a MIP plan skips");
+    g.scene.skip = false;
+    let off = r.sample_counts(&p, &g, [40, 40]).unwrap().expect("statistics with skipping off");
+    assert_eq!(off.skipped, 0, "nothing is skipped with scene.skip = false");
+    assert!(on.skipped_fraction() > 0.5, "the MIP skipped only {:.3}", on.skipped_fraction());
+    let total = on.evaluated + on.skipped;
+    assert!(total.abs_diff(off.evaluated) <= 40 * 40, "skip on counts {total} samples, skip off {}", off.evaluated);
+    // Both tables transparent: every brick is empty, no sample runs.
+    g.scene.skip = true;
+    for id in [2, 5] {
+        g.node_mut(id).unwrap().params.insert("opacity".into(), volgraph::value::Value::Float(0.0));
+    }
+    let mut prepared = Some(p);
+    r.sync(&mut prepared, &g, &reg).unwrap();
+    let none = r.sample_counts(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap().unwrap();
+    assert_eq!(none.evaluated, 0, "with nothing visible {} samples still ran", none.evaluated);
+    assert!(none.skipped.abs_diff(off.evaluated) <= 40 * 40, "{} skipped of {} samples", none.skipped, off.evaluated);
+}

@@ -830,6 +830,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m0 = frame.volumes[0].voxel_from_world;
     let o0 = (m0 * vec4f(ray.origin, 1.0)).xyz;
     let d0 = (m0 * vec4f(ray.dir, 0.0)).xyz;
+    let gw0 = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz));
+    let nf0 = normal_floor(frame.volumes[0].range);
     let mx0_1 = frame.volumes[1].voxel_from_world;
     let ox0_1 = (mx0_1 * vec4f(ray.origin, 1.0)).xyz;
     let dx0_1 = (mx0_1 * vec4f(ray.dir, 0.0)).xyz;
@@ -843,6 +845,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m1 = frame.volumes[2].voxel_from_world;
     let o1 = (m1 * vec4f(ray.origin, 1.0)).xyz;
     let d1 = (m1 * vec4f(ray.dir, 0.0)).xyz;
+    let gw1 = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz));
+    let nf1 = normal_floor(frame.volumes[2].range);
     let b1 = ray_box(o1, d1, vec3f(-0.5), frame.volumes[2].dims.xyz - vec3f(0.5));
     if (b1.x <= b1.y) { tmin = min(tmin, b1.x); tmax = max(tmax, b1.y); }
     var r1 = b1;
@@ -853,6 +857,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m2 = frame.volumes[3].voxel_from_world;
     let o2 = (m2 * vec4f(ray.origin, 1.0)).xyz;
     let d2 = (m2 * vec4f(ray.dir, 0.0)).xyz;
+    let gw2 = transpose(mat3x3f(m2[0].xyz, m2[1].xyz, m2[2].xyz));
+    let nf2 = normal_floor(frame.volumes[3].range);
     let b2 = ray_box(o2, d2, vec3f(-0.5), frame.volumes[3].dims.xyz - vec3f(0.5));
     if (b2.x <= b2.y) { tmin = min(tmin, b2.x); tmax = max(tmax, b2.y); }
     var r2 = b2;
@@ -937,9 +943,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g0 = vec3f(0.0);
                     if (params.n12.gradient == 1u) { g0 = voxel_gradient_tex(grad0, v0); } else { g0 = cell_gradient(vol0, cell0); }
-                    s0.gradient = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz)) * g0;
+                    s0.gradient = gw0 * g0;
                     let glen0 = length(s0.gradient);
-                    s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > normal_floor(frame.volumes[0].range));
+                    s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > nf0);
                     if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                     col = n12_shade(col, s0, -ray.dir, params.n12);
                 }
@@ -966,9 +972,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g1 = vec3f(0.0);
                     if (params.n22.gradient == 1u) { g1 = voxel_gradient_tex(grad2, v1); } else { g1 = cell_gradient(vol2, cell1); }
-                    s1.gradient = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz)) * g1;
+                    s1.gradient = gw1 * g1;
                     let glen1 = length(s1.gradient);
-                    s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > normal_floor(frame.volumes[2].range));
+                    s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > nf1);
                     if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
                     col = n22_shade(col, s1, -ray.dir, params.n22);
                     col = n23_modulate(col, s1, params.n23, Point(params.n6.pos));
@@ -996,9 +1002,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g2 = vec3f(0.0);
                     if (params.n32.gradient == 1u) { g2 = voxel_gradient_tex(grad3, v2); } else { g2 = cell_gradient(vol3, cell2); }
-                    s2.gradient = transpose(mat3x3f(m2[0].xyz, m2[1].xyz, m2[2].xyz)) * g2;
+                    s2.gradient = gw2 * g2;
                     let glen2 = length(s2.gradient);
-                    s2.normal = select(vec3f(0.0), -s2.gradient / glen2, glen2 > normal_floor(frame.volumes[3].range));
+                    s2.normal = select(vec3f(0.0), -s2.gradient / glen2, glen2 > nf2);
                     if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
                     col = n32_shade(col, s2, -ray.dir, params.n32);
                     col = n33_modulate(col, s2, params.n33, Point(params.n6.pos));

@@ -986,6 +986,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m0 = frame.volumes[0].voxel_from_world * inverse4(n11_transform(params.n11) * n10_transform(params.n10));
     let o0 = (m0 * vec4f(ray.origin, 1.0)).xyz;
     let d0 = (m0 * vec4f(ray.dir, 0.0)).xyz;
+    let gw0 = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz));
+    let nf0 = normal_floor(frame.volumes[0].range);
     let b0 = ray_box(o0, d0, vec3f(-0.5), frame.volumes[0].dims.xyz - vec3f(0.5));
     if (b0.x <= b0.y) { tmin = min(tmin, b0.x); tmax = max(tmax, b0.y); }
     var r0 = b0;
@@ -994,6 +996,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m1 = frame.volumes[0].voxel_from_world * inverse4(n15_transform(params.n15) * n14_transform(params.n14));
     let o1 = (m1 * vec4f(ray.origin, 1.0)).xyz;
     let d1 = (m1 * vec4f(ray.dir, 0.0)).xyz;
+    let gw1 = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz));
+    let nf1 = normal_floor(frame.volumes[0].range);
     let b1 = ray_box(o1, d1, vec3f(-0.5), frame.volumes[0].dims.xyz - vec3f(0.5));
     if (b1.x <= b1.y) { tmin = min(tmin, b1.x); tmax = max(tmax, b1.y); }
     var r1 = b1;
@@ -1002,6 +1006,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m2 = frame.volumes[0].voxel_from_world * inverse4(n19_transform(params.n19) * n18_transform(params.n18));
     let o2 = (m2 * vec4f(ray.origin, 1.0)).xyz;
     let d2 = (m2 * vec4f(ray.dir, 0.0)).xyz;
+    let gw2 = transpose(mat3x3f(m2[0].xyz, m2[1].xyz, m2[2].xyz));
+    let nf2 = normal_floor(frame.volumes[0].range);
     let b2 = ray_box(o2, d2, vec3f(-0.5), frame.volumes[0].dims.xyz - vec3f(0.5));
     if (b2.x <= b2.y) { tmin = min(tmin, b2.x); tmax = max(tmax, b2.y); }
     var r2 = b2;
@@ -1010,6 +1016,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m3 = frame.volumes[1].voxel_from_world * inverse4(n23_transform(params.n23) * n22_transform(params.n22));
     let o3 = (m3 * vec4f(ray.origin, 1.0)).xyz;
     let d3 = (m3 * vec4f(ray.dir, 0.0)).xyz;
+    let gw3 = transpose(mat3x3f(m3[0].xyz, m3[1].xyz, m3[2].xyz));
+    let nf3 = normal_floor(frame.volumes[1].range);
     let b3 = ray_box(o3, d3, vec3f(-0.5), frame.volumes[1].dims.xyz - vec3f(0.5));
     if (b3.x <= b3.y) { tmin = min(tmin, b3.x); tmax = max(tmax, b3.y); }
     var r3 = b3;
@@ -1018,6 +1026,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m4 = frame.volumes[2].voxel_from_world * inverse4(n27_transform(params.n27) * n26_transform(params.n26));
     let o4 = (m4 * vec4f(ray.origin, 1.0)).xyz;
     let d4 = (m4 * vec4f(ray.dir, 0.0)).xyz;
+    let gw4 = transpose(mat3x3f(m4[0].xyz, m4[1].xyz, m4[2].xyz));
+    let nf4 = normal_floor(frame.volumes[2].range);
     let b4 = ray_box(o4, d4, vec3f(-0.5), frame.volumes[2].dims.xyz - vec3f(0.5));
     if (b4.x <= b4.y) { tmin = min(tmin, b4.x); tmax = max(tmax, b4.y); }
     var r4 = b4;
@@ -1026,6 +1036,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m5 = frame.volumes[3].voxel_from_world * inverse4(n31_transform(params.n31) * n30_transform(params.n30));
     let o5 = (m5 * vec4f(ray.origin, 1.0)).xyz;
     let d5 = (m5 * vec4f(ray.dir, 0.0)).xyz;
+    let gw5 = transpose(mat3x3f(m5[0].xyz, m5[1].xyz, m5[2].xyz));
+    let nf5 = normal_floor(frame.volumes[3].range);
     let b5 = ray_box(o5, d5, vec3f(-0.5), frame.volumes[3].dims.xyz - vec3f(0.5));
     if (b5.x <= b5.y) { tmin = min(tmin, b5.x); tmax = max(tmax, b5.y); }
     var r5 = b5;
@@ -1115,9 +1127,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g0 = vec3f(0.0);
                     if (params.n13.gradient == 1u) { g0 = voxel_gradient_tex(grad0, v0); } else { g0 = cell_gradient(vol0, cell0); }
-                    s0.gradient = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz)) * g0;
+                    s0.gradient = gw0 * g0;
                     let glen0 = length(s0.gradient);
-                    s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > normal_floor(frame.volumes[0].range));
+                    s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > nf0);
                     if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                     col = n13_shade(col, s0, -ray.dir, params.n13);
                 }
@@ -1142,9 +1154,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g1 = vec3f(0.0);
                     if (params.n17.gradient == 1u) { g1 = voxel_gradient_tex(grad0, v1); } else { g1 = cell_gradient(vol0, cell1); }
-                    s1.gradient = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz)) * g1;
+                    s1.gradient = gw1 * g1;
                     let glen1 = length(s1.gradient);
-                    s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > normal_floor(frame.volumes[0].range));
+                    s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > nf1);
                     if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
                     col = n17_shade(col, s1, -ray.dir, params.n17);
                 }
@@ -1169,9 +1181,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g2 = vec3f(0.0);
                     if (params.n21.gradient == 1u) { g2 = voxel_gradient_tex(grad0, v2); } else { g2 = cell_gradient(vol0, cell2); }
-                    s2.gradient = transpose(mat3x3f(m2[0].xyz, m2[1].xyz, m2[2].xyz)) * g2;
+                    s2.gradient = gw2 * g2;
                     let glen2 = length(s2.gradient);
-                    s2.normal = select(vec3f(0.0), -s2.gradient / glen2, glen2 > normal_floor(frame.volumes[0].range));
+                    s2.normal = select(vec3f(0.0), -s2.gradient / glen2, glen2 > nf2);
                     if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
                     col = n21_shade(col, s2, -ray.dir, params.n21);
                 }
@@ -1196,9 +1208,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g3 = vec3f(0.0);
                     if (params.n25.gradient == 1u) { g3 = voxel_gradient_tex(grad1, v3); } else { g3 = cell_gradient(vol1, cell3); }
-                    s3.gradient = transpose(mat3x3f(m3[0].xyz, m3[1].xyz, m3[2].xyz)) * g3;
+                    s3.gradient = gw3 * g3;
                     let glen3 = length(s3.gradient);
-                    s3.normal = select(vec3f(0.0), -s3.gradient / glen3, glen3 > normal_floor(frame.volumes[1].range));
+                    s3.normal = select(vec3f(0.0), -s3.gradient / glen3, glen3 > nf3);
                     if (cut) { s3.normal = cut_normal; s3.on_cut = 1u; }
                     col = n25_shade(col, s3, -ray.dir, params.n25);
                 }
@@ -1223,9 +1235,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g4 = vec3f(0.0);
                     if (params.n29.gradient == 1u) { g4 = voxel_gradient_tex(grad2, v4); } else { g4 = cell_gradient(vol2, cell4); }
-                    s4.gradient = transpose(mat3x3f(m4[0].xyz, m4[1].xyz, m4[2].xyz)) * g4;
+                    s4.gradient = gw4 * g4;
                     let glen4 = length(s4.gradient);
-                    s4.normal = select(vec3f(0.0), -s4.gradient / glen4, glen4 > normal_floor(frame.volumes[2].range));
+                    s4.normal = select(vec3f(0.0), -s4.gradient / glen4, glen4 > nf4);
                     if (cut) { s4.normal = cut_normal; s4.on_cut = 1u; }
                     col = n29_shade(col, s4, -ray.dir, params.n29);
                 }
@@ -1250,9 +1262,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g5 = vec3f(0.0);
                     if (params.n33.gradient == 1u) { g5 = voxel_gradient_tex(grad3, v5); } else { g5 = cell_gradient(vol3, cell5); }
-                    s5.gradient = transpose(mat3x3f(m5[0].xyz, m5[1].xyz, m5[2].xyz)) * g5;
+                    s5.gradient = gw5 * g5;
                     let glen5 = length(s5.gradient);
-                    s5.normal = select(vec3f(0.0), -s5.gradient / glen5, glen5 > normal_floor(frame.volumes[3].range));
+                    s5.normal = select(vec3f(0.0), -s5.gradient / glen5, glen5 > nf5);
                     if (cut) { s5.normal = cut_normal; s5.on_cut = 1u; }
                     col = n33_shade(col, s5, -ray.dir, params.n33);
                 }

@@ -747,6 +747,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m1 = frame.volumes[1].voxel_from_world;
     let o1 = (m1 * vec4f(ray.origin, 1.0)).xyz;
     let d1 = (m1 * vec4f(ray.dir, 0.0)).xyz;
+    let gw1 = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz));
+    let nf1 = normal_floor(frame.volumes[1].range);
     let b1 = ray_box(o1, d1, vec3f(-0.5), frame.volumes[1].dims.xyz - vec3f(0.5));
     if (b1.x <= b1.y) { tmin = min(tmin, b1.x); tmax = max(tmax, b1.y); }
     var r1 = b1;
@@ -755,6 +757,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m2 = frame.volumes[2].voxel_from_world;
     let o2 = (m2 * vec4f(ray.origin, 1.0)).xyz;
     let d2 = (m2 * vec4f(ray.dir, 0.0)).xyz;
+    let gw2 = transpose(mat3x3f(m2[0].xyz, m2[1].xyz, m2[2].xyz));
+    let nf2 = normal_floor(frame.volumes[2].range);
     let b2 = ray_box(o2, d2, vec3f(-0.5), frame.volumes[2].dims.xyz - vec3f(0.5));
     if (b2.x <= b2.y) { tmin = min(tmin, b2.x); tmax = max(tmax, b2.y); }
     var r2 = b2;
@@ -765,6 +769,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m3 = frame.volumes[3].voxel_from_world;
     let o3 = (m3 * vec4f(ray.origin, 1.0)).xyz;
     let d3 = (m3 * vec4f(ray.dir, 0.0)).xyz;
+    let gw3 = transpose(mat3x3f(m3[0].xyz, m3[1].xyz, m3[2].xyz));
+    let nf3 = normal_floor(frame.volumes[3].range);
     let b3 = ray_box(o3, d3, vec3f(-0.5), frame.volumes[3].dims.xyz - vec3f(0.5));
     if (b3.x <= b3.y) { tmin = min(tmin, b3.x); tmax = max(tmax, b3.y); }
     var r3 = b3;
@@ -863,9 +869,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g1 = vec3f(0.0);
                     if (params.n41.gradient == 1u) { g1 = voxel_gradient_tex(grad1, v1); } else { g1 = cell_gradient(vol1, cell1); }
-                    s1.gradient = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz)) * g1;
+                    s1.gradient = gw1 * g1;
                     let glen1 = length(s1.gradient);
-                    s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > normal_floor(frame.volumes[1].range));
+                    s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > nf1);
                     if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
                     col = n41_shade(col, s1, -ray.dir, params.n41);
                 }
@@ -892,9 +898,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g2 = vec3f(0.0);
                     if (params.n22.gradient == 1u) { g2 = voxel_gradient_tex(grad2, v2); } else { g2 = cell_gradient(vol2, cell2); }
-                    s2.gradient = transpose(mat3x3f(m2[0].xyz, m2[1].xyz, m2[2].xyz)) * g2;
+                    s2.gradient = gw2 * g2;
                     let glen2 = length(s2.gradient);
-                    s2.normal = select(vec3f(0.0), -s2.gradient / glen2, glen2 > normal_floor(frame.volumes[2].range));
+                    s2.normal = select(vec3f(0.0), -s2.gradient / glen2, glen2 > nf2);
                     if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
                     col = n22_shade(col, s2, -ray.dir, params.n22);
                 }
@@ -921,9 +927,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g3 = vec3f(0.0);
                     if (params.n32.gradient == 1u) { g3 = voxel_gradient_tex(grad3, v3); } else { g3 = cell_gradient(vol3, cell3); }
-                    s3.gradient = transpose(mat3x3f(m3[0].xyz, m3[1].xyz, m3[2].xyz)) * g3;
+                    s3.gradient = gw3 * g3;
                     let glen3 = length(s3.gradient);
-                    s3.normal = select(vec3f(0.0), -s3.gradient / glen3, glen3 > normal_floor(frame.volumes[3].range));
+                    s3.normal = select(vec3f(0.0), -s3.gradient / glen3, glen3 > nf3);
                     if (cut) { s3.normal = cut_normal; s3.on_cut = 1u; }
                     col = n32_shade(col, s3, -ray.dir, params.n32);
                 }

@@ -521,6 +521,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m0 = frame.volumes[0].voxel_from_world;
     let o0 = (m0 * vec4f(ray.origin, 1.0)).xyz;
     let d0 = (m0 * vec4f(ray.dir, 0.0)).xyz;
+    let gw0 = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz));
+    let nf0 = normal_floor(frame.volumes[0].range);
     let b0 = ray_box(o0, d0, vec3f(-0.5), frame.volumes[0].dims.xyz - vec3f(0.5));
     if (b0.x <= b0.y) { tmin = min(tmin, b0.x); tmax = max(tmax, b0.y); }
     var r0 = b0;
@@ -591,9 +593,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g0 = vec3f(0.0);
                     if (params.n3.gradient == 1u) { g0 = voxel_gradient_tex(grad0, v0); } else { g0 = cell_gradient(vol0, cell0); }
-                    s0.gradient = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz)) * g0;
+                    s0.gradient = gw0 * g0;
                     let glen0 = length(s0.gradient);
-                    s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > normal_floor(frame.volumes[0].range));
+                    s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > nf0);
                     if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                     col = n3_shade(col, s0, -ray.dir, params.n3);
                 }

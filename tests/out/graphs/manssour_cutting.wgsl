@@ -808,6 +808,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m0 = frame.volumes[0].voxel_from_world;
     let o0 = (m0 * vec4f(ray.origin, 1.0)).xyz;
     let d0 = (m0 * vec4f(ray.dir, 0.0)).xyz;
+    let gw0 = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz));
+    let nf0 = normal_floor(frame.volumes[0].range);
     let b0 = ray_box(o0, d0, vec3f(-0.5), frame.volumes[0].dims.xyz - vec3f(0.5));
     if (b0.x <= b0.y) { tmin = min(tmin, b0.x); tmax = max(tmax, b0.y); }
     var r0 = b0;
@@ -816,6 +818,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let m1 = frame.volumes[1].voxel_from_world * inverse4(n3_transform(params.n3));
     let o1 = (m1 * vec4f(ray.origin, 1.0)).xyz;
     let d1 = (m1 * vec4f(ray.dir, 0.0)).xyz;
+    let gw1 = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz));
+    let nf1 = normal_floor(frame.volumes[1].range);
     let b1 = ray_box(o1, d1, vec3f(-0.5), frame.volumes[1].dims.xyz - vec3f(0.5));
     if (b1.x <= b1.y) { tmin = min(tmin, b1.x); tmax = max(tmax, b1.y); }
     var r1 = b1;
@@ -895,9 +899,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g0 = vec3f(0.0);
                     if (params.n11.gradient == 1u) { g0 = voxel_gradient_tex(grad0, v0); } else { g0 = cell_gradient(vol0, cell0); }
-                    s0.gradient = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz)) * g0;
+                    s0.gradient = gw0 * g0;
                     let glen0 = length(s0.gradient);
-                    s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > normal_floor(frame.volumes[0].range));
+                    s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > nf0);
                     if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                     col = n11_shade(col, s0, -ray.dir, params.n11);
                 }
@@ -922,9 +926,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (col.a > 0.0) {
                     var g1 = vec3f(0.0);
                     if (params.n21.gradient == 1u) { g1 = voxel_gradient_tex(grad1, v1); } else { g1 = cell_gradient(vol1, cell1); }
-                    s1.gradient = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz)) * g1;
+                    s1.gradient = gw1 * g1;
                     let glen1 = length(s1.gradient);
-                    s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > normal_floor(frame.volumes[1].range));
+                    s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > nf1);
                     if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
                     col = n21_shade(col, s1, -ray.dir, params.n21);
                 }
