@@ -151,6 +151,7 @@ pub struct Renderer {
     pipelines: BTreeMap<String, CachedPipeline>,
     textures: TextureCache,
     pub volumes: VolumeCache,
+    brick_ranges: skip::RangeCache,
     builds: u64,
 }
 
@@ -160,7 +161,14 @@ impl Renderer {
     }
 
     pub fn with_gpu(gpu: Gpu) -> Renderer {
-        Renderer { gpu, pipelines: BTreeMap::new(), textures: TextureCache::default(), volumes: VolumeCache::default(), builds: 0 }
+        Renderer {
+            gpu,
+            pipelines: BTreeMap::new(),
+            textures: TextureCache::default(),
+            volumes: VolumeCache::default(),
+            brick_ranges: skip::RangeCache::default(),
+            builds: 0,
+        }
     }
 
     /// How many render pipelines have been built so far.

@@ -1,7 +1,7 @@
 //! Empty-space skipping on the GPU: a prepared graph's `skip_grid` storage
 //! buffer and the brick ranges it is computed from (`crate::encoding::skip`).
-//! The ranges are computed once per chain volume (again when a 4D volume's
-//! time moves); the grid is recomputed and rewritten on every update, since
+//! The ranges are computed once per volume file and time, and kept by the
+//! renderer across prepares (a structural edit does not recompute them); the grid is recomputed and rewritten on every update, since
 //! tables, windows and opacities decide it — a buffer write, never a pipeline.
 
 use super::{Prepared, RenderError, Renderer};
@@ -10,12 +10,45 @@ use crate::encoding::skip::{BrickRanges, brick_dims, skip_grid, skip_words};
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::volume::Volume;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::sync::Arc;
+
+/// Brick ranges by volume file and time, kept across prepares. An entry
+/// holds the volume it was computed from and is used only for that very
+/// volume (a file reloaded with other contents gets new ranges).
+#[derive(Default)]
+pub(super) struct RangeCache {
+    by_source: BTreeMap<(PathBuf, u32), (Arc<Volume>, Arc<BrickRanges>)>,
+    /// How many times ranges were computed (not taken from the cache).
+    computed: u64,
+}
+
+/// Entries kept at most; past it the cache starts again (ranges are cheap to recompute).
+const RANGE_CACHE_ENTRIES: usize = 32;
+
+impl RangeCache {
+    fn get(&mut self, v: &Arc<Volume>, t: f32) -> Arc<BrickRanges> {
+        let key = (v.source.clone(), t.to_bits());
+        if let Some((held, ranges)) = self.by_source.get(&key)
+            && Arc::ptr_eq(held, v)
+        {
+            return ranges.clone();
+        }
+        if self.by_source.len() >= RANGE_CACHE_ENTRIES {
+            self.by_source.clear();
+        }
+        let ranges = Arc::new(BrickRanges::of(&v.time_f32(t), v.dims));
+        self.computed += 1;
+        self.by_source.insert(key, (v.clone(), ranges.clone()));
+        ranges
+    }
+}
 
 pub(super) struct SkipState {
     pub buffer: wgpu::Buffer,
     /// Per volume slot a chain reads: the time its ranges were computed at, and the ranges.
-    ranges: Vec<Option<(f32, BrickRanges)>>,
+    ranges: Vec<Option<(f32, Arc<BrickRanges>)>>,
 }
 
 impl SkipState {
@@ -57,6 +90,12 @@ impl SampleCounts {
 }
 
 impl Renderer {
+    /// How many times brick ranges were computed from volume data (a
+    /// parameter edit or a new prepare of the same volumes computes none).
+    pub fn brick_range_computes(&self) -> u64 {
+        self.brick_ranges.computed
+    }
+
     /// Renders one frame of `size` in statistics mode and sums each pixel's
     /// samples run and skipped; None when the plan does not skip.
     pub fn sample_counts(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) -> Result<Option<SampleCounts>, RenderError> {
@@ -77,7 +116,7 @@ impl Renderer {
 
     /// Brings the skip grid up to date with `g` (`rows`: the LUT atlas just written).
     pub(super) fn sync_skip(
-        &self,
+        &mut self,
         p: &mut Prepared,
         g: &SceneGraph,
         reg: &Registry,
@@ -90,10 +129,10 @@ impl Renderer {
             let v = &p.volumes[k];
             let t = v.clamp_time(times[k]);
             if state.ranges[k].as_ref().is_none_or(|(held, _)| *held != t) {
-                state.ranges[k] = Some((t, BrickRanges::of(&v.time_f32(t), v.dims)));
+                state.ranges[k] = Some((t, self.brick_ranges.get(v, t)));
             }
         }
-        let ranges: Vec<Option<&BrickRanges>> = state.ranges.iter().map(|r| r.as_ref().map(|(_, b)| b)).collect();
+        let ranges: Vec<Option<&BrickRanges>> = state.ranges.iter().map(|r| r.as_ref().map(|(_, b)| b.as_ref())).collect();
         let words = skip_grid(&p.compiled.plan, g, reg, &ranges, rows).map_err(RenderError::Graph)?;
         self.gpu.queue.write_buffer(&state.buffer, 0, bytemuck::cast_slice(&words));
         Ok(())

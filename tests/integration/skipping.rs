@@ -91,7 +91,9 @@ fn window_edits_rewrite_the_grid_not_the_pipeline() {
     assert_eq!(r.pipeline_builds(), builds, "a window edit built a pipeline");
     let edited = r.render_image(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap();
     let skipped_after = r.sample_counts(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap().unwrap();
+    let computes = r.brick_range_computes();
     assert_edit_matches_fresh_prepare(&mut r, &g, &reg, &edited, &before, "window edit");
+    assert_eq!(r.brick_range_computes(), computes, "a new prepare of the same volumes recomputed their brick ranges");
     assert!(
         skipped_after.skipped_fraction() < skipped_before.skipped_fraction(),
         "a wider visible range skipped no less: {:.3} → {:.3}",
