@@ -91,6 +91,8 @@ pub struct AgainstReport {
     pub median_frame_ms: f64,
     /// Its first frame, which includes any compile the driver does at first draw.
     pub first_frame_ms: f64,
+    /// Building its pipeline (shader module and render pipeline).
+    pub pipeline_ms: f64,
     /// Generated / hand-written median frame time (below 1: the composed shader is faster).
     pub ratio: f64,
     /// Largest per-channel difference (of 255) between the two images.
@@ -218,7 +220,9 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
     report.pipeline_ms = Some(ms(t));
     let size = g.scene.size;
     let p = prepared.as_ref().expect("just prepared");
+    let t = Instant::now();
     let hand_written = against.map(|a| r.hand_written(p, &a.wgsl)).transpose()?;
+    let hw_pipeline = ms(t);
     // Warm-up; a driver may compile the shader at its first draw (llvmpipe does).
     let t = Instant::now();
     let generated_image = r.render_image(p, g, size)?;
@@ -242,7 +246,7 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
     let median_frame = median(times);
     report.median_frame_ms = Some(median_frame);
     if g.scene.skip {
-        report.samples = r.sample_counts(p, g, size)?;
+        report.samples = r.sample_counts(p, g, reg, size)?;
         report.skipped_fraction = report.samples.map(|c| c.skipped_fraction());
     }
     if let (Some(a), Some(img)) = (against, &hand_written_image) {
@@ -252,6 +256,7 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
             shader: a.shader.clone(),
             median_frame_ms: hw_median,
             first_frame_ms: hw_first_frame,
+            pipeline_ms: hw_pipeline,
             ratio: median_frame / hw_median,
             max_channel_diff,
             pixels_over_2,
@@ -343,8 +348,8 @@ impl std::fmt::Display for BenchReport {
                 writeln!(f, "against:      {} (hand-written, frames interleaved with the composed shader's)", a.shader)?;
                 writeln!(
                     f,
-                    "  frame:      {:.2} ms (median of {}; first {:.2} ms); generated / hand-written = {:.3}",
-                    a.median_frame_ms, r.frames, a.first_frame_ms, a.ratio
+                    "  frame:      {:.2} ms (median of {}; pipeline {:.2} ms, first frame {:.2} ms); generated / hand-written = {:.3}",
+                    a.median_frame_ms, r.frames, a.pipeline_ms, a.first_frame_ms, a.ratio
                 )?;
                 writeln!(
                     f,

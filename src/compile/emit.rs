@@ -68,6 +68,19 @@ impl Out {
 }
 
 pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) {
+    emit_variant(plan, g, reg, false)
+}
+
+/// The statistics variant of a skipping plan's shader: the same ray march,
+/// counting the samples it runs and jumps over, and writing those counts
+/// (16 bits each: run in r, g; skipped in b, a) instead of the colour. A
+/// separate shader, built only when asked for (`Renderer::sample_counts`):
+/// live counters in the image shader would cost its every pipeline build.
+pub fn emit_statistics(plan: &Plan, g: &SceneGraph, reg: &Registry) -> String {
+    emit_variant(plan, g, reg, true).0
+}
+
+fn emit_variant(plan: &Plan, g: &SceneGraph, reg: &Registry, statistics: bool) -> (String, SourceMap) {
     let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     let mut o = Out::default();
     o.push(
@@ -127,7 +140,7 @@ pub fn emit(plan: &Plan, g: &SceneGraph, reg: &Registry) -> (String, SourceMap) 
         o.push("\n", Origin::Generated { node: Some(inst.node) });
     }
 
-    emit_main(&mut o, plan, g, reg);
+    emit_main(&mut o, plan, g, reg, statistics && plan.skip);
     for pass in plan.passes.iter().filter(|p| p.writes == "texture").filter_map(|p| p.node) {
         emit_pre_pass(&mut o, plan, pass);
     }
@@ -576,7 +589,7 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, r
 /// The jumps run in a loop of their own before the sample body: a software
 /// rasterizer (lavapipe) executes every branch of a body for all lanes, so a
 /// jump that took a whole body iteration would cost a full sample.
-fn emit_skip(o: &mut Out, plan: &Plan) {
+fn emit_skip(o: &mut Out, plan: &Plan, statistics: bool) {
     o.line(3, "if (frame.options.y > 0.5) {", None);
     o.line(4, "loop {", None);
     o.line(5, "if (t > t_end || index >= max_samples) { break; }", None);
@@ -587,7 +600,9 @@ fn emit_skip(o: &mut Out, plan: &Plan) {
     }
     o.line(5, "if (until <= t) { break; }", None);
     o.line(5, "let kn = min(max(u32(min(ceil((until - a) / step - jit), 4194304.0)), k + 1u), max(k_end, k + 1u));", None);
-    o.line(5, "skipped += kn - k;", None);
+    if statistics {
+        o.line(5, "skipped += kn - k;", None);
+    }
     o.line(5, "index += kn - k;", None);
     o.line(5, "k = kn;", None);
     o.line(5, "t = a + (f32(k) + jit) * step;", None);
@@ -595,7 +610,7 @@ fn emit_skip(o: &mut Out, plan: &Plan) {
     o.line(3, "}", None);
 }
 
-fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
+fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistics: bool) {
     let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     let n = plan.chains.len();
     let comb = plan.combine;
@@ -720,8 +735,8 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(1, &format!("var st = n{comp}_composite_init(params.n{comp});"), Some(comp));
     o.line(1, "var index = 0u;", None);
     o.line(1, "var done = false;", None);
-    if plan.skip {
-        // For `frame.options.z` (bench statistics): samples run and samples skipped.
+    if statistics {
+        // The statistics variant: samples run and samples skipped.
         o.line(1, "var evaluated = 0u;", None);
         o.line(1, "var skipped = 0u;", None);
     }
@@ -737,10 +752,10 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     o.line(2, "loop {", None);
     o.line(3, if plan.skip { "var t = a + (f32(k) + jit) * step;" } else { "let t = a + (f32(k) + jit) * step;" }, None);
     if plan.skip {
-        emit_skip(o, plan);
+        emit_skip(o, plan, statistics);
     }
     o.line(3, "if (t > t_end || index >= max_samples) { break; }", None);
-    if plan.skip {
+    if statistics {
         o.line(3, "evaluated += 1u;", None);
     }
     o.line(3, "let pos = ray.origin + t * ray.dir;", None);
@@ -776,13 +791,13 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     for sec in &plan.sections {
         emit_section_composite(o, plan, *sec, comp, "true", 1, reg);
     }
-    if plan.skip {
-        o.line(1, "if (frame.options.z > 0.5) {", None);
-        o.line(2, "// Statistics instead of colour: samples run (r, g) and skipped (b, a), 16 bits each.", None);
-        o.line(2, "let e = min(evaluated, 65535u);", None);
-        o.line(2, "let s = min(skipped, 65535u);", None);
-        o.line(2, "return vec4f(f32(e & 255u), f32(e >> 8u), f32(s & 255u), f32(s >> 8u)) / 255.0;", None);
-        o.line(1, "}", None);
+    if statistics {
+        o.line(1, "// Statistics instead of colour: samples run (r, g) and skipped (b, a), 16 bits each.", None);
+        o.line(1, "let e = min(evaluated, 65535u);", None);
+        o.line(1, "let s = min(skipped, 65535u);", None);
+        o.line(1, "return vec4f(f32(e & 255u), f32(e >> 8u), f32(s & 255u), f32(s >> 8u)) / 255.0;", None);
+        o.line(0, "}", None);
+        return;
     }
     o.line(1, &format!("let result = n{comp}_composite_finish(st, params.n{comp});"), Some(comp));
     o.line(1, "let bg = frame.background;", None);

@@ -42,8 +42,6 @@ pub struct FrameData {
     pub jitter: bool,
     /// Empty-space skipping on (where the shader has it).
     pub skip: bool,
-    /// Return each pixel's sample counts instead of its colour (shaders that skip).
-    pub statistics: bool,
     pub volumes: Vec<VolumeGeom>,
 }
 
@@ -112,7 +110,6 @@ pub fn frame_data_with(cam: &Camera, scene: &Scene, volumes: &[&Volume], size: [
         max_samples,
         jitter: scene.jitter,
         skip: scene.skip,
-        statistics: false,
         volumes: geoms,
     }
 }
@@ -170,7 +167,7 @@ impl FrameData {
             size: [w, h, 1.0 / w, 1.0 / h],
             background: self.background,
             step: [self.step_mm, self.opacity_unit, self.max_samples as f32, 0.0],
-            options: [f32::from(u8::from(self.jitter)), f32::from(u8::from(self.skip)), f32::from(u8::from(self.statistics)), 0.0],
+            options: [f32::from(u8::from(self.jitter)), f32::from(u8::from(self.skip)), 0.0, 0.0],
         }
     }
 

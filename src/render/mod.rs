@@ -107,7 +107,8 @@ pub struct Prepared {
     /// Empty-space skipping's grid (plans that skip).
     skip: Option<skip::SkipState>,
     /// The next frame returns sample counts instead of colour (`sample_counts`).
-    statistics: std::sync::atomic::AtomicBool,
+    /// The statistics variant's pipeline (`Renderer::sample_counts`), built on first use.
+    statistics: std::sync::OnceLock<wgpu::RenderPipeline>,
 }
 
 impl Prepared {
@@ -171,7 +172,8 @@ impl Renderer {
         }
     }
 
-    /// How many render pipelines have been built so far.
+    /// How many image pipelines (the structure-keyed cache) have been built
+    /// so far; the statistics variant `sample_counts` builds is not counted.
     pub fn pipeline_builds(&self) -> u64 {
         self.builds
     }
@@ -289,7 +291,7 @@ impl Renderer {
             size: [0, 0],
             pass_targets: std::sync::Mutex::new(None),
             skip,
-            statistics: std::sync::atomic::AtomicBool::new(false),
+            statistics: std::sync::OnceLock::new(),
         };
         p.bind_groups = self.bind_groups(&p)?;
         self.update(&mut p, g, reg)?;

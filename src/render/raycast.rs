@@ -177,8 +177,7 @@ impl Renderer {
 
     fn write_frame(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) {
         let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-        let mut f = encoding::frame_data(g, &p.compiled.plan, &vols, size);
-        f.statistics = p.statistics.load(std::sync::atomic::Ordering::Relaxed);
+        let f = encoding::frame_data(g, &p.compiled.plan, &vols, size);
         self.gpu.queue.write_buffer(&p.frame_buf, 0, &encoding::frame_bytes(&f));
     }
 

@@ -96,15 +96,28 @@ impl Renderer {
         self.brick_ranges.computed
     }
 
-    /// Renders one frame of `size` in statistics mode and sums each pixel's
-    /// samples run and skipped; None when the plan does not skip.
-    pub fn sample_counts(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) -> Result<Option<SampleCounts>, RenderError> {
+    /// Renders one frame of `size` with the plan's statistics shader
+    /// (`crate::compile::emit::emit_statistics`, the same ray march counting
+    /// its samples; its pipeline is built on the first call and kept with
+    /// `p`) and sums each pixel's samples run and skipped; None when the plan
+    /// does not skip.
+    pub fn sample_counts(&self, p: &Prepared, g: &SceneGraph, reg: &Registry, size: [u32; 2]) -> Result<Option<SampleCounts>, RenderError> {
         if !p.compiled.plan.skip {
             return Ok(None);
         }
-        p.statistics.store(true, std::sync::atomic::Ordering::Relaxed);
-        let img = self.render_image(p, g, size);
-        p.statistics.store(false, std::sync::atomic::Ordering::Relaxed);
+        let pipeline = match p.statistics.get() {
+            Some(pipeline) => pipeline,
+            None => {
+                let cached = self
+                    .pipelines
+                    .get(p.structure_hash())
+                    .ok_or_else(|| RenderError::Gpu(format!("no pipeline cached for structure {}", p.structure_hash())))?;
+                let wgsl = crate::compile::emit::emit_statistics(&p.compiled.plan, g, reg);
+                let built = super::raycast::raycast_pipeline(&self.gpu.device, &cached.layouts, &wgsl, "statistics shader")?;
+                p.statistics.get_or_init(|| built)
+            }
+        };
+        let img = self.render_image_with(pipeline, p, g, size);
         let mut counts = SampleCounts::default();
         for px in img?.pixels() {
             let [r, gg, b, a] = px.0.map(u64::from);

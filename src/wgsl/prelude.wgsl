@@ -154,7 +154,7 @@ struct Frame {
     size: vec4f,               // width, height, 1/width, 1/height (pixels)
     background: vec4f,         // straight RGBA
     step: vec4f,               // x: sample distance (mm); y: opacity reference length (mm); z: max samples per ray
-    options: vec4f,            // x: 1 = jitter the samples per pixel; y: 1 = skip empty space
+    options: vec4f,            // x: 1 = jitter the samples per pixel; y: 1 = skip empty space; z, w: 0
     volumes: array<VolumeInfo, NV>,
 }
 

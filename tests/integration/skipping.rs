@@ -29,7 +29,7 @@ fn skipping_never_changes_the_picture() {
         let Some(mut g) = small(f, 40) else { continue };
         let on = r.prepare(&g, &reg).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         let with = r.render_image(&on, &g, [40, 40]).unwrap();
-        let counts = r.sample_counts(&on, &g, [40, 40]).unwrap();
+        let counts = r.sample_counts(&on, &g, &reg, [40, 40]).unwrap();
         g.scene.skip = false;
         let off = r.prepare(&g, &reg).unwrap();
         let without = r.render_image(&off, &g, [40, 40]).unwrap();
@@ -84,13 +84,13 @@ fn window_edits_rewrite_the_grid_not_the_pipeline() {
     r.sync(&mut prepared, &g, &reg).unwrap();
     let builds = r.pipeline_builds();
     let before = r.render_image(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap();
-    let skipped_before = r.sample_counts(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap().unwrap();
+    let skipped_before = r.sample_counts(prepared.as_ref().unwrap(), &g, &reg, [40, 40]).unwrap().unwrap();
     // A window low enough to make the scalp's faint values visible: fewer empty bricks.
     g.node_mut(2).unwrap().params.insert("window_center".into(), volgraph::value::Value::Float(40.0));
     r.sync(&mut prepared, &g, &reg).unwrap();
     assert_eq!(r.pipeline_builds(), builds, "a window edit built a pipeline");
     let edited = r.render_image(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap();
-    let skipped_after = r.sample_counts(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap().unwrap();
+    let skipped_after = r.sample_counts(prepared.as_ref().unwrap(), &g, &reg, [40, 40]).unwrap().unwrap();
     let computes = r.brick_range_computes();
     assert_edit_matches_fresh_prepare(&mut r, &g, &reg, &edited, &before, "window edit");
     assert_eq!(r.brick_range_computes(), computes, "a new prepare of the same volumes recomputed their brick ranges");
@@ -122,9 +122,9 @@ fn jumps_count_the_samples_they_pass_over() {
     let mut g = volgraph::graph::file::parse(&path, &text).unwrap_or_else(|d| panic!("{}", d.render(&[])));
     g.scene.size = [40, 40];
     let p = r.prepare(&g, &reg).unwrap();
-    let on = r.sample_counts(&p, &g, [40, 40]).unwrap().expect("a MIP plan skips");
+    let on = r.sample_counts(&p, &g, &reg, [40, 40]).unwrap().expect("a MIP plan skips");
     g.scene.skip = false;
-    let off = r.sample_counts(&p, &g, [40, 40]).unwrap().expect("statistics with skipping off");
+    let off = r.sample_counts(&p, &g, &reg, [40, 40]).unwrap().expect("statistics with skipping off");
     assert_eq!(off.skipped, 0, "nothing is skipped with scene.skip = false");
     assert!(on.skipped_fraction() > 0.5, "the MIP skipped only {:.3}", on.skipped_fraction());
     let total = on.evaluated + on.skipped;
@@ -136,7 +136,7 @@ fn jumps_count_the_samples_they_pass_over() {
     }
     let mut prepared = Some(p);
     r.sync(&mut prepared, &g, &reg).unwrap();
-    let none = r.sample_counts(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap().unwrap();
+    let none = r.sample_counts(prepared.as_ref().unwrap(), &g, &reg, [40, 40]).unwrap().unwrap();
     assert_eq!(none.evaluated, 0, "with nothing visible {} samples still ran", none.evaluated);
     assert!(none.skipped.abs_diff(off.evaluated) <= 40 * 40, "{} skipped of {} samples", none.skipped, off.evaluated);
 }
