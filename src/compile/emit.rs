@@ -453,26 +453,13 @@ fn emit_ray_setup(o: &mut Out, name: &str, k: usize, transforms: &[u32], node: u
     o.line(1, &format!("let d{name} = (m{name} * vec4f(ray.dir, 0.0)).xyz;"), Some(node));
 }
 
-/// Whether a chain's classify or clips read gradients, and whether its colour ops do.
-fn gradient_needs(chain: &Chain, g: &SceneGraph, reg: &Registry) -> (bool, bool) {
-    let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
-    let classify_needs = kind_of(chain.classify).needs_gradient || chain.clips.iter().any(|id| kind_of(*id).needs_gradient);
-    let ops_need = chain.colour_ops.iter().any(|id| kind_of(*id).needs_gradient);
-    (classify_needs, ops_need)
-}
-
-/// Whether the chain's samples take gradients at all.
-fn chain_takes_gradients(chain: &Chain, g: &SceneGraph, reg: &Registry) -> bool {
-    let (classify, ops) = gradient_needs(chain, g, reg);
-    classify || ops
-}
-
 fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, reg: &Registry) {
     let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     let v = chain.volume;
     let k = chain.volume_slot;
     o.line(2, &format!("// chain {c}: volume {v} (slot {k})"), Some(v));
-    let (classify_needs, ops_need) = gradient_needs(chain, g, reg);
+    let classify_needs = kind_of(chain.classify).needs_gradient || chain.clips.iter().any(|id| kind_of(*id).needs_gradient);
+    let ops_need = chain.colour_ops.iter().any(|id| kind_of(*id).needs_gradient);
     o.line(2, &format!("let v{c} = o{c} + t * d{c};"), Some(v));
     let cut_by_intervals = if cut { format!(" && intervals_contains(ivs{c}, t)") } else { String::new() };
     o.line(
@@ -638,7 +625,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
         let v = chain.volume;
         let k = chain.volume_slot;
         emit_ray_setup(o, &c.to_string(), k, &chain.transforms, v);
-        if chain_takes_gradients(chain, g, reg) {
+        if chain.needs_gradient {
             // Per-ray invariants of the gradient: voxel-space gradients go to
             // world space by the transpose of voxel_from_world's linear part.
             o.line(1, &format!("let gw{c} = transpose(mat3x3f(m{c}[0].xyz, m{c}[1].xyz, m{c}[2].xyz));"), Some(v));

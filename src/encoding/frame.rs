@@ -146,7 +146,7 @@ pub struct FrameHeader {
     /// x: sample distance (mm); y: opacity reference length (mm); z: samples per ray at most.
     pub step: [f32; 4],
     /// x: 1 to jitter the samples per pixel ([`super::pixel_jitter`]); y: 1 to skip
-    /// empty space; z: 1 to return sample counts instead of colour.
+    /// empty space; z, w: 0 (unused).
     pub options: [f32; 4],
 }
 

@@ -22,12 +22,19 @@ impl Renderer {
     /// with the bind group layouts of `p`'s pipeline. Shader and pipeline
     /// validation errors come back as [`RenderError::Gpu`].
     pub fn hand_written(&self, p: &Prepared, wgsl: &str) -> Result<HandWritten, RenderError> {
+        let pipeline = self.pipeline_like(p, wgsl, "hand-written shader")?;
+        Ok(HandWritten { pipeline, structure_hash: p.structure_hash().to_string() })
+    }
+
+    /// A ray-casting pipeline from `wgsl` on the bind group layouts of `p`'s
+    /// cached pipeline, so it draws with `p`'s buffers and bind groups as they
+    /// are (the hand-written shader, the statistics variant).
+    pub(super) fn pipeline_like(&self, p: &Prepared, wgsl: &str, label: &str) -> Result<wgpu::RenderPipeline, RenderError> {
         let cached = self
             .pipelines
             .get(p.structure_hash())
             .ok_or_else(|| RenderError::Gpu(format!("no pipeline cached for structure {}", p.structure_hash())))?;
-        let pipeline = super::raycast::raycast_pipeline(&self.gpu.device, &cached.layouts, wgsl, "hand-written shader")?;
-        Ok(HandWritten { pipeline, structure_hash: p.structure_hash().to_string() })
+        super::raycast::raycast_pipeline(&self.gpu.device, &cached.layouts, wgsl, label)
     }
 
     /// [`Renderer::render_image`] with the hand-written pipeline: same frame

@@ -106,7 +106,6 @@ pub struct Prepared {
     pass_targets: std::sync::Mutex<Option<prepass::PassTargets>>,
     /// Empty-space skipping's grid (plans that skip).
     skip: Option<skip::SkipState>,
-    /// The next frame returns sample counts instead of colour (`sample_counts`).
     /// The statistics variant's pipeline (`Renderer::sample_counts`), built on first use.
     statistics: std::sync::OnceLock<wgpu::RenderPipeline>,
 }
