@@ -49,6 +49,10 @@ pub(super) struct SkipState {
     pub buffer: wgpu::Buffer,
     /// Per volume slot a chain reads: the time its ranges were computed at, and the ranges.
     ranges: Vec<Option<(f32, Arc<BrickRanges>)>>,
+    /// Digest of what the buffer was last computed from ([`grid_inputs`]):
+    /// an edit that changes none of it (a shading parameter, a clip) leaves
+    /// the buffer as it is.
+    inputs: Option<blake3::Hash>,
 }
 
 impl SkipState {
@@ -69,7 +73,7 @@ impl SkipState {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        SkipState { buffer, ranges: vec![None; volumes.len()] }
+        SkipState { buffer, ranges: vec![None; volumes.len()], inputs: None }
     }
 }
 
@@ -108,12 +112,8 @@ impl Renderer {
         let pipeline = match p.statistics.get() {
             Some(pipeline) => pipeline,
             None => {
-                let cached = self
-                    .pipelines
-                    .get(p.structure_hash())
-                    .ok_or_else(|| RenderError::Gpu(format!("no pipeline cached for structure {}", p.structure_hash())))?;
                 let wgsl = crate::compile::emit::emit_statistics(&p.compiled.plan, g, reg);
-                let built = super::raycast::raycast_pipeline(&self.gpu.device, &cached.layouts, &wgsl, "statistics shader")?;
+                let built = self.pipeline_like(p, &wgsl, "statistics shader")?;
                 p.statistics.get_or_init(|| built)
             }
         };
@@ -145,9 +145,32 @@ impl Renderer {
                 state.ranges[k] = Some((t, self.brick_ranges.get(v, t)));
             }
         }
+        let inputs = grid_inputs(&p.compiled.plan, g, &state.ranges, rows);
+        if state.inputs == Some(inputs) {
+            return Ok(());
+        }
+        state.inputs = Some(inputs);
         let ranges: Vec<Option<&BrickRanges>> = state.ranges.iter().map(|r| r.as_ref().map(|(_, b)| b.as_ref())).collect();
         let words = skip_grid(&p.compiled.plan, g, reg, &ranges, rows).map_err(RenderError::Graph)?;
         self.gpu.queue.write_buffer(&state.buffer, 0, bytemuck::cast_slice(&words));
         Ok(())
     }
+}
+
+/// Everything the skip grid depends on besides the plan: each chain's
+/// classify parameters (window, opacity, tables), the atlas rows of its
+/// tables and which brick ranges its volume has.
+fn grid_inputs(plan: &Plan, g: &SceneGraph, ranges: &[Option<(f32, Arc<BrickRanges>)>], rows: &[Vec<[f32; 4]>]) -> blake3::Hash {
+    let mut h = blake3::Hasher::new();
+    for c in &plan.chains {
+        h.update(format!("{:?}", g.node(c.classify).map(|n| &n.params)).as_bytes());
+        for l in plan.luts.iter().filter(|l| l.node == c.classify) {
+            for row in rows.iter().skip(l.row as usize).take(l.rows as usize) {
+                h.update(bytemuck::cast_slice(row));
+            }
+        }
+        let held = ranges[c.volume_slot].as_ref().map(|(_, r)| Arc::as_ptr(r) as usize);
+        h.update(format!("{held:?}").as_bytes());
+    }
+    h.finalize()
 }
