@@ -7,7 +7,7 @@
 
 use super::plan::{Chain, ExtraSource, PerRay, Plan};
 use crate::graph::SceneGraph;
-use crate::registry::contract::{globals, gradient_globals, instance_name, namespace_body_with, object_accessors, params_struct};
+use crate::registry::contract::{gradient_globals, instance_name, namespace_body_with, object_accessors, params_struct};
 use crate::registry::{Registry, Stage};
 use std::fmt::Write;
 use std::ops::Range;
@@ -46,9 +46,20 @@ impl Out {
     /// `head`, the prelude items that `head` and `rest` reach, then `rest`:
     /// the prelude goes where the code before it says, but what it holds
     /// depends on all the code, so `rest` is emitted first and moved here.
-    fn with_prelude(mut head: Out, rest: Out) -> (String, SourceMap) {
-        for item in super::prelude::prelude().select(&[&head.text, &rest.text]) {
+    /// `field_fetch` (the slot switch the prelude's field helpers call) is
+    /// emitted after the prelude only when a selected item names it.
+    fn with_prelude(mut head: Out, rest: Out, field_fetch: &str) -> (String, SourceMap) {
+        let prelude = super::prelude::prelude();
+        let mut items = prelude.select(&[&head.text, &rest.text]);
+        let fetches = items.iter().any(|item| crate::registry::contract::names_ident(item, "field_fetch"));
+        if fetches {
+            items = prelude.select(&[&head.text, &rest.text, field_fetch]);
+        }
+        for item in items {
             head.push(&item, Origin::Prelude);
+        }
+        if fetches {
+            head.push(field_fetch, Origin::Generated { node: None });
         }
         let shift = head.text.len();
         head.text.push_str(&rest.text);
@@ -92,7 +103,8 @@ fn emit_variant(plan: &Plan, g: &SceneGraph, reg: &Registry, statistics: bool) -
         ),
         Origin::Generated { node: None },
     );
-    o.push(&globals(plan.volumes.len()), Origin::Generated { node: None });
+    let slots: Vec<usize> = (0..plan.volumes.len()).collect();
+    o.push(&crate::registry::contract::texture_globals_for(&slots), Origin::Generated { node: None });
     o.push(&gradient_globals(&super::plan::gradient_slots(&plan.chains)), Origin::Generated { node: None });
     if plan.skip {
         o.push(&crate::registry::contract::skip_globals(), Origin::Generated { node: None });
@@ -108,7 +120,7 @@ fn emit_variant(plan: &Plan, g: &SceneGraph, reg: &Registry, statistics: bool) -
     // Node bodies, namespaced per instance (a pass's body is in its own module).
     for inst in &plan.instances {
         let kind = kind_of(inst.node);
-        if matches!(kind.stage, Stage::Volume | Stage::Pass) {
+        if matches!(kind.stage, Stage::Volume | Stage::Pass) || inst.body_of.is_some() {
             continue;
         }
         o.push(
@@ -144,7 +156,7 @@ fn emit_variant(plan: &Plan, g: &SceneGraph, reg: &Registry, statistics: bool) -
     for pass in plan.passes.iter().filter(|p| p.writes == "texture").filter_map(|p| p.node) {
         emit_pre_pass(&mut o, plan, pass);
     }
-    Out::with_prelude(head, o)
+    Out::with_prelude(head, o, &crate::registry::contract::field_fetch_fn(&slots))
 }
 
 /// Per-instance parameter structs, then the `Params` uniform holding them all
@@ -152,14 +164,16 @@ fn emit_variant(plan: &Plan, g: &SceneGraph, reg: &Registry, statistics: bool) -
 fn emit_params(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry) {
     let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     o.push("\n// ---- node parameters ----\n", Origin::Generated { node: None });
-    for inst in &plan.instances {
+    for inst in plan.instances.iter().filter(|i| i.body_of.is_none()) {
         let kind = kind_of(inst.node);
         o.push(&params_struct(kind, &instance_name(inst.node, "Params")), Origin::Generated { node: Some(inst.node) });
     }
     let mut params = String::from("struct Params {\n");
     for inst in &plan.instances {
         // Uniform rules: a struct member starts on 16 bytes and spans a multiple of 16.
-        let _ = writeln!(params, "    @align(16) @size({}) n{}: {},", inst.uniform_size, inst.node, instance_name(inst.node, "Params"));
+        // An instance sharing a body has its owner's struct type.
+        let ty = instance_name(plan.body_owner(inst.node), "Params");
+        let _ = writeln!(params, "    @align(16) @size({}) n{}: {ty},", inst.uniform_size, inst.node);
     }
     params.push_str("}\n");
     o.push(&params, Origin::Generated { node: None });
@@ -203,7 +217,7 @@ pub fn emit_volume_pass(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &super:
         .collect();
     reads.sort();
     reads.dedup();
-    o.push(&crate::registry::contract::globals_for(&reads), Origin::Generated { node: Some(node) });
+    o.push(&crate::registry::contract::texture_globals_for(&reads), Origin::Generated { node: Some(node) });
     o.push("@group(0) @binding(1) var<uniform> params: Params;\n\n", Origin::Generated { node: None });
     let head = o;
     let mut o = Out::default();
@@ -215,6 +229,8 @@ pub fn emit_volume_pass(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &super:
             bodies.extend(transforms);
         }
     }
+    // A body serves every instance sharing it (`Instance::body_of`).
+    let mut bodies: Vec<u32> = bodies.iter().map(|t| plan.body_owner(t)).collect();
     bodies.sort();
     bodies.dedup();
     bodies.push(node);
@@ -252,13 +268,13 @@ pub fn emit_volume_pass(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &super:
     for (j, e) in vp.extras.iter().enumerate() {
         if let ExtraSource::Field { volume_slot, volume, transforms } = &e.source {
             let f = format!("f{node}_{j}");
-            emit_field_ref(&mut o, &f, *volume_slot, *volume, transforms, node);
+            emit_field_ref(&mut o, plan, &f, *volume_slot, *volume, transforms, node);
             o.line(1, &format!("let b{j} = ray_box(({f}.voxel_from_world * vec4f(ray.origin, 1.0)).xyz, ({f}.voxel_from_world * vec4f(ray.dir, 0.0)).xyz, vec3f(-0.5), {f}.dims - vec3f(0.5));"), Some(node));
             o.line(1, &format!("ivs = intervals_union(ivs, intervals_one(max(b{j}.x, 0.0), b{j}.y));"), Some(node));
             args.push_str(&format!(", {f}"));
         }
     }
-    o.line(1, &format!("let t = n{node}_pass_depth({args});"), Some(node));
+    o.line(1, &format!("let t = {fname}({args});", fname = plan.body_fn(node, "pass_depth")), Some(node));
     o.line(1, "var depth = T_FAR;", Some(node));
     o.line(1, "if (t < T_FAR) { depth = dot(ray.origin + t * ray.dir - frame.eye.xyz, frame.forward.xyz); }", Some(node));
     o.line(1, "vg_depth[id.y * size.x + id.x] = depth;", Some(node));
@@ -270,7 +286,7 @@ pub fn emit_volume_pass(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &super:
     o.line(1, "if (any(id >= dims)) { return; }", Some(node));
     o.line(
         1,
-        &format!("let world = (inverse4({}) * vec4f(vec3f(id), 1.0)).xyz;", voxel_from_world(vp.slot, &vp.grid_transforms)),
+        &format!("let world = (inverse4({}) * vec4f(vec3f(id), 1.0)).xyz;", voxel_from_world(plan, vp.slot, &vp.grid_transforms)),
         Some(node),
     );
     o.line(1, "var peeled = 0.0;", Some(node));
@@ -287,7 +303,7 @@ pub fn emit_volume_pass(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &super:
     o.line(1, "}", Some(node));
     o.line(1, "textureStore(vg_mask, id, vec4f(peeled, 0.0, 0.0, 1.0));", Some(node));
     o.line(0, "}", Some(node));
-    Out::with_prelude(head, o)
+    Out::with_prelude(head, o, &crate::registry::contract::field_fetch_fn(&reads))
 }
 
 /// The extra arguments node `id` of chain `c` receives, after `p`.
@@ -357,18 +373,23 @@ fn control_value(node: u32, ty: &str, reg: &Registry) -> String {
 }
 
 /// A `FieldRef` for a per-ray node's field input.
-fn emit_field_ref(o: &mut Out, name: &str, k: usize, volume: u32, transforms: &[u32], node: u32) {
-    let m = voxel_from_world(k, transforms);
+fn emit_field_ref(o: &mut Out, plan: &Plan, name: &str, k: usize, volume: u32, transforms: &[u32], node: u32) {
+    let m = voxel_from_world(plan, k, transforms);
     o.line(1, &format!("let {name} = FieldRef({m}, frame.volumes[{k}].dims.xyz, {k}u, params.n{volume}.interpolation);"), Some(node));
 }
 
 /// The voxel ← world matrix of volume slot `k` seen through `transforms`
 /// (registration matrices, from the volume outwards).
-fn voxel_from_world(k: usize, transforms: &[u32]) -> String {
+fn voxel_from_world(plan: &Plan, k: usize, transforms: &[u32]) -> String {
     if transforms.is_empty() {
         return format!("frame.volumes[{k}].voxel_from_world");
     }
-    let reg_expr = transforms.iter().rev().map(|t| format!("n{t}_transform(params.n{t})")).collect::<Vec<_>>().join(" * ");
+    let reg_expr = transforms
+        .iter()
+        .rev()
+        .map(|t| format!("{fname}(params.n{t})", fname = plan.body_fn(t, "transform")))
+        .collect::<Vec<_>>()
+        .join(" * ");
     format!("frame.volumes[{k}].voxel_from_world * inverse4({reg_expr})")
 }
 
@@ -384,7 +405,7 @@ fn emit_pre_pass(o: &mut Out, plan: &Plan, node: u32) {
     let r = plan.per_ray.iter().find(|r| r.node == node).expect("planned pass node");
     for (j, e) in r.extras.iter().enumerate() {
         if let ExtraSource::Field { volume_slot, volume, transforms } = &e.source {
-            emit_field_ref(o, &format!("f{node}_{j}"), *volume_slot, *volume, transforms, node);
+            emit_field_ref(o, plan, &format!("f{node}_{j}"), *volume_slot, *volume, transforms, node);
         }
     }
     let first = r.extras.iter().position(|e| matches!(e.source, ExtraSource::Field { .. }));
@@ -404,7 +425,7 @@ fn emit_pre_pass(o: &mut Out, plan: &Plan, node: u32) {
             args.push_str(&format!(", f{node}_{j}"));
         }
     }
-    o.line(1, &format!("return n{node}_pre_pass({args});"), Some(node));
+    o.line(1, &format!("return {fname}({args});", fname = plan.body_fn(node, "pre_pass")), Some(node));
     o.line(0, "}", Some(node));
 }
 
@@ -441,19 +462,23 @@ fn emit_section_composite(o: &mut Out, plan: &Plan, sec: u32, comp: u32, when: &
         Some(sec),
     );
     let cx = composite_extras(plan, comp, &format!("sctx{sec}.pos"), false, reg);
-    o.line(indent + 1, &format!("if (!n{comp}_composite(&st, sc{sec}, sctx{sec}, params.n{comp}{cx})) {{ done = true; }}"), Some(sec));
+    o.line(
+        indent + 1,
+        &format!("if (!{fname}(&st, sc{sec}, sctx{sec}, params.n{comp}{cx})) {{ done = true; }}", fname = plan.body_fn(comp, "composite")),
+        Some(sec),
+    );
     o.line(indent, "}", Some(sec));
 }
 
 /// Per-ray matrices for a field reached through `transforms` from volume slot `k`.
-fn emit_ray_setup(o: &mut Out, name: &str, k: usize, transforms: &[u32], node: u32) {
+fn emit_ray_setup(o: &mut Out, plan: &Plan, name: &str, k: usize, transforms: &[u32], node: u32) {
     let origin = if transforms.is_empty() { Some(node) } else { transforms.first().copied() };
-    o.line(1, &format!("let m{name} = {};", voxel_from_world(k, transforms)), origin);
+    o.line(1, &format!("let m{name} = {};", voxel_from_world(plan, k, transforms)), origin);
     o.line(1, &format!("let o{name} = (m{name} * vec4f(ray.origin, 1.0)).xyz;"), Some(node));
     o.line(1, &format!("let d{name} = (m{name} * vec4f(ray.dir, 0.0)).xyz;"), Some(node));
 }
 
-fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, reg: &Registry) {
+fn emit_chain(o: &mut Out, plan: &Plan, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, reg: &Registry) {
     let kind_of = |id: u32| super::plan::kind_of(g, reg, id);
     let v = chain.volume;
     let k = chain.volume_slot;
@@ -492,14 +517,29 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, r
         }
     };
     extra_sample(o, true);
-    o.line(3, "var keep = true;", Some(v));
-    o.line(3, "var cut = false;", Some(v));
-    o.line(3, "var cut_normal = vec3f(0.0);", Some(v));
+    // Without clips every sample is kept and none lies on a cut face: the
+    // flags and their tests are left out (less for naga and the driver).
+    let clipped = !chain.clips.is_empty();
+    if clipped {
+        o.line(3, "var keep = true;", Some(v));
+        o.line(3, "var cut = false;", Some(v));
+        o.line(3, "var cut_normal = vec3f(0.0);", Some(v));
+    }
     for clip in &chain.clips {
-        o.line(3, &format!("let k{clip}_{c} = n{clip}_clip(pos, params.n{clip}{});", extra_args(chain, c, *clip, reg)), Some(*clip));
+        o.line(
+            3,
+            &format!(
+                "let k{clip}_{c} = {fname}(pos, params.n{clip}{});",
+                extra_args(chain, c, *clip, reg),
+                fname = plan.body_fn(clip, "clip")
+            ),
+            Some(*clip),
+        );
         o.line(3, &format!("if (!k{clip}_{c}.keep) {{ keep = false; }} else if (k{clip}_{c}.dist < step) {{ cut = true; cut_normal = k{clip}_{c}.normal; }}"), Some(*clip));
     }
-    o.line(3, "if (keep) {", Some(v));
+    if clipped {
+        o.line(3, "if (keep) {", Some(v));
+    }
     o.line(3, "inside += 1u;", Some(v));
     o.line(3, &format!("s{c}.pos = pos;"), Some(v));
     o.line(3, &format!("s{c}.voxel = v{c};"), Some(v));
@@ -530,11 +570,13 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, r
         // data) has no direction: below 1e-5 of the volume's magnitude per mm
         // the normal is zero, so GPU and CPU rounding cannot pick different ones.
         o.line(indent, &format!("s{c}.normal = select(vec3f(0.0), -s{c}.gradient / glen{c}, glen{c} > nf{c});"), Some(v));
-        o.line(indent, &format!("if (cut) {{ s{c}.normal = cut_normal; s{c}.on_cut = 1u; }}"), Some(v));
+        if clipped {
+            o.line(indent, &format!("if (cut) {{ s{c}.normal = cut_normal; s{c}.on_cut = 1u; }}"), Some(v));
+        }
     };
     if classify_needs {
         gradient(o, 4);
-    } else {
+    } else if clipped {
         o.line(4, &format!("if (cut) {{ s{c}.normal = cut_normal; s{c}.on_cut = 1u; }}"), Some(v));
     }
     let cl = chain.classify;
@@ -542,10 +584,14 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, r
     if kind_of(cl).input_handle {
         args.push_str(&format!(", fin{c}"));
     }
-    o.line(4, &format!("var col = n{cl}_classify(s{c}, params.n{cl}{args});"), Some(cl));
+    o.line(4, &format!("var col = {fname}(s{c}, params.n{cl}{args});", fname = plan.body_fn(cl, "classify")), Some(cl));
     if kind_of(cl).has_object {
         // Two-level compositing: the first segmented chain names the sample's segment.
-        o.line(4, &format!("if (obj.id == 0u) {{ obj = n{cl}_classify_object(s{c}, params.n{cl}{args}); }}"), Some(cl));
+        o.line(
+            4,
+            &format!("if (obj.id == 0u) {{ obj = {fname}(s{c}, params.n{cl}{args}); }}", fname = plan.body_fn(cl, "classify_object")),
+            Some(cl),
+        );
     }
     if !chain.colour_ops.is_empty() {
         o.line(4, "if (col.a > 0.0) {", Some(v));
@@ -556,16 +602,30 @@ fn emit_chain(o: &mut Out, c: usize, chain: &Chain, cut: bool, g: &SceneGraph, r
             match kind_of(*op).stage {
                 Stage::Shade => o.line(
                     5,
-                    &format!("col = n{op}_shade(col, s{c}, -ray.dir, params.n{op}{});", extra_args(chain, c, *op, reg)),
+                    &format!(
+                        "col = {fname}(col, s{c}, -ray.dir, params.n{op}{});",
+                        extra_args(chain, c, *op, reg),
+                        fname = plan.body_fn(op, "shade")
+                    ),
                     Some(*op),
                 ),
-                _ => o.line(5, &format!("col = n{op}_modulate(col, s{c}, params.n{op}{});", extra_args(chain, c, *op, reg)), Some(*op)),
+                _ => o.line(
+                    5,
+                    &format!(
+                        "col = {fname}(col, s{c}, params.n{op}{});",
+                        extra_args(chain, c, *op, reg),
+                        fname = plan.body_fn(op, "modulate")
+                    ),
+                    Some(*op),
+                ),
             }
         }
         o.line(4, "}", Some(v));
     }
     o.line(4, &format!("c{c} = col;"), Some(v));
-    o.line(3, "}", Some(v));
+    if clipped {
+        o.line(3, "}", Some(v));
+    }
     o.line(2, "}", Some(v));
 }
 
@@ -614,7 +674,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
     o.line(0, "fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {", None);
     o.line(1, "frag_pixel = frag.xy;", None);
     match plan.ray {
-        Some(r) => o.line(1, &format!("let ray = n{r}_ray(frag.xy, params.n{r});"), Some(r)),
+        Some(r) => o.line(1, &format!("let ray = {fname}(frag.xy, params.n{r});", fname = plan.body_fn(r, "ray")), Some(r)),
         None => o.line(1, "let ray = camera_ray(frag.xy);", None),
     }
     o.line(1, "var tmin = 3.4e38;", None);
@@ -624,7 +684,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
     for (c, chain) in plan.chains.iter().enumerate() {
         let v = chain.volume;
         let k = chain.volume_slot;
-        emit_ray_setup(o, &c.to_string(), k, &chain.transforms, v);
+        emit_ray_setup(o, plan, &c.to_string(), k, &chain.transforms, v);
         if chain.needs_gradient {
             // Per-ray invariants of the gradient: voxel-space gradients go to
             // world space by the transpose of voxel_from_world's linear part.
@@ -634,9 +694,9 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
         for (j, e) in chain.extras.iter().enumerate() {
             if let ExtraSource::Field { volume_slot, volume, transforms } = &e.source {
                 if e.handle {
-                    emit_field_ref(o, &format!("xf{c}_{j}"), *volume_slot, *volume, transforms, e.node);
+                    emit_field_ref(o, plan, &format!("xf{c}_{j}"), *volume_slot, *volume, transforms, e.node);
                 } else {
-                    emit_ray_setup(o, &format!("x{c}_{j}"), *volume_slot, transforms, e.node);
+                    emit_ray_setup(o, plan, &format!("x{c}_{j}"), *volume_slot, transforms, e.node);
                 }
             }
         }
@@ -657,7 +717,11 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
             if super::plan::kind_of(g, reg, *clip).has_clip_range {
                 o.line(
                     1,
-                    &format!("let cr{clip}_{c} = n{clip}_clip_range(ray, params.n{clip}{});", extra_args(chain, c, *clip, reg)),
+                    &format!(
+                        "let cr{clip}_{c} = {fname}(ray, params.n{clip}{});",
+                        extra_args(chain, c, *clip, reg),
+                        fname = plan.body_fn(clip, "clip_range")
+                    ),
                     Some(*clip),
                 );
                 o.line(1, &format!("r{c} = vec2f(max(r{c}.x, cr{clip}_{c}.x), min(r{c}.y, cr{clip}_{c}.y));"), Some(*clip));
@@ -673,7 +737,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
     for r in &plan.per_ray {
         for (j, e) in r.extras.iter().enumerate() {
             if let ExtraSource::Field { volume_slot, volume, transforms } = &e.source {
-                emit_field_ref(o, &format!("f{}_{j}", r.node), *volume_slot, *volume, transforms, r.node);
+                emit_field_ref(o, plan, &format!("f{}_{j}", r.node), *volume_slot, *volume, transforms, r.node);
             }
         }
     }
@@ -688,9 +752,9 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
             for dep in interval_deps(plan, use_.node) {
                 let call = per_ray_call(plan, dep, &name, &format!("ray, ivs{c}, params.n{dep}"), reg);
                 if dep == use_.node {
-                    o.line(1, &format!("ivs{c} = n{dep}_interval({call});"), Some(dep));
+                    o.line(1, &format!("ivs{c} = {fname}({call});", fname = plan.body_fn(dep, "interval")), Some(dep));
                 } else {
-                    o.line(1, &format!("let iv{dep}_{name} = n{dep}_interval({call});"), Some(dep));
+                    o.line(1, &format!("let iv{dep}_{name} = {fname}({call});", fname = plan.body_fn(dep, "interval")), Some(dep));
                 }
             }
         }
@@ -704,7 +768,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
     if let Some(r) = plan.ray.filter(|r| kind_of(*r).has_focal) {
         let call = per_ray_call(plan, r, "", &format!("ray, ivs, params.n{r}"), reg);
         o.line(1, "if (ray.focal != 0u) {", Some(r));
-        o.line(2, &format!("let focal = n{r}_ray_focal({call});"), Some(r));
+        o.line(2, &format!("let focal = {fname}({call});", fname = plan.body_fn(r, "ray_focal")), Some(r));
         o.line(2, "let fbg = frame.background;", Some(r));
         o.line(2, "return focal + (1.0 - focal.a) * vec4f(fbg.rgb * fbg.a, fbg.a);", Some(r));
         o.line(1, "}", Some(r));
@@ -713,13 +777,13 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
     // among the samples.
     for sec in &plan.sections {
         let call = per_ray_call(plan, *sec, "", &format!("ray, st{sec}, params.n{sec}"), reg);
-        o.line(1, &format!("let st{sec} = n{sec}_section_t(ray, params.n{sec});"), Some(*sec));
+        o.line(1, &format!("let st{sec} = {fname}(ray, params.n{sec});", fname = plan.body_fn(sec, "section_t")), Some(*sec));
         o.line(1, &format!("var sc{sec} = vec4f(0.0);"), Some(*sec));
-        o.line(1, &format!("if (st{sec} >= 0.0) {{ sc{sec} = n{sec}_section({call}); }}"), Some(*sec));
+        o.line(1, &format!("if (st{sec} >= 0.0) {{ sc{sec} = {fname}({call}); }}", fname = plan.body_fn(sec, "section")), Some(*sec));
         o.line(1, &format!("var sdone{sec} = st{sec} < 0.0 || sc{sec}.a <= 0.0;"), Some(*sec));
     }
     o.line(1, "let max_samples = u32(frame.step.z);", None);
-    o.line(1, &format!("var st = n{comp}_composite_init(params.n{comp});"), Some(comp));
+    o.line(1, &format!("var st = {fname}(params.n{comp});", fname = plan.body_fn(comp, "composite_init")), Some(comp));
     o.line(1, "var index = 0u;", None);
     o.line(1, "var done = false;", None);
     if statistics {
@@ -759,17 +823,28 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
     o.line(3, "{", None);
     for (c, chain) in plan.chains.iter().enumerate() {
         let cut = plan.intervals.iter().any(|u| u.chains.contains(&c));
-        emit_chain(o, c, chain, cut, g, reg);
+        emit_chain(o, plan, c, chain, cut, g, reg);
     }
     o.line(3, "}", None);
     // The combine reads its own inputs only; the composite's rgba inputs' chains follow them.
     let m = plan.combine_inputs;
     let cs = (0..m).map(|c| format!("c{c}")).collect::<Vec<_>>().join(", ");
     let ss = (0..m).map(|c| format!("s{c}")).collect::<Vec<_>>().join(", ");
-    o.line(3, &format!("let c = n{comb}_combine(array<vec4f, {m}>({cs}), array<Sample, {m}>({ss}), params.n{comb});"), Some(comb));
+    o.line(
+        3,
+        &format!(
+            "let c = {fname}(array<vec4f, {m}>({cs}), array<Sample, {m}>({ss}), params.n{comb});",
+            fname = plan.body_fn(comb, "combine")
+        ),
+        Some(comb),
+    );
     o.line(3, "let ctx = SampleCtx(t, step, pos, -ray.dir, index, inside, obj);", None);
     let cx = composite_extras(plan, comp, "pos", true, reg);
-    o.line(3, &format!("if (!n{comp}_composite(&st, c, ctx, params.n{comp}{cx})) {{ done = true; break; }}"), Some(comp));
+    o.line(
+        3,
+        &format!("if (!{fname}(&st, c, ctx, params.n{comp}{cx})) {{ done = true; break; }}", fname = plan.body_fn(comp, "composite")),
+        Some(comp),
+    );
     o.line(3, "k += 1u;", None);
     o.line(3, "index += 1u;", None);
     o.line(2, "}", None);
@@ -786,7 +861,7 @@ fn emit_main(o: &mut Out, plan: &Plan, g: &SceneGraph, reg: &Registry, statistic
         o.line(0, "}", None);
         return;
     }
-    o.line(1, &format!("let result = n{comp}_composite_finish(st, params.n{comp});"), Some(comp));
+    o.line(1, &format!("let result = {fname}(st, params.n{comp});", fname = plan.body_fn(comp, "composite_finish")), Some(comp));
     o.line(1, "let bg = frame.background;", None);
     o.line(1, "return result + (1.0 - result.a) * vec4f(bg.rgb * bg.a, bg.a);", None);
     o.line(0, "}", None);

@@ -9,6 +9,7 @@ use crate::diag::{Code, Diagnostic, Diagnostics};
 use crate::graph::SceneGraph;
 use crate::registry::{NodeKind, Registry, Stage};
 use serde::Serialize;
+use std::collections::BTreeMap;
 
 /// Everything the emitter and the renderer need to know about a graph's structure.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -177,6 +178,13 @@ pub struct Instance {
     /// the bytes it occupies there (a multiple of 16, as uniforms require).
     pub uniform_offset: u64,
     pub uniform_size: u64,
+    /// The earlier instance of the same kind whose body (and parameter
+    /// struct type) this one calls with its own parameters: one copy of a
+    /// kind's code per shader, not one per instance, so naga parses and the
+    /// driver compiles less. None: the instance emits its own body (the
+    /// first of its kind, or a kind with per-instance module state).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub body_of: Option<u32>,
 }
 
 /// Layout of the `Params` uniform: one struct member `n{id}` per instance.
@@ -393,8 +401,10 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
             stage: kind_of(*id).stage.name().into(),
             uniform_offset: 0,
             uniform_size: 0,
+            body_of: None,
         })
         .collect();
+    share_bodies(&mut instances, |id| kind_of(id));
 
     let (uniform, luts) = super::layout::uniform_layout(g, reg, &mut instances);
 
@@ -503,7 +513,47 @@ pub fn plan(g: &SceneGraph, reg: &Registry) -> Result<Plan, Diagnostics> {
     })
 }
 
+/// Marks every instance whose kind an earlier instance already emits as
+/// calling that one's body. Kinds are not shared whose body holds module
+/// state (`var<private>`, `var<workgroup>`: two instances would share it) or
+/// reads its object table through accessors bound to its own uniform member;
+/// volume and pass kinds have no ray-caster body.
+fn share_bodies<'r>(instances: &mut [Instance], kind_of: impl Fn(u32) -> &'r NodeKind) {
+    let mut first: BTreeMap<&str, u32> = BTreeMap::new();
+    for inst in instances.iter_mut() {
+        let kind = kind_of(inst.node);
+        let shareable = !matches!(kind.stage, Stage::Volume | Stage::Pass)
+            && kind.objects_param().is_none()
+            && !kind.body.contains("var<private>")
+            && !kind.body.contains("var<workgroup>");
+        if !shareable {
+            continue;
+        }
+        match first.get(kind.name.as_str()) {
+            Some(owner) => inst.body_of = Some(*owner),
+            None => {
+                first.insert(kind.name.as_str(), inst.node);
+            }
+        }
+    }
+}
+
 impl Plan {
+    /// The node whose namespaced body serves `node`'s calls (itself unless
+    /// it shares an earlier instance's, see [`Instance::body_of`]).
+    pub fn body_owner(&self, node: impl std::borrow::Borrow<u32>) -> u32 {
+        let node = *node.borrow();
+        match self.instances.binary_search_by_key(&node, |i| i.node) {
+            Ok(i) => self.instances[i].body_of.unwrap_or(node),
+            Err(_) => node,
+        }
+    }
+
+    /// The WGSL name of `node`'s body function `name` (e.g. `n12_classify`).
+    pub fn body_fn(&self, node: impl std::borrow::Borrow<u32>, name: &str) -> String {
+        crate::registry::contract::instance_name(self.body_owner(node), name)
+    }
+
     /// Rows the transfer-function atlas needs (at least one).
     pub fn lut_atlas_rows(&self) -> u32 {
         self.luts.last().map_or(1, |l| l.row + l.rows).max(1)

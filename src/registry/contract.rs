@@ -290,6 +290,11 @@ fn empty_until(c: u32, o: vec3f, d: vec3f, t: f32, box: vec2f, dims: vec3f) -> f
 /// [`globals`] declaring only the volume slots `slots` (a pass module must
 /// not see the volume it writes as a sampled texture).
 pub fn globals_for(slots: &[usize]) -> String {
+    texture_globals_for(slots) + &field_fetch_fn(slots)
+}
+
+/// The frame, LUT atlas and volume texture bindings of these slots.
+pub fn texture_globals_for(slots: &[usize]) -> String {
     let mut s = String::from(
         "@group(0) @binding(0) var<uniform> frame: Frame;\n\
          @group(0) @binding(2) var lut_atlas: texture_2d<f32>;\n",
@@ -297,9 +302,14 @@ pub fn globals_for(slots: &[usize]) -> String {
     for k in slots {
         s.push_str(&format!("@group(1) @binding({k}) var vol{k}: texture_3d<f32>;\n"));
     }
-    // Per-ray stages read volumes through a slot number: WGSL cannot index
-    // an array of 3D textures, so the slot picks its texture here.
-    s.push_str("fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {\n    switch slot {\n");
+    s
+}
+
+/// `field_fetch`, which the prelude's field helpers call: per-ray stages
+/// read volumes through a slot number, and WGSL cannot index an array of 3D
+/// textures, so the slot picks its texture here.
+pub fn field_fetch_fn(slots: &[usize]) -> String {
+    let mut s = String::from("fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {\n    switch slot {\n");
     for k in slots {
         s.push_str(&format!(
             "        case {k}u: {{ if (nearest) {{ return voxel_nearest(vol{k}, v); }} return voxel_trilinear(vol{k}, v); }}\n"
@@ -476,6 +486,11 @@ pub enum Token<'a> {
 /// punctuation and whitespace are `Other`), so renaming never touches a
 /// comment or a number such as `1e5`. The tokens are consecutive slices
 /// of `src` and cover all of it.
+/// Whether `src` names identifier `name` (as a whole token, outside comments).
+pub fn names_ident(src: &str, name: &str) -> bool {
+    tokens(src).iter().any(|t| matches!(t, Token::Ident(n) if *n == name))
+}
+
 pub fn tokens(src: &str) -> Vec<Token<'_>> {
     let bytes = src.as_bytes();
     let mut out = Vec::new();

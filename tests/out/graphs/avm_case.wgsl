@@ -8,15 +8,6 @@ const NV: u32 = 4u;
 @group(1) @binding(1) var vol1: texture_3d<f32>;
 @group(1) @binding(2) var vol2: texture_3d<f32>;
 @group(1) @binding(3) var vol3: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
-        case 2u: { if (nearest) { return voxel_nearest(vol2, v); } return voxel_trilinear(vol2, v); }
-        case 3u: { if (nearest) { return voxel_nearest(vol3, v); } return voxel_trilinear(vol3, v); }
-        default: { return 0.0; }
-    }
-}
 @group(2) @binding(0) var grad0: texture_3d<f32>;
 @group(2) @binding(2) var grad2: texture_3d<f32>;
 @group(2) @binding(3) var grad3: texture_3d<f32>;
@@ -429,50 +420,13 @@ struct n12_Params {
     shininess: f32,
     specular: f32,
 }
-struct n20_Params {
-    flip: u32,
-    offset: f32,
-}
 struct n21_Params {
     opacity: f32,
     window_center: f32,
     window_width: f32,
     lut: u32,
 }
-struct n22_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
 struct n23_Params {
-    falloff: u32,
-    min_opacity: f32,
-    min_saturation: f32,
-    radius: f32,
-    width: f32,
-}
-struct n30_Params {
-    flip: u32,
-    offset: f32,
-}
-struct n31_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n32_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
-struct n33_Params {
     falloff: u32,
     min_opacity: f32,
     min_saturation: f32,
@@ -495,14 +449,14 @@ struct Params {
     @align(16) @size(16) n10: n10_Params,
     @align(16) @size(32) n11: n11_Params,
     @align(16) @size(32) n12: n12_Params,
-    @align(16) @size(16) n20: n20_Params,
+    @align(16) @size(16) n20: n10_Params,
     @align(16) @size(16) n21: n21_Params,
-    @align(16) @size(32) n22: n22_Params,
+    @align(16) @size(32) n22: n12_Params,
     @align(16) @size(32) n23: n23_Params,
-    @align(16) @size(16) n30: n30_Params,
-    @align(16) @size(16) n31: n31_Params,
-    @align(16) @size(32) n32: n32_Params,
-    @align(16) @size(32) n33: n33_Params,
+    @align(16) @size(16) n30: n10_Params,
+    @align(16) @size(16) n31: n21_Params,
+    @align(16) @size(32) n32: n12_Params,
+    @align(16) @size(32) n33: n23_Params,
     @align(16) @size(16) n40: n40_Params,
     @align(16) @size(16) n41: n41_Params,
 }
@@ -580,42 +534,6 @@ fn n12_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n12_Params) -> vec4f {
 }
 
 
-// ---- node 20 (clip.plane) from nodes/clip/plane.wgsl ----
-fn n20_clip(pos: vec3f, p: n20_Params, plane: Plane) -> Clip {
-    let len = length(plane.normal);
-    if (len < 1e-9) {
-        // A zero normal defines no plane: keep everything.
-        return Clip(true, 3.4e38, vec3f(0.0));
-    }
-    var n = plane.normal / len;
-    if (p.flip == 1u) {
-        n = -n;
-    }
-    // Signed distance to this volume's plane; positive on the removed side.
-    let d = dot(pos - plane.point, n) - select(p.offset, -p.offset, p.flip == 1u);
-    return Clip(d <= 0.0, -d, n);
-}
-
-// Where along the ray the kept half-space lies (lets the ray caster skip the rest).
-fn n20_clip_range(ray: Ray, p: n20_Params, plane: Plane) -> vec2f {
-    let len = length(plane.normal);
-    if (len < 1e-9) {
-        return vec2f(-3.4e38, 3.4e38);
-    }
-    var n = plane.normal / len;
-    if (p.flip == 1u) {
-        n = -n;
-    }
-    let d0 = dot(ray.origin - plane.point, n) - select(p.offset, -p.offset, p.flip == 1u);
-    let dn = dot(ray.dir, n);
-    if (abs(dn) < 1e-12) {
-        return select(vec2f(1.0, -1.0), vec2f(-3.4e38, 3.4e38), d0 <= 0.0);
-    }
-    let t = -d0 / dn;
-    return select(vec2f(t, 3.4e38), vec2f(-3.4e38, t), dn > 0.0);
-}
-
-
 // ---- node 21 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
 fn n21_classify(s: Sample, p: n21_Params) -> vec4f {
     let x = window01(s.value, p.window_center, p.window_width);
@@ -624,107 +542,8 @@ fn n21_classify(s: Sample, p: n21_Params) -> vec4f {
 }
 
 
-// ---- node 22 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n22_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n22_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
 // ---- node 23 (modulate.focus) from nodes/modulate/focus.wgsl ----
 fn n23_modulate(c: vec4f, s: Sample, p: n23_Params, focus: Point) -> vec4f {
-    let d = max(length(s.pos - focus.pos) - p.radius, 0.0) / p.width;
-    var f = 1.0;
-    if (p.falloff == 0u) {
-        f = clamp(1.0 - d, 0.0, 1.0);
-    } else if (p.falloff == 1u) {
-        f = 1.0 - smoothstep(0.0, 1.0, d);
-    } else {
-        f = exp(-0.5 * d * d);
-    }
-    let grey = vec3f(luminance(c.rgb));
-    let rgb = mix(grey, c.rgb, mix(p.min_saturation, 1.0, f));
-    return vec4f(rgb, c.a * mix(p.min_opacity, 1.0, f));
-}
-
-
-// ---- node 30 (clip.plane) from nodes/clip/plane.wgsl ----
-fn n30_clip(pos: vec3f, p: n30_Params, plane: Plane) -> Clip {
-    let len = length(plane.normal);
-    if (len < 1e-9) {
-        // A zero normal defines no plane: keep everything.
-        return Clip(true, 3.4e38, vec3f(0.0));
-    }
-    var n = plane.normal / len;
-    if (p.flip == 1u) {
-        n = -n;
-    }
-    // Signed distance to this volume's plane; positive on the removed side.
-    let d = dot(pos - plane.point, n) - select(p.offset, -p.offset, p.flip == 1u);
-    return Clip(d <= 0.0, -d, n);
-}
-
-// Where along the ray the kept half-space lies (lets the ray caster skip the rest).
-fn n30_clip_range(ray: Ray, p: n30_Params, plane: Plane) -> vec2f {
-    let len = length(plane.normal);
-    if (len < 1e-9) {
-        return vec2f(-3.4e38, 3.4e38);
-    }
-    var n = plane.normal / len;
-    if (p.flip == 1u) {
-        n = -n;
-    }
-    let d0 = dot(ray.origin - plane.point, n) - select(p.offset, -p.offset, p.flip == 1u);
-    let dn = dot(ray.dir, n);
-    if (abs(dn) < 1e-12) {
-        return select(vec2f(1.0, -1.0), vec2f(-3.4e38, 3.4e38), d0 <= 0.0);
-    }
-    let t = -d0 / dn;
-    return select(vec2f(t, 3.4e38), vec2f(-3.4e38, t), dn > 0.0);
-}
-
-
-// ---- node 31 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n31_classify(s: Sample, p: n31_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 32 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n32_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n32_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 33 (modulate.focus) from nodes/modulate/focus.wgsl ----
-fn n33_modulate(c: vec4f, s: Sample, p: n33_Params, focus: Point) -> vec4f {
     let d = max(length(s.pos - focus.pos) - p.radius, 0.0) / p.width;
     var f = 1.0;
     if (p.falloff == 0u) {
@@ -850,7 +669,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let b1 = ray_box(o1, d1, vec3f(-0.5), frame.volumes[2].dims.xyz - vec3f(0.5));
     if (b1.x <= b1.y) { tmin = min(tmin, b1.x); tmax = max(tmax, b1.y); }
     var r1 = b1;
-    let cr20_1 = n20_clip_range(ray, params.n20, Plane(params.n5.normal, params.n5.point));
+    let cr20_1 = n10_clip_range(ray, params.n20, Plane(params.n5.normal, params.n5.point));
     r1 = vec2f(max(r1.x, cr20_1.x), min(r1.y, cr20_1.y));
     r1 += vec2f(-frame.step.x, frame.step.x);
     if (r1.x <= r1.y) { amin = min(amin, r1.x); amax = max(amax, r1.y); }
@@ -862,7 +681,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let b2 = ray_box(o2, d2, vec3f(-0.5), frame.volumes[3].dims.xyz - vec3f(0.5));
     if (b2.x <= b2.y) { tmin = min(tmin, b2.x); tmax = max(tmax, b2.y); }
     var r2 = b2;
-    let cr30_2 = n30_clip_range(ray, params.n30, Plane(params.n5.normal, params.n5.point));
+    let cr30_2 = n10_clip_range(ray, params.n30, Plane(params.n5.normal, params.n5.point));
     r2 = vec2f(max(r2.x, cr30_2.x), min(r2.y, cr30_2.y));
     r2 += vec2f(-frame.step.x, frame.step.x);
     if (r2.x <= r2.y) { amin = min(amin, r2.x); amax = max(amax, r2.y); }
@@ -954,7 +773,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
-            let k20_1 = n20_clip(pos, params.n20, Plane(params.n5.normal, params.n5.point));
+            let k20_1 = n10_clip(pos, params.n20, Plane(params.n5.normal, params.n5.point));
             if (!k20_1.keep) { keep = false; } else if (k20_1.dist < step) { cut = true; cut_normal = k20_1.normal; }
             if (keep) {
             inside += 1u;
@@ -972,7 +791,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     let glen1 = length(s1.gradient);
                     s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > nf1);
                     if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                    col = n22_shade(col, s1, -ray.dir, params.n22);
+                    col = n12_shade(col, s1, -ray.dir, params.n22);
                     col = n23_modulate(col, s1, params.n23, Point(params.n6.pos));
                 }
                 c1 = col;
@@ -984,7 +803,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
-            let k30_2 = n30_clip(pos, params.n30, Plane(params.n5.normal, params.n5.point));
+            let k30_2 = n10_clip(pos, params.n30, Plane(params.n5.normal, params.n5.point));
             if (!k30_2.keep) { keep = false; } else if (k30_2.dist < step) { cut = true; cut_normal = k30_2.normal; }
             if (keep) {
             inside += 1u;
@@ -994,7 +813,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             let cell2 = voxel_cell(vol3, v2);
             if (params.n4.interpolation == 1u) { s2.value = voxel_nearest(vol3, v2); } else { s2.value = cell_value(cell2); }
                 if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
-                var col = n31_classify(s2, params.n31);
+                var col = n21_classify(s2, params.n31);
                 if (col.a > 0.0) {
                     var g2 = vec3f(0.0);
                     if (params.n32.gradient == 1u) { g2 = voxel_gradient_tex(grad3, v2); } else { g2 = cell_gradient(vol3, cell2); }
@@ -1002,8 +821,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     let glen2 = length(s2.gradient);
                     s2.normal = select(vec3f(0.0), -s2.gradient / glen2, glen2 > nf2);
                     if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
-                    col = n32_shade(col, s2, -ray.dir, params.n32);
-                    col = n33_modulate(col, s2, params.n33, Point(params.n6.pos));
+                    col = n12_shade(col, s2, -ray.dir, params.n32);
+                    col = n23_modulate(col, s2, params.n33, Point(params.n6.pos));
                 }
                 c2 = col;
             }

@@ -8,15 +8,6 @@ const NV: u32 = 4u;
 @group(1) @binding(1) var vol1: texture_3d<f32>;
 @group(1) @binding(2) var vol2: texture_3d<f32>;
 @group(1) @binding(3) var vol3: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
-        case 2u: { if (nearest) { return voxel_nearest(vol2, v); } return voxel_trilinear(vol2, v); }
-        case 3u: { if (nearest) { return voxel_nearest(vol3, v); } return voxel_trilinear(vol3, v); }
-        default: { return 0.0; }
-    }
-}
 @group(2) @binding(0) var grad0: texture_3d<f32>;
 @group(2) @binding(1) var grad1: texture_3d<f32>;
 @group(2) @binding(2) var grad2: texture_3d<f32>;
@@ -247,28 +238,6 @@ fn voxel_fetch(tex: texture_3d<f32>, i: vec3i) -> f32 {
     return textureLoad(tex, clamp(i, vec3i(0), hi), 0).x;
 }
 
-// Trilinear interpolation in voxel-index space (voxel centres at integers),
-// clamped at the edges. Done by hand so it is exact on every backend and
-// matches the CPU reference bit for bit in f32.
-fn voxel_trilinear(tex: texture_3d<f32>, v: vec3f) -> f32 {
-    let b = floor(v);
-    let f = v - b;
-    let i = vec3i(b);
-    let c000 = voxel_fetch(tex, i);
-    let c100 = voxel_fetch(tex, i + vec3i(1, 0, 0));
-    let c010 = voxel_fetch(tex, i + vec3i(0, 1, 0));
-    let c110 = voxel_fetch(tex, i + vec3i(1, 1, 0));
-    let c001 = voxel_fetch(tex, i + vec3i(0, 0, 1));
-    let c101 = voxel_fetch(tex, i + vec3i(1, 0, 1));
-    let c011 = voxel_fetch(tex, i + vec3i(0, 1, 1));
-    let c111 = voxel_fetch(tex, i + vec3i(1, 1, 1));
-    let x00 = mix(c000, c100, f.x);
-    let x10 = mix(c010, c110, f.x);
-    let x01 = mix(c001, c101, f.x);
-    let x11 = mix(c011, c111, f.x);
-    return mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z);
-}
-
 fn voxel_nearest(tex: texture_3d<f32>, v: vec3f) -> f32 {
     return voxel_fetch(tex, vec3i(floor(v + vec3f(0.5))));
 }
@@ -425,12 +394,6 @@ struct n10_Params {
     scale: vec3f,
     translate: vec3f,
 }
-struct n11_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
 struct n12_Params {
     opacity: f32,
     window_center: f32,
@@ -438,136 +401,6 @@ struct n12_Params {
     lut: u32,
 }
 struct n13_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
-struct n14_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
-struct n15_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
-struct n16_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n17_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
-struct n18_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
-struct n19_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
-struct n20_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n21_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
-struct n22_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
-struct n23_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
-struct n24_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n25_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
-struct n26_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
-struct n27_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
-struct n28_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n29_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
-struct n30_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
-struct n31_Params {
-    matrix: mat4x4f,
-    rotate: vec3f,
-    scale: vec3f,
-    translate: vec3f,
-}
-struct n32_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n33_Params {
     ambient: f32,
     diffuse: f32,
     gradient: u32,
@@ -587,45 +420,35 @@ struct Params {
     @align(16) @size(16) n3: n3_Params,
     @align(16) @size(16) n4: n4_Params,
     @align(16) @size(112) n10: n10_Params,
-    @align(16) @size(112) n11: n11_Params,
+    @align(16) @size(112) n11: n10_Params,
     @align(16) @size(16) n12: n12_Params,
     @align(16) @size(32) n13: n13_Params,
-    @align(16) @size(112) n14: n14_Params,
-    @align(16) @size(112) n15: n15_Params,
-    @align(16) @size(16) n16: n16_Params,
-    @align(16) @size(32) n17: n17_Params,
-    @align(16) @size(112) n18: n18_Params,
-    @align(16) @size(112) n19: n19_Params,
-    @align(16) @size(16) n20: n20_Params,
-    @align(16) @size(32) n21: n21_Params,
-    @align(16) @size(112) n22: n22_Params,
-    @align(16) @size(112) n23: n23_Params,
-    @align(16) @size(16) n24: n24_Params,
-    @align(16) @size(32) n25: n25_Params,
-    @align(16) @size(112) n26: n26_Params,
-    @align(16) @size(112) n27: n27_Params,
-    @align(16) @size(16) n28: n28_Params,
-    @align(16) @size(32) n29: n29_Params,
-    @align(16) @size(112) n30: n30_Params,
-    @align(16) @size(112) n31: n31_Params,
-    @align(16) @size(16) n32: n32_Params,
-    @align(16) @size(32) n33: n33_Params,
+    @align(16) @size(112) n14: n10_Params,
+    @align(16) @size(112) n15: n10_Params,
+    @align(16) @size(16) n16: n12_Params,
+    @align(16) @size(32) n17: n13_Params,
+    @align(16) @size(112) n18: n10_Params,
+    @align(16) @size(112) n19: n10_Params,
+    @align(16) @size(16) n20: n12_Params,
+    @align(16) @size(32) n21: n13_Params,
+    @align(16) @size(112) n22: n10_Params,
+    @align(16) @size(112) n23: n10_Params,
+    @align(16) @size(16) n24: n12_Params,
+    @align(16) @size(32) n25: n13_Params,
+    @align(16) @size(112) n26: n10_Params,
+    @align(16) @size(112) n27: n10_Params,
+    @align(16) @size(16) n28: n12_Params,
+    @align(16) @size(32) n29: n13_Params,
+    @align(16) @size(112) n30: n10_Params,
+    @align(16) @size(112) n31: n10_Params,
+    @align(16) @size(16) n32: n12_Params,
+    @align(16) @size(32) n33: n13_Params,
     @align(16) @size(16) n40: n40_Params,
     @align(16) @size(16) n41: n41_Params,
 }
 
 // ---- node 10 (transform) from nodes/transform/transform.wgsl ----
 fn n10_transform(p: n10_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 11 (transform) from nodes/transform/transform.wgsl ----
-fn n11_transform(p: n11_Params) -> mat4x4f {
     let r = rotation_xyz(p.rotate);
     let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
     let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
@@ -644,241 +467,6 @@ fn n12_classify(s: Sample, p: n12_Params) -> vec4f {
 
 // ---- node 13 (shade.phong) from nodes/shade/phong.wgsl ----
 fn n13_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n13_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 14 (transform) from nodes/transform/transform.wgsl ----
-fn n14_transform(p: n14_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 15 (transform) from nodes/transform/transform.wgsl ----
-fn n15_transform(p: n15_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 16 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n16_classify(s: Sample, p: n16_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 17 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n17_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n17_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 18 (transform) from nodes/transform/transform.wgsl ----
-fn n18_transform(p: n18_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 19 (transform) from nodes/transform/transform.wgsl ----
-fn n19_transform(p: n19_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 20 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n20_classify(s: Sample, p: n20_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 21 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n21_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n21_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 22 (transform) from nodes/transform/transform.wgsl ----
-fn n22_transform(p: n22_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 23 (transform) from nodes/transform/transform.wgsl ----
-fn n23_transform(p: n23_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 24 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n24_classify(s: Sample, p: n24_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 25 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n25_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n25_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 26 (transform) from nodes/transform/transform.wgsl ----
-fn n26_transform(p: n26_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 27 (transform) from nodes/transform/transform.wgsl ----
-fn n27_transform(p: n27_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 28 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n28_classify(s: Sample, p: n28_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 29 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n29_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n29_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 30 (transform) from nodes/transform/transform.wgsl ----
-fn n30_transform(p: n30_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 31 (transform) from nodes/transform/transform.wgsl ----
-fn n31_transform(p: n31_Params) -> mat4x4f {
-    let r = rotation_xyz(p.rotate);
-    let rot = mat4x4f(vec4f(r[0], 0.0), vec4f(r[1], 0.0), vec4f(r[2], 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let s = mat4x4f(vec4f(p.scale.x, 0.0, 0.0, 0.0), vec4f(0.0, p.scale.y, 0.0, 0.0), vec4f(0.0, 0.0, p.scale.z, 0.0), vec4f(0.0, 0.0, 0.0, 1.0));
-    let t = mat4x4f(vec4f(1.0, 0.0, 0.0, 0.0), vec4f(0.0, 1.0, 0.0, 0.0), vec4f(0.0, 0.0, 1.0, 0.0), vec4f(p.translate, 1.0));
-    return p.matrix * t * rot * s;
-}
-
-
-// ---- node 32 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n32_classify(s: Sample, p: n32_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 33 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n33_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n33_Params) -> vec4f {
     if (dot(s.normal, s.normal) < 0.25) {
         return c;
     }
@@ -983,7 +571,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     var tmax = -3.4e38;
     var amin = 3.4e38;
     var amax = -3.4e38;
-    let m0 = frame.volumes[0].voxel_from_world * inverse4(n11_transform(params.n11) * n10_transform(params.n10));
+    let m0 = frame.volumes[0].voxel_from_world * inverse4(n10_transform(params.n11) * n10_transform(params.n10));
     let o0 = (m0 * vec4f(ray.origin, 1.0)).xyz;
     let d0 = (m0 * vec4f(ray.dir, 0.0)).xyz;
     let gw0 = transpose(mat3x3f(m0[0].xyz, m0[1].xyz, m0[2].xyz));
@@ -993,7 +581,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     var r0 = b0;
     r0 += vec2f(-frame.step.x, frame.step.x);
     if (r0.x <= r0.y) { amin = min(amin, r0.x); amax = max(amax, r0.y); }
-    let m1 = frame.volumes[0].voxel_from_world * inverse4(n15_transform(params.n15) * n14_transform(params.n14));
+    let m1 = frame.volumes[0].voxel_from_world * inverse4(n10_transform(params.n15) * n10_transform(params.n14));
     let o1 = (m1 * vec4f(ray.origin, 1.0)).xyz;
     let d1 = (m1 * vec4f(ray.dir, 0.0)).xyz;
     let gw1 = transpose(mat3x3f(m1[0].xyz, m1[1].xyz, m1[2].xyz));
@@ -1003,7 +591,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     var r1 = b1;
     r1 += vec2f(-frame.step.x, frame.step.x);
     if (r1.x <= r1.y) { amin = min(amin, r1.x); amax = max(amax, r1.y); }
-    let m2 = frame.volumes[0].voxel_from_world * inverse4(n19_transform(params.n19) * n18_transform(params.n18));
+    let m2 = frame.volumes[0].voxel_from_world * inverse4(n10_transform(params.n19) * n10_transform(params.n18));
     let o2 = (m2 * vec4f(ray.origin, 1.0)).xyz;
     let d2 = (m2 * vec4f(ray.dir, 0.0)).xyz;
     let gw2 = transpose(mat3x3f(m2[0].xyz, m2[1].xyz, m2[2].xyz));
@@ -1013,7 +601,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     var r2 = b2;
     r2 += vec2f(-frame.step.x, frame.step.x);
     if (r2.x <= r2.y) { amin = min(amin, r2.x); amax = max(amax, r2.y); }
-    let m3 = frame.volumes[1].voxel_from_world * inverse4(n23_transform(params.n23) * n22_transform(params.n22));
+    let m3 = frame.volumes[1].voxel_from_world * inverse4(n10_transform(params.n23) * n10_transform(params.n22));
     let o3 = (m3 * vec4f(ray.origin, 1.0)).xyz;
     let d3 = (m3 * vec4f(ray.dir, 0.0)).xyz;
     let gw3 = transpose(mat3x3f(m3[0].xyz, m3[1].xyz, m3[2].xyz));
@@ -1023,7 +611,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     var r3 = b3;
     r3 += vec2f(-frame.step.x, frame.step.x);
     if (r3.x <= r3.y) { amin = min(amin, r3.x); amax = max(amax, r3.y); }
-    let m4 = frame.volumes[2].voxel_from_world * inverse4(n27_transform(params.n27) * n26_transform(params.n26));
+    let m4 = frame.volumes[2].voxel_from_world * inverse4(n10_transform(params.n27) * n10_transform(params.n26));
     let o4 = (m4 * vec4f(ray.origin, 1.0)).xyz;
     let d4 = (m4 * vec4f(ray.dir, 0.0)).xyz;
     let gw4 = transpose(mat3x3f(m4[0].xyz, m4[1].xyz, m4[2].xyz));
@@ -1033,7 +621,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     var r4 = b4;
     r4 += vec2f(-frame.step.x, frame.step.x);
     if (r4.x <= r4.y) { amin = min(amin, r4.x); amax = max(amax, r4.y); }
-    let m5 = frame.volumes[3].voxel_from_world * inverse4(n31_transform(params.n31) * n30_transform(params.n30));
+    let m5 = frame.volumes[3].voxel_from_world * inverse4(n10_transform(params.n31) * n10_transform(params.n30));
     let o5 = (m5 * vec4f(ray.origin, 1.0)).xyz;
     let d5 = (m5 * vec4f(ray.dir, 0.0)).xyz;
     let gw5 = transpose(mat3x3f(m5[0].xyz, m5[1].xyz, m5[2].xyz));
@@ -1108,17 +696,12 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         // chain 0: volume 1 (slot 0)
         let v0 = o0 + t * d0;
         if (t >= r0.x && t <= r0.y && all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s0.pos = pos;
             s0.voxel = v0;
             s0.slot = 0u;
             let cell0 = voxel_cell(vol0, v0);
             if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = cell_value(cell0); }
-                if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                 var col = n12_classify(s0, params.n12);
                 if (col.a > 0.0) {
                     var g0 = vec3f(0.0);
@@ -1126,146 +709,109 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     s0.gradient = gw0 * g0;
                     let glen0 = length(s0.gradient);
                     s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > nf0);
-                    if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                     col = n13_shade(col, s0, -ray.dir, params.n13);
                 }
                 c0 = col;
-            }
         }
         // chain 1: volume 1 (slot 0)
         let v1 = o1 + t * d1;
         if (t >= r1.x && t <= r1.y && all(v1 >= vec3f(-0.5)) && all(v1 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s1.pos = pos;
             s1.voxel = v1;
             s1.slot = 0u;
             let cell1 = voxel_cell(vol0, v1);
             if (params.n1.interpolation == 1u) { s1.value = voxel_nearest(vol0, v1); } else { s1.value = cell_value(cell1); }
-                if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                var col = n16_classify(s1, params.n16);
+                var col = n12_classify(s1, params.n16);
                 if (col.a > 0.0) {
                     var g1 = vec3f(0.0);
                     if (params.n17.gradient == 1u) { g1 = voxel_gradient_tex(grad0, v1); } else { g1 = cell_gradient(vol0, cell1); }
                     s1.gradient = gw1 * g1;
                     let glen1 = length(s1.gradient);
                     s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > nf1);
-                    if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                    col = n17_shade(col, s1, -ray.dir, params.n17);
+                    col = n13_shade(col, s1, -ray.dir, params.n17);
                 }
                 c1 = col;
-            }
         }
         // chain 2: volume 1 (slot 0)
         let v2 = o2 + t * d2;
         if (t >= r2.x && t <= r2.y && all(v2 >= vec3f(-0.5)) && all(v2 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s2.pos = pos;
             s2.voxel = v2;
             s2.slot = 0u;
             let cell2 = voxel_cell(vol0, v2);
             if (params.n1.interpolation == 1u) { s2.value = voxel_nearest(vol0, v2); } else { s2.value = cell_value(cell2); }
-                if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
-                var col = n20_classify(s2, params.n20);
+                var col = n12_classify(s2, params.n20);
                 if (col.a > 0.0) {
                     var g2 = vec3f(0.0);
                     if (params.n21.gradient == 1u) { g2 = voxel_gradient_tex(grad0, v2); } else { g2 = cell_gradient(vol0, cell2); }
                     s2.gradient = gw2 * g2;
                     let glen2 = length(s2.gradient);
                     s2.normal = select(vec3f(0.0), -s2.gradient / glen2, glen2 > nf2);
-                    if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
-                    col = n21_shade(col, s2, -ray.dir, params.n21);
+                    col = n13_shade(col, s2, -ray.dir, params.n21);
                 }
                 c2 = col;
-            }
         }
         // chain 3: volume 2 (slot 1)
         let v3 = o3 + t * d3;
         if (t >= r3.x && t <= r3.y && all(v3 >= vec3f(-0.5)) && all(v3 <= frame.volumes[1].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s3.pos = pos;
             s3.voxel = v3;
             s3.slot = 1u;
             let cell3 = voxel_cell(vol1, v3);
             if (params.n2.interpolation == 1u) { s3.value = voxel_nearest(vol1, v3); } else { s3.value = cell_value(cell3); }
-                if (cut) { s3.normal = cut_normal; s3.on_cut = 1u; }
-                var col = n24_classify(s3, params.n24);
+                var col = n12_classify(s3, params.n24);
                 if (col.a > 0.0) {
                     var g3 = vec3f(0.0);
                     if (params.n25.gradient == 1u) { g3 = voxel_gradient_tex(grad1, v3); } else { g3 = cell_gradient(vol1, cell3); }
                     s3.gradient = gw3 * g3;
                     let glen3 = length(s3.gradient);
                     s3.normal = select(vec3f(0.0), -s3.gradient / glen3, glen3 > nf3);
-                    if (cut) { s3.normal = cut_normal; s3.on_cut = 1u; }
-                    col = n25_shade(col, s3, -ray.dir, params.n25);
+                    col = n13_shade(col, s3, -ray.dir, params.n25);
                 }
                 c3 = col;
-            }
         }
         // chain 4: volume 3 (slot 2)
         let v4 = o4 + t * d4;
         if (t >= r4.x && t <= r4.y && all(v4 >= vec3f(-0.5)) && all(v4 <= frame.volumes[2].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s4.pos = pos;
             s4.voxel = v4;
             s4.slot = 2u;
             let cell4 = voxel_cell(vol2, v4);
             if (params.n3.interpolation == 1u) { s4.value = voxel_nearest(vol2, v4); } else { s4.value = cell_value(cell4); }
-                if (cut) { s4.normal = cut_normal; s4.on_cut = 1u; }
-                var col = n28_classify(s4, params.n28);
+                var col = n12_classify(s4, params.n28);
                 if (col.a > 0.0) {
                     var g4 = vec3f(0.0);
                     if (params.n29.gradient == 1u) { g4 = voxel_gradient_tex(grad2, v4); } else { g4 = cell_gradient(vol2, cell4); }
                     s4.gradient = gw4 * g4;
                     let glen4 = length(s4.gradient);
                     s4.normal = select(vec3f(0.0), -s4.gradient / glen4, glen4 > nf4);
-                    if (cut) { s4.normal = cut_normal; s4.on_cut = 1u; }
-                    col = n29_shade(col, s4, -ray.dir, params.n29);
+                    col = n13_shade(col, s4, -ray.dir, params.n29);
                 }
                 c4 = col;
-            }
         }
         // chain 5: volume 4 (slot 3)
         let v5 = o5 + t * d5;
         if (t >= r5.x && t <= r5.y && all(v5 >= vec3f(-0.5)) && all(v5 <= frame.volumes[3].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s5.pos = pos;
             s5.voxel = v5;
             s5.slot = 3u;
             let cell5 = voxel_cell(vol3, v5);
             if (params.n4.interpolation == 1u) { s5.value = voxel_nearest(vol3, v5); } else { s5.value = cell_value(cell5); }
-                if (cut) { s5.normal = cut_normal; s5.on_cut = 1u; }
-                var col = n32_classify(s5, params.n32);
+                var col = n12_classify(s5, params.n32);
                 if (col.a > 0.0) {
                     var g5 = vec3f(0.0);
                     if (params.n33.gradient == 1u) { g5 = voxel_gradient_tex(grad3, v5); } else { g5 = cell_gradient(vol3, cell5); }
                     s5.gradient = gw5 * g5;
                     let glen5 = length(s5.gradient);
                     s5.normal = select(vec3f(0.0), -s5.gradient / glen5, glen5 > nf5);
-                    if (cut) { s5.normal = cut_normal; s5.on_cut = 1u; }
-                    col = n33_shade(col, s5, -ray.dir, params.n33);
+                    col = n13_shade(col, s5, -ray.dir, params.n33);
                 }
                 c5 = col;
-            }
         }
             }
             let c = n40_combine(array<vec4f, 6>(c0, c1, c2, c3, c4, c5), array<Sample, 6>(s0, s1, s2, s3, s4, s5), params.n40);

@@ -7,14 +7,6 @@ const NV: u32 = 3u;
 @group(1) @binding(0) var vol0: texture_3d<f32>;
 @group(1) @binding(1) var vol1: texture_3d<f32>;
 @group(1) @binding(2) var vol2: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
-        case 2u: { if (nearest) { return voxel_nearest(vol2, v); } return voxel_trilinear(vol2, v); }
-        default: { return 0.0; }
-    }
-}
 @group(2) @binding(0) var grad0: texture_3d<f32>;
 @group(2) @binding(1) var grad1: texture_3d<f32>;
 @group(2) @binding(2) var grad2: texture_3d<f32>;
@@ -464,6 +456,14 @@ fn camera_ray(pixel: vec2f) -> Ray {
     }
     return Ray(frame.eye.xyz + p0, dir, 0u);
 }
+fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
+    switch slot {
+        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
+        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
+        case 2u: { if (nearest) { return voxel_nearest(vol2, v); } return voxel_trilinear(vol2, v); }
+        default: { return 0.0; }
+    }
+}
 
 // ---- node parameters ----
 struct n1_Params {
@@ -492,20 +492,6 @@ struct n5_Params {
     interpolation: u32,
     time: f32,
 }
-struct n6_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n7_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
 struct n8_Params {
     weights: vec4f,
 }
@@ -518,32 +504,18 @@ struct n9_Params {
     t1: f32,
     t2: f32,
 }
-struct n10_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n11_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
 struct Params {
     @align(16) @size(16) n1: n1_Params,
     @align(16) @size(16) n2: n2_Params,
     @align(16) @size(16) n3: n3_Params,
     @align(16) @size(32) n4: n4_Params,
     @align(16) @size(16) n5: n5_Params,
-    @align(16) @size(16) n6: n6_Params,
-    @align(16) @size(32) n7: n7_Params,
+    @align(16) @size(16) n6: n3_Params,
+    @align(16) @size(32) n7: n4_Params,
     @align(16) @size(16) n8: n8_Params,
     @align(16) @size(576) n9: n9_Params,
-    @align(16) @size(16) n10: n10_Params,
-    @align(16) @size(32) n11: n11_Params,
+    @align(16) @size(16) n10: n3_Params,
+    @align(16) @size(32) n11: n4_Params,
 }
 
 // ---- node 3 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
@@ -556,33 +528,6 @@ fn n3_classify(s: Sample, p: n3_Params) -> vec4f {
 
 // ---- node 4 (shade.phong) from nodes/shade/phong.wgsl ----
 fn n4_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n4_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 6 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n6_classify(s: Sample, p: n6_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 7 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n7_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n7_Params) -> vec4f {
     if (dot(s.normal, s.normal) < 0.25) {
         return c;
     }
@@ -664,33 +609,6 @@ fn n9_composite(st: ptr<function, n9_State>, c: vec4f, ctx: SampleCtx, p: n9_Par
 fn n9_composite_finish(st: n9_State, p: n9_Params) -> vec4f {
     if (st.region == 2u) { return st.peel.acc; }
     return st.acc;
-}
-
-
-// ---- node 10 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n10_classify(s: Sample, p: n10_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 11 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n11_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n11_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
 }
 
 
@@ -787,17 +705,12 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         // chain 0: volume 1 (slot 0)
         let v0 = o0 + t * d0;
         if (t >= r0.x && t <= r0.y && all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s0.pos = pos;
             s0.voxel = v0;
             s0.slot = 0u;
             let cell0 = voxel_cell(vol0, v0);
             if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = cell_value(cell0); }
-                if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                 var col = n3_classify(s0, params.n3);
                 if (col.a > 0.0) {
                     var g0 = vec3f(0.0);
@@ -805,82 +718,60 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     s0.gradient = gw0 * g0;
                     let glen0 = length(s0.gradient);
                     s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > nf0);
-                    if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                     col = n4_shade(col, s0, -ray.dir, params.n4);
                 }
                 c0 = col;
-            }
         }
         // chain 1: volume 5 (slot 1)
         let v1 = o1 + t * d1;
         if (t >= r1.x && t <= r1.y && all(v1 >= vec3f(-0.5)) && all(v1 <= frame.volumes[1].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s1.pos = pos;
             s1.voxel = v1;
             s1.slot = 1u;
             let cell1 = voxel_cell(vol1, v1);
             if (params.n5.interpolation == 1u) { s1.value = voxel_nearest(vol1, v1); } else { s1.value = cell_value(cell1); }
-                if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                var col = n6_classify(s1, params.n6);
+                var col = n3_classify(s1, params.n6);
                 if (col.a > 0.0) {
                     var g1 = vec3f(0.0);
                     if (params.n7.gradient == 1u) { g1 = voxel_gradient_tex(grad1, v1); } else { g1 = cell_gradient(vol1, cell1); }
                     s1.gradient = gw1 * g1;
                     let glen1 = length(s1.gradient);
                     s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > nf1);
-                    if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                    col = n7_shade(col, s1, -ray.dir, params.n7);
+                    col = n4_shade(col, s1, -ray.dir, params.n7);
                 }
                 c1 = col;
-            }
         }
         // chain 2: volume 1 (slot 0)
         let v2 = o2 + t * d2;
         if (t >= r2.x && t <= r2.y && all(v2 >= vec3f(-0.5)) && all(v2 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s2.pos = pos;
             s2.voxel = v2;
             s2.slot = 0u;
             if (params.n1.interpolation == 1u) { s2.value = voxel_nearest(vol0, v2); } else { s2.value = voxel_trilinear(vol0, v2); }
-                if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
                 var col = n3_classify(s2, params.n3);
                 c2 = col;
-            }
         }
         // chain 3: volume 2 (slot 2)
         let v3 = o3 + t * d3;
         if (t >= r3.x && t <= r3.y && all(v3 >= vec3f(-0.5)) && all(v3 <= frame.volumes[2].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s3.pos = pos;
             s3.voxel = v3;
             s3.slot = 2u;
             let cell3 = voxel_cell(vol2, v3);
             if (params.n2.interpolation == 1u) { s3.value = voxel_nearest(vol2, v3); } else { s3.value = cell_value(cell3); }
-                if (cut) { s3.normal = cut_normal; s3.on_cut = 1u; }
-                var col = n10_classify(s3, params.n10);
+                var col = n3_classify(s3, params.n10);
                 if (col.a > 0.0) {
                     var g3 = vec3f(0.0);
                     if (params.n11.gradient == 1u) { g3 = voxel_gradient_tex(grad2, v3); } else { g3 = cell_gradient(vol2, cell3); }
                     s3.gradient = gw3 * g3;
                     let glen3 = length(s3.gradient);
                     s3.normal = select(vec3f(0.0), -s3.gradient / glen3, glen3 > nf3);
-                    if (cut) { s3.normal = cut_normal; s3.on_cut = 1u; }
-                    col = n11_shade(col, s3, -ray.dir, params.n11);
+                    col = n4_shade(col, s3, -ray.dir, params.n11);
                 }
                 c3 = col;
-            }
         }
             }
             let c = n8_combine(array<vec4f, 2>(c0, c1), array<Sample, 2>(s0, s1), params.n8);

@@ -6,13 +6,6 @@ const NV: u32 = 2u;
 @group(0) @binding(2) var lut_atlas: texture_2d<f32>;
 @group(1) @binding(0) var vol0: texture_3d<f32>;
 @group(1) @binding(1) var vol1: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
-        default: { return 0.0; }
-    }
-}
 @group(2) @binding(0) var grad0: texture_3d<f32>;
 @group(0) @binding(3) var<storage, read> skip_grid: array<u32>;
 
@@ -347,6 +340,13 @@ fn camera_ray(pixel: vec2f) -> Ray {
     }
     return Ray(frame.eye.xyz + p0, dir, 0u);
 }
+fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
+    switch slot {
+        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
+        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
+        default: { return 0.0; }
+    }
+}
 
 // ---- node parameters ----
 struct n1_Params {
@@ -591,17 +591,12 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         // chain 0: volume 1 (slot 0)
         let v0 = o0 + t * d0;
         if (t >= r0.x && t <= r0.y && intervals_contains(ivs0, t) && all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s0.pos = pos;
             s0.voxel = v0;
             s0.slot = 0u;
             let cell0 = voxel_cell(vol0, v0);
             if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = cell_value(cell0); }
-                if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                 var col = n2_classify(s0, params.n2);
                 if (col.a > 0.0) {
                     var g0 = vec3f(0.0);
@@ -609,11 +604,9 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     s0.gradient = gw0 * g0;
                     let glen0 = length(s0.gradient);
                     s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > nf0);
-                    if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                     col = n3_shade(col, s0, -ray.dir, params.n3);
                 }
                 c0 = col;
-            }
         }
             }
             let c = n4_combine(array<vec4f, 1>(c0), array<Sample, 1>(s0), params.n4);

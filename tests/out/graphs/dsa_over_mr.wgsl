@@ -8,15 +8,6 @@ const NV: u32 = 4u;
 @group(1) @binding(1) var vol1: texture_3d<f32>;
 @group(1) @binding(2) var vol2: texture_3d<f32>;
 @group(1) @binding(3) var vol3: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
-        case 2u: { if (nearest) { return voxel_nearest(vol2, v); } return voxel_trilinear(vol2, v); }
-        case 3u: { if (nearest) { return voxel_nearest(vol3, v); } return voxel_trilinear(vol3, v); }
-        default: { return 0.0; }
-    }
-}
 @group(2) @binding(1) var grad1: texture_3d<f32>;
 @group(2) @binding(2) var grad2: texture_3d<f32>;
 @group(2) @binding(3) var grad3: texture_3d<f32>;
@@ -410,47 +401,7 @@ struct n20_Params {
     rotate: vec3f,
     size: vec3f,
 }
-struct n21_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
 struct n22_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
-struct n30_Params {
-    center: vec3f,
-    keep: u32,
-    rotate: vec3f,
-    size: vec3f,
-}
-struct n31_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n32_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
-struct n40_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n41_Params {
     ambient: f32,
     diffuse: f32,
     gradient: u32,
@@ -472,13 +423,13 @@ struct Params {
     @align(16) @size(16) n4: n4_Params,
     @align(16) @size(16) n10: n10_Params,
     @align(16) @size(48) n20: n20_Params,
-    @align(16) @size(16) n21: n21_Params,
+    @align(16) @size(16) n21: n10_Params,
     @align(16) @size(32) n22: n22_Params,
-    @align(16) @size(48) n30: n30_Params,
-    @align(16) @size(16) n31: n31_Params,
-    @align(16) @size(32) n32: n32_Params,
-    @align(16) @size(16) n40: n40_Params,
-    @align(16) @size(32) n41: n41_Params,
+    @align(16) @size(48) n30: n20_Params,
+    @align(16) @size(16) n31: n10_Params,
+    @align(16) @size(32) n32: n22_Params,
+    @align(16) @size(16) n40: n10_Params,
+    @align(16) @size(32) n41: n22_Params,
     @align(16) @size(16) n50: n50_Params,
     @align(16) @size(16) n51: n51_Params,
 }
@@ -529,108 +480,8 @@ fn n20_clip_range(ray: Ray, p: n20_Params) -> vec2f {
 }
 
 
-// ---- node 21 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n21_classify(s: Sample, p: n21_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
 // ---- node 22 (shade.phong) from nodes/shade/phong.wgsl ----
 fn n22_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n22_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 30 (clip.box) from nodes/clip/box.wgsl ----
-fn n30_clip(pos: vec3f, p: n30_Params) -> Clip {
-    let r = rotation_xyz(p.rotate);
-    let local = transpose(r) * (pos - p.center);
-    let q = abs(local) - 0.5 * p.size;
-    // The face nearest the point: the axis where q is largest.
-    var axis = 0u;
-    if (q.y > q.x && q.y >= q.z) {
-        axis = 1u;
-    } else if (q.z > q.x && q.z > q.y) {
-        axis = 2u;
-    }
-    var outward = vec3f(0.0);
-    outward[axis] = select(-1.0, 1.0, local[axis] >= 0.0);
-    let face = r * outward;
-    let inside_depth = -max(q.x, max(q.y, q.z));
-    if (p.keep == 0u) {
-        return Clip(inside_depth >= 0.0, inside_depth, face);
-    }
-    // Keep the outside: the cut face looks into the removed box.
-    let outside_dist = length(max(q, vec3f(0.0)));
-    return Clip(inside_depth <= 0.0, outside_dist, -face);
-}
-
-// Where along the ray the kept part can lie: the box itself when keeping the
-// inside; anywhere when keeping the outside (the complement is two pieces).
-fn n30_clip_range(ray: Ray, p: n30_Params) -> vec2f {
-    if (p.keep == 1u) {
-        return vec2f(-3.4e38, 3.4e38);
-    }
-    let r = rotation_xyz(p.rotate);
-    let o = transpose(r) * (ray.origin - p.center);
-    let d = transpose(r) * ray.dir;
-    let h = 0.5 * p.size;
-    return ray_box(o, d, -h, h);
-}
-
-
-// ---- node 31 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n31_classify(s: Sample, p: n31_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 32 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n32_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n32_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 40 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n40_classify(s: Sample, p: n40_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 41 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n41_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n41_Params) -> vec4f {
     if (dot(s.normal, s.normal) < 0.25) {
         return c;
     }
@@ -774,7 +625,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let b3 = ray_box(o3, d3, vec3f(-0.5), frame.volumes[3].dims.xyz - vec3f(0.5));
     if (b3.x <= b3.y) { tmin = min(tmin, b3.x); tmax = max(tmax, b3.y); }
     var r3 = b3;
-    let cr30_3 = n30_clip_range(ray, params.n30);
+    let cr30_3 = n20_clip_range(ray, params.n30);
     r3 = vec2f(max(r3.x, cr30_3.x), min(r3.y, cr30_3.y));
     r3 += vec2f(-frame.step.x, frame.step.x);
     if (r3.x <= r3.y) { amin = min(amin, r3.x); amax = max(amax, r3.y); }
@@ -833,46 +684,33 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         // chain 0: volume 1 (slot 0)
         let v0 = o0 + t * d0;
         if (t >= r0.x && t <= r0.y && all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s0.pos = pos;
             s0.voxel = v0;
             s0.slot = 0u;
             if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = voxel_trilinear(vol0, v0); }
-                if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                 var col = n10_classify(s0, params.n10);
                 c0 = col;
-            }
         }
         // chain 1: volume 4 (slot 1)
         let v1 = o1 + t * d1;
         if (t >= r1.x && t <= r1.y && all(v1 >= vec3f(-0.5)) && all(v1 <= frame.volumes[1].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s1.pos = pos;
             s1.voxel = v1;
             s1.slot = 1u;
             let cell1 = voxel_cell(vol1, v1);
             if (params.n4.interpolation == 1u) { s1.value = voxel_nearest(vol1, v1); } else { s1.value = cell_value(cell1); }
-                if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                var col = n40_classify(s1, params.n40);
+                var col = n10_classify(s1, params.n40);
                 if (col.a > 0.0) {
                     var g1 = vec3f(0.0);
                     if (params.n41.gradient == 1u) { g1 = voxel_gradient_tex(grad1, v1); } else { g1 = cell_gradient(vol1, cell1); }
                     s1.gradient = gw1 * g1;
                     let glen1 = length(s1.gradient);
                     s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > nf1);
-                    if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                    col = n41_shade(col, s1, -ray.dir, params.n41);
+                    col = n22_shade(col, s1, -ray.dir, params.n41);
                 }
                 c1 = col;
-            }
         }
         // chain 2: volume 2 (slot 2)
         let v2 = o2 + t * d2;
@@ -890,7 +728,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             let cell2 = voxel_cell(vol2, v2);
             if (params.n2.interpolation == 1u) { s2.value = voxel_nearest(vol2, v2); } else { s2.value = cell_value(cell2); }
                 if (cut) { s2.normal = cut_normal; s2.on_cut = 1u; }
-                var col = n21_classify(s2, params.n21);
+                var col = n10_classify(s2, params.n21);
                 if (col.a > 0.0) {
                     var g2 = vec3f(0.0);
                     if (params.n22.gradient == 1u) { g2 = voxel_gradient_tex(grad2, v2); } else { g2 = cell_gradient(vol2, cell2); }
@@ -909,7 +747,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             var keep = true;
             var cut = false;
             var cut_normal = vec3f(0.0);
-            let k30_3 = n30_clip(pos, params.n30);
+            let k30_3 = n20_clip(pos, params.n30);
             if (!k30_3.keep) { keep = false; } else if (k30_3.dist < step) { cut = true; cut_normal = k30_3.normal; }
             if (keep) {
             inside += 1u;
@@ -919,7 +757,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             let cell3 = voxel_cell(vol3, v3);
             if (params.n3.interpolation == 1u) { s3.value = voxel_nearest(vol3, v3); } else { s3.value = cell_value(cell3); }
                 if (cut) { s3.normal = cut_normal; s3.on_cut = 1u; }
-                var col = n31_classify(s3, params.n31);
+                var col = n10_classify(s3, params.n31);
                 if (col.a > 0.0) {
                     var g3 = vec3f(0.0);
                     if (params.n32.gradient == 1u) { g3 = voxel_gradient_tex(grad3, v3); } else { g3 = cell_gradient(vol3, cell3); }
@@ -927,7 +765,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     let glen3 = length(s3.gradient);
                     s3.normal = select(vec3f(0.0), -s3.gradient / glen3, glen3 > nf3);
                     if (cut) { s3.normal = cut_normal; s3.on_cut = 1u; }
-                    col = n32_shade(col, s3, -ray.dir, params.n32);
+                    col = n22_shade(col, s3, -ray.dir, params.n32);
                 }
                 c3 = col;
             }

@@ -6,13 +6,6 @@ const NV: u32 = 2u;
 @group(0) @binding(2) var lut_atlas: texture_2d<f32>;
 @group(1) @binding(0) var vol0: texture_3d<f32>;
 @group(1) @binding(1) var vol1: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
-        default: { return 0.0; }
-    }
-}
 @group(2) @binding(0) var grad0: texture_3d<f32>;
 @group(2) @binding(1) var grad1: texture_3d<f32>;
 @group(0) @binding(3) var<storage, read> skip_grid: array<u32>;
@@ -311,28 +304,6 @@ fn voxel_fetch(tex: texture_3d<f32>, i: vec3i) -> f32 {
     return textureLoad(tex, clamp(i, vec3i(0), hi), 0).x;
 }
 
-// Trilinear interpolation in voxel-index space (voxel centres at integers),
-// clamped at the edges. Done by hand so it is exact on every backend and
-// matches the CPU reference bit for bit in f32.
-fn voxel_trilinear(tex: texture_3d<f32>, v: vec3f) -> f32 {
-    let b = floor(v);
-    let f = v - b;
-    let i = vec3i(b);
-    let c000 = voxel_fetch(tex, i);
-    let c100 = voxel_fetch(tex, i + vec3i(1, 0, 0));
-    let c010 = voxel_fetch(tex, i + vec3i(0, 1, 0));
-    let c110 = voxel_fetch(tex, i + vec3i(1, 1, 0));
-    let c001 = voxel_fetch(tex, i + vec3i(0, 0, 1));
-    let c101 = voxel_fetch(tex, i + vec3i(1, 0, 1));
-    let c011 = voxel_fetch(tex, i + vec3i(0, 1, 1));
-    let c111 = voxel_fetch(tex, i + vec3i(1, 1, 1));
-    let x00 = mix(c000, c100, f.x);
-    let x10 = mix(c010, c110, f.x);
-    let x01 = mix(c001, c101, f.x);
-    let x11 = mix(c011, c111, f.x);
-    return mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z);
-}
-
 fn voxel_nearest(tex: texture_3d<f32>, v: vec3f) -> f32 {
     return voxel_fetch(tex, vec3i(floor(v + vec3f(0.5))));
 }
@@ -495,20 +466,6 @@ struct n11_Params {
     shininess: f32,
     specular: f32,
 }
-struct n20_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n21_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
 struct n30_Params {
     weights: vec4f,
 }
@@ -546,20 +503,14 @@ struct n43_Params {
 struct n44_Params {
     unused: u32,
 }
-struct n45_Params {
-    mode: u32,
-    normal: vec3f,
-    point: vec3f,
-    thickness: f32,
-}
 struct Params {
     @align(16) @size(16) n1: n1_Params,
     @align(16) @size(16) n2: n2_Params,
     @align(16) @size(112) n3: n3_Params,
     @align(16) @size(16) n10: n10_Params,
     @align(16) @size(32) n11: n11_Params,
-    @align(16) @size(16) n20: n20_Params,
-    @align(16) @size(32) n21: n21_Params,
+    @align(16) @size(16) n20: n10_Params,
+    @align(16) @size(32) n21: n11_Params,
     @align(16) @size(16) n30: n30_Params,
     @align(16) @size(16) n31: n31_Params,
     @align(16) @size(48) n40: n40_Params,
@@ -567,7 +518,7 @@ struct Params {
     @align(16) @size(32) n42: n42_Params,
     @align(16) @size(144) n43: n43_Params,
     @align(16) @size(16) n44: n44_Params,
-    @align(16) @size(48) n45: n45_Params,
+    @align(16) @size(48) n45: n40_Params,
 }
 
 // ---- node 3 (transform) from nodes/transform/transform.wgsl ----
@@ -590,33 +541,6 @@ fn n10_classify(s: Sample, p: n10_Params) -> vec4f {
 
 // ---- node 11 (shade.phong) from nodes/shade/phong.wgsl ----
 fn n11_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n11_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 20 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n20_classify(s: Sample, p: n20_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 21 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n21_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n21_Params) -> vec4f {
     if (dot(s.normal, s.normal) < 0.25) {
         return c;
     }
@@ -769,26 +693,6 @@ fn n44_interval(ray: Ray, ivs: Intervals, p: n44_Params, a: Intervals, b: Interv
 }
 
 
-// ---- node 45 (interval.plane) from nodes/interval/plane.wgsl ----
-fn n45_interval(ray: Ray, ivs: Intervals, p: n45_Params) -> Intervals {
-    let n = normalize(p.normal);
-    let sigma = select(-1.0, 1.0, dot(ray.origin - p.point, n) >= 0.0);
-    let m = sigma * n;
-    let d = dot(m, p.point);
-    var keep: vec2f;
-    if (p.mode == 0u) {
-        keep = ray_halfspace(ray.origin, ray.dir, m, d);
-    } else if (p.mode == 1u) {
-        keep = ray_halfspace(ray.origin, ray.dir, -m, -d);
-    } else {
-        let front = ray_halfspace(ray.origin, ray.dir, m, d);
-        let back = ray_halfspace(ray.origin, ray.dir, -m, p.thickness - d);
-        keep = vec2f(max(front.x, back.x), min(front.y, back.y));
-    }
-    return intervals_intersect(ivs, intervals_one(keep.x, keep.y));
-}
-
-
 // ---- ray caster ----
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4f {
@@ -838,8 +742,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let iv42_1_2 = n42_interval(ray, ivs1, params.n42);
     let iv43_1_2 = n43_interval(ray, ivs1, params.n43);
     ivs1 = n44_interval(ray, ivs1, params.n44, iv42_1_2, iv43_1_2);
-    ivs0 = n45_interval(ray, ivs0, params.n45);
-    ivs1 = n45_interval(ray, ivs1, params.n45);
+    ivs0 = n40_interval(ray, ivs0, params.n45);
+    ivs1 = n40_interval(ray, ivs1, params.n45);
     var ivs = ivs0;
     ivs = intervals_union(ivs, ivs1);
     let max_samples = u32(frame.step.z);
@@ -880,17 +784,12 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         // chain 0: volume 1 (slot 0)
         let v0 = o0 + t * d0;
         if (t >= r0.x && t <= r0.y && intervals_contains(ivs0, t) && all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s0.pos = pos;
             s0.voxel = v0;
             s0.slot = 0u;
             let cell0 = voxel_cell(vol0, v0);
             if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = cell_value(cell0); }
-                if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                 var col = n10_classify(s0, params.n10);
                 if (col.a > 0.0) {
                     var g0 = vec3f(0.0);
@@ -898,38 +797,29 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     s0.gradient = gw0 * g0;
                     let glen0 = length(s0.gradient);
                     s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > nf0);
-                    if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                     col = n11_shade(col, s0, -ray.dir, params.n11);
                 }
                 c0 = col;
-            }
         }
         // chain 1: volume 2 (slot 1)
         let v1 = o1 + t * d1;
         if (t >= r1.x && t <= r1.y && intervals_contains(ivs1, t) && all(v1 >= vec3f(-0.5)) && all(v1 <= frame.volumes[1].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s1.pos = pos;
             s1.voxel = v1;
             s1.slot = 1u;
             let cell1 = voxel_cell(vol1, v1);
             if (params.n2.interpolation == 1u) { s1.value = voxel_nearest(vol1, v1); } else { s1.value = cell_value(cell1); }
-                if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                var col = n20_classify(s1, params.n20);
+                var col = n10_classify(s1, params.n20);
                 if (col.a > 0.0) {
                     var g1 = vec3f(0.0);
                     if (params.n21.gradient == 1u) { g1 = voxel_gradient_tex(grad1, v1); } else { g1 = cell_gradient(vol1, cell1); }
                     s1.gradient = gw1 * g1;
                     let glen1 = length(s1.gradient);
                     s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > nf1);
-                    if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                    col = n21_shade(col, s1, -ray.dir, params.n21);
+                    col = n11_shade(col, s1, -ray.dir, params.n21);
                 }
                 c1 = col;
-            }
         }
             }
             let c = n30_combine(array<vec4f, 2>(c0, c1), array<Sample, 2>(s0, s1), params.n30);

@@ -6,13 +6,6 @@ const NV: u32 = 2u;
 @group(0) @binding(2) var lut_atlas: texture_2d<f32>;
 @group(1) @binding(0) var vol0: texture_3d<f32>;
 @group(1) @binding(1) var vol1: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
-        default: { return 0.0; }
-    }
-}
 @group(2) @binding(0) var grad0: texture_3d<f32>;
 @group(2) @binding(1) var grad1: texture_3d<f32>;
 @group(0) @binding(3) var<storage, read> skip_grid: array<u32>;
@@ -371,6 +364,13 @@ fn camera_ray(pixel: vec2f) -> Ray {
     }
     return Ray(frame.eye.xyz + p0, dir, 0u);
 }
+fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
+    switch slot {
+        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
+        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
+        default: { return 0.0; }
+    }
+}
 
 // ---- node parameters ----
 struct n1_Params {
@@ -395,20 +395,6 @@ struct n4_Params {
     interpolation: u32,
     time: f32,
 }
-struct n5_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
-struct n6_Params {
-    ambient: f32,
-    diffuse: f32,
-    gradient: u32,
-    light: u32,
-    shininess: f32,
-    specular: f32,
-}
 struct n7_Params {
     weights: vec4f,
 }
@@ -428,8 +414,8 @@ struct Params {
     @align(16) @size(16) n2: n2_Params,
     @align(16) @size(32) n3: n3_Params,
     @align(16) @size(16) n4: n4_Params,
-    @align(16) @size(16) n5: n5_Params,
-    @align(16) @size(32) n6: n6_Params,
+    @align(16) @size(16) n5: n2_Params,
+    @align(16) @size(32) n6: n3_Params,
     @align(16) @size(16) n7: n7_Params,
     @align(16) @size(16) n8: n8_Params,
     @align(16) @size(48) n9: n9_Params,
@@ -445,33 +431,6 @@ fn n2_classify(s: Sample, p: n2_Params) -> vec4f {
 
 // ---- node 3 (shade.phong) from nodes/shade/phong.wgsl ----
 fn n3_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n3_Params) -> vec4f {
-    if (dot(s.normal, s.normal) < 0.25) {
-        return c;
-    }
-    // Two-sided: turn the normal towards the viewer.
-    let n = select(-s.normal, s.normal, dot(s.normal, view_dir) >= 0.0);
-    var l = view_dir;
-    if (p.light == 1u) {
-        l = normalize(frame.light.xyz);
-    }
-    let diff = max(dot(n, l), 0.0);
-    let h = normalize(l + view_dir);
-    let spec = pow(max(dot(n, h), 0.0), p.shininess);
-    let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
-    return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 5 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n5_classify(s: Sample, p: n5_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
-}
-
-
-// ---- node 6 (shade.phong) from nodes/shade/phong.wgsl ----
-fn n6_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n6_Params) -> vec4f {
     if (dot(s.normal, s.normal) < 0.25) {
         return c;
     }
@@ -668,17 +627,12 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         // chain 0: volume 1 (slot 0)
         let v0 = o0 + t * d0;
         if (t >= r0.x && t <= r0.y && all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s0.pos = pos;
             s0.voxel = v0;
             s0.slot = 0u;
             let cell0 = voxel_cell(vol0, v0);
             if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = cell_value(cell0); }
-                if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                 var col = n2_classify(s0, params.n2);
                 if (col.a > 0.0) {
                     var g0 = vec3f(0.0);
@@ -686,38 +640,29 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     s0.gradient = gw0 * g0;
                     let glen0 = length(s0.gradient);
                     s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > nf0);
-                    if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                     col = n3_shade(col, s0, -ray.dir, params.n3);
                 }
                 c0 = col;
-            }
         }
         // chain 1: volume 4 (slot 1)
         let v1 = o1 + t * d1;
         if (t >= r1.x && t <= r1.y && all(v1 >= vec3f(-0.5)) && all(v1 <= frame.volumes[1].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s1.pos = pos;
             s1.voxel = v1;
             s1.slot = 1u;
             let cell1 = voxel_cell(vol1, v1);
             if (params.n4.interpolation == 1u) { s1.value = voxel_nearest(vol1, v1); } else { s1.value = cell_value(cell1); }
-                if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                var col = n5_classify(s1, params.n5);
+                var col = n2_classify(s1, params.n5);
                 if (col.a > 0.0) {
                     var g1 = vec3f(0.0);
                     if (params.n6.gradient == 1u) { g1 = voxel_gradient_tex(grad1, v1); } else { g1 = cell_gradient(vol1, cell1); }
                     s1.gradient = gw1 * g1;
                     let glen1 = length(s1.gradient);
                     s1.normal = select(vec3f(0.0), -s1.gradient / glen1, glen1 > nf1);
-                    if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                    col = n6_shade(col, s1, -ray.dir, params.n6);
+                    col = n3_shade(col, s1, -ray.dir, params.n6);
                 }
                 c1 = col;
-            }
         }
             }
             let c = n7_combine(array<vec4f, 2>(c0, c1), array<Sample, 2>(s0, s1), params.n7);

@@ -6,13 +6,6 @@ const NV: u32 = 2u;
 @group(0) @binding(2) var lut_atlas: texture_2d<f32>;
 @group(1) @binding(0) var vol0: texture_3d<f32>;
 @group(1) @binding(1) var vol1: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
-        default: { return 0.0; }
-    }
-}
 @group(2) @binding(0) var grad0: texture_3d<f32>;
 @group(0) @binding(3) var<storage, read> skip_grid: array<u32>;
 
@@ -400,12 +393,6 @@ struct n12_Params {
     shininess: f32,
     specular: f32,
 }
-struct n20_Params {
-    opacity: f32,
-    window_center: f32,
-    window_width: f32,
-    lut: u32,
-}
 struct n30_Params {
     color_weight: f32,
     follow_color_opacity: u32,
@@ -420,7 +407,7 @@ struct Params {
     @align(16) @size(16) n10: n10_Params,
     @align(16) @size(16) n11: n11_Params,
     @align(16) @size(32) n12: n12_Params,
-    @align(16) @size(16) n20: n20_Params,
+    @align(16) @size(16) n20: n11_Params,
     @align(16) @size(16) n30: n30_Params,
     @align(16) @size(16) n31: n31_Params,
 }
@@ -488,14 +475,6 @@ fn n12_shade(c: vec4f, s: Sample, view_dir: vec3f, p: n12_Params) -> vec4f {
     let spec = pow(max(dot(n, h), 0.0), p.shininess);
     let rgb = c.rgb * (p.ambient + p.diffuse * diff) + vec3f(p.specular * spec);
     return vec4f(min(rgb, vec3f(1.0)), c.a);
-}
-
-
-// ---- node 20 (classify.lut1d) from nodes/classify/lut1d.wgsl ----
-fn n20_classify(s: Sample, p: n20_Params) -> vec4f {
-    let x = window01(s.value, p.window_center, p.window_width);
-    let c = lut_lookup(p.lut, x);
-    return vec4f(c.rgb, c.a * p.opacity);
 }
 
 
@@ -672,19 +651,13 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         // chain 1: volume 2 (slot 1)
         let v1 = o1 + t * d1;
         if (t >= r1.x && t <= r1.y && all(v1 >= vec3f(-0.5)) && all(v1 <= frame.volumes[1].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s1.pos = pos;
             s1.voxel = v1;
             s1.slot = 1u;
             if (params.n2.interpolation == 1u) { s1.value = voxel_nearest(vol1, v1); } else { s1.value = voxel_trilinear(vol1, v1); }
-                if (cut) { s1.normal = cut_normal; s1.on_cut = 1u; }
-                var col = n20_classify(s1, params.n20);
+                var col = n11_classify(s1, params.n20);
                 c1 = col;
-            }
         }
             }
             let c = n30_combine(array<vec4f, 2>(c0, c1), array<Sample, 2>(s0, s1), params.n30);

@@ -5,12 +5,6 @@ const NV: u32 = 1u;
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(2) var lut_atlas: texture_2d<f32>;
 @group(1) @binding(0) var vol0: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        default: { return 0.0; }
-    }
-}
 @group(2) @binding(0) var grad0: texture_3d<f32>;
 @group(0) @binding(1) var<uniform> params: Params;
 
@@ -159,28 +153,6 @@ fn ray_box(origin: vec3f, dir: vec3f, lo: vec3f, hi: vec3f) -> vec2f {
 fn voxel_fetch(tex: texture_3d<f32>, i: vec3i) -> f32 {
     let hi = vec3i(textureDimensions(tex)) - vec3i(1);
     return textureLoad(tex, clamp(i, vec3i(0), hi), 0).x;
-}
-
-// Trilinear interpolation in voxel-index space (voxel centres at integers),
-// clamped at the edges. Done by hand so it is exact on every backend and
-// matches the CPU reference bit for bit in f32.
-fn voxel_trilinear(tex: texture_3d<f32>, v: vec3f) -> f32 {
-    let b = floor(v);
-    let f = v - b;
-    let i = vec3i(b);
-    let c000 = voxel_fetch(tex, i);
-    let c100 = voxel_fetch(tex, i + vec3i(1, 0, 0));
-    let c010 = voxel_fetch(tex, i + vec3i(0, 1, 0));
-    let c110 = voxel_fetch(tex, i + vec3i(1, 1, 0));
-    let c001 = voxel_fetch(tex, i + vec3i(0, 0, 1));
-    let c101 = voxel_fetch(tex, i + vec3i(1, 0, 1));
-    let c011 = voxel_fetch(tex, i + vec3i(0, 1, 1));
-    let c111 = voxel_fetch(tex, i + vec3i(1, 1, 1));
-    let x00 = mix(c000, c100, f.x);
-    let x10 = mix(c010, c110, f.x);
-    let x01 = mix(c001, c101, f.x);
-    let x11 = mix(c011, c111, f.x);
-    return mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z);
 }
 
 fn voxel_nearest(tex: texture_3d<f32>, v: vec3f) -> f32 {
@@ -499,17 +471,12 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         // chain 0: volume 1 (slot 0)
         let v0 = o0 + t * d0;
         if (t >= r0.x && t <= r0.y && all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s0.pos = pos;
             s0.voxel = v0;
             s0.slot = 0u;
             let cell0 = voxel_cell(vol0, v0);
             if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = cell_value(cell0); }
-                if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                 var col = n2_classify(s0, params.n2);
                 if (col.a > 0.0) {
                     var g0 = vec3f(0.0);
@@ -517,12 +484,10 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     s0.gradient = gw0 * g0;
                     let glen0 = length(s0.gradient);
                     s0.normal = select(vec3f(0.0), -s0.gradient / glen0, glen0 > nf0);
-                    if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                     col = n3_modulate(col, s0, params.n3);
                     col = n4_shade(col, s0, -ray.dir, params.n4);
                 }
                 c0 = col;
-            }
         }
             }
             let c = n7_combine(array<vec4f, 1>(c0), array<Sample, 1>(s0), params.n7);

@@ -8,15 +8,6 @@ const NV: u32 = 4u;
 @group(1) @binding(1) var vol1: texture_3d<f32>;
 @group(1) @binding(2) var vol2: texture_3d<f32>;
 @group(1) @binding(3) var vol3: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
-        case 2u: { if (nearest) { return voxel_nearest(vol2, v); } return voxel_trilinear(vol2, v); }
-        case 3u: { if (nearest) { return voxel_nearest(vol3, v); } return voxel_trilinear(vol3, v); }
-        default: { return 0.0; }
-    }
-}
 @group(0) @binding(1) var<uniform> params: Params;
 
 // ---- volgraph prelude: fixed types and helpers every node body may use ----
@@ -347,6 +338,15 @@ fn camera_ray(pixel: vec2f) -> Ray {
     }
     return Ray(frame.eye.xyz + p0, dir, 0u);
 }
+fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
+    switch slot {
+        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
+        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
+        case 2u: { if (nearest) { return voxel_nearest(vol2, v); } return voxel_trilinear(vol2, v); }
+        case 3u: { if (nearest) { return voxel_nearest(vol3, v); } return voxel_trilinear(vol3, v); }
+        default: { return 0.0; }
+    }
+}
 
 // ---- node parameters ----
 struct n1_Params {
@@ -615,20 +615,14 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         // chain 0: volume 1 (slot 0)
         let v0 = o0 + t * d0;
         if (t >= r0.x && t <= r0.y && all(v0 >= vec3f(-0.5)) && all(v0 <= frame.volumes[0].dims.xyz - vec3f(0.5))) {
-            var keep = true;
-            var cut = false;
-            var cut_normal = vec3f(0.0);
-            if (keep) {
             inside += 1u;
             s0.pos = pos;
             s0.voxel = v0;
             s0.slot = 0u;
             if (params.n1.interpolation == 1u) { s0.value = voxel_nearest(vol0, v0); } else { s0.value = voxel_trilinear(vol0, v0); }
-                if (cut) { s0.normal = cut_normal; s0.on_cut = 1u; }
                 var col = n10_classify(s0, params.n10, xf0_0, xf0_1, xf0_2, field_none(), fin0);
                 if (obj.id == 0u) { obj = n10_classify_object(s0, params.n10, xf0_0, xf0_1, xf0_2, field_none(), fin0); }
                 c0 = col;
-            }
         }
             }
             let c = n20_combine(array<vec4f, 1>(c0), array<Sample, 1>(s0), params.n20);

@@ -6,13 +6,6 @@ const NV: u32 = 3u;
 @group(0) @binding(2) var lut_atlas: texture_2d<f32>;
 @group(1) @binding(0) var vol0: texture_3d<f32>;
 @group(1) @binding(2) var vol2: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 2u: { if (nearest) { return voxel_nearest(vol2, v); } return voxel_trilinear(vol2, v); }
-        default: { return 0.0; }
-    }
-}
 @group(0) @binding(1) var<uniform> params: Params;
 
 // ---- volgraph prelude: fixed types and helpers every node body may use ----
@@ -323,6 +316,13 @@ fn camera_ray(pixel: vec2f) -> Ray {
         dir = frame.forward.xyz;
     }
     return Ray(frame.eye.xyz + p0, dir, 0u);
+}
+fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
+    switch slot {
+        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
+        case 2u: { if (nearest) { return voxel_nearest(vol2, v); } return voxel_trilinear(vol2, v); }
+        default: { return 0.0; }
+    }
 }
 
 // ---- node parameters ----

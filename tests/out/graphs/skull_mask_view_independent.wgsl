@@ -7,14 +7,6 @@ const NV: u32 = 3u;
 @group(1) @binding(0) var vol0: texture_3d<f32>;
 @group(1) @binding(1) var vol1: texture_3d<f32>;
 @group(1) @binding(2) var vol2: texture_3d<f32>;
-fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
-    switch slot {
-        case 0u: { if (nearest) { return voxel_nearest(vol0, v); } return voxel_trilinear(vol0, v); }
-        case 1u: { if (nearest) { return voxel_nearest(vol1, v); } return voxel_trilinear(vol1, v); }
-        case 2u: { if (nearest) { return voxel_nearest(vol2, v); } return voxel_trilinear(vol2, v); }
-        default: { return 0.0; }
-    }
-}
 @group(2) @binding(0) var grad0: texture_3d<f32>;
 @group(0) @binding(3) var<storage, read> skip_grid: array<u32>;
 
