@@ -382,3 +382,26 @@ fn every_shader_holds_whole_prelude_items_in_order() {
     }
     assert!(checked >= 20, "only {checked} shaders checked");
 }
+
+/// Instances of one kind share one body: bench_4vol's six lut1d classifies
+/// (nodes 12, 16, …, 32) are one `n12_classify`, called with each instance's
+/// own uniform member, and the parameter struct of a sharing instance is the
+/// first one's type.
+#[test]
+fn instances_of_a_kind_share_one_body_with_their_own_parameters() {
+    let reg = registry();
+    let g = graph_file::load(Path::new("graphs/bench_4vol.toml")).unwrap();
+    let c = volgraph::compile::compile(&g, &reg).unwrap();
+    let lut1d: Vec<u32> = c.plan.instances.iter().filter(|i| i.kind == "classify.lut1d").map(|i| i.node).collect();
+    assert!(lut1d.len() >= 3, "bench_4vol has several lut1d instances: {lut1d:?}");
+    let owner = lut1d[0];
+    assert!(declares(&c.wgsl, &format!("fn n{owner}_classify(")));
+    for &n in &lut1d[1..] {
+        assert!(!declares(&c.wgsl, &format!("fn n{n}_classify(")), "node {n} has a body of its own");
+        assert!(!declares(&c.wgsl, &format!("struct n{n}_Params ")), "node {n} has a struct of its own");
+        assert!(c.wgsl.contains(&format!("n{n}: n{owner}_Params,")), "node {n}'s uniform member is not of n{owner}_Params");
+        assert!(c.wgsl.contains(&format!("n{owner}_classify(")) && c.wgsl.contains(&format!(", params.n{n});")));
+    }
+    // Every instance's call passes its own member: as many calls as instances.
+    assert_eq!(c.wgsl.matches(&format!("= n{owner}_classify(")).count(), lut1d.len());
+}
