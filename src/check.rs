@@ -7,9 +7,27 @@ use crate::graph::SceneGraph;
 use crate::registry::{ParamType, Registry, Stage};
 use petgraph::visit::EdgeRef;
 use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+/// What `check` asks of the files a graph names.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    /// Volume and table files need not exist (`check`/`compile --no-data`):
+    /// the WGSL and the plan depend on the graph alone, never on the data.
+    pub no_data: bool,
+    /// Paths (as the graph resolves them) whose volumes are held in memory
+    /// (a renderer's volume cache, arrays handed over from Python): they
+    /// count as present.
+    pub in_memory: BTreeSet<PathBuf>,
+}
 
 /// Every problem in `g`, or `Ok` when it can be compiled.
 pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
+    check_with(g, reg, &Options::default())
+}
+
+/// [`check`] with `opts` deciding whether missing files are errors.
+pub fn check_with(g: &SceneGraph, reg: &Registry, opts: &Options) -> Result<(), Diagnostics> {
     let mut d = Diagnostics(g.build_problems.clone());
     let path = &g.path;
     let mut composites = Vec::new();
@@ -56,13 +74,16 @@ pub fn check(g: &SceneGraph, reg: &Registry) -> Result<(), Diagnostics> {
                 && let crate::value::Value::Str(p) = v
             {
                 let full = g.resolve_path(p);
-                if !full.exists() {
-                    d.push(
+                if !opts.no_data && !full.exists() && !opts.in_memory.contains(&full) {
+                    let mut diag =
                         Diagnostic::new(Code::FileMissing, path, format!("parameter `{name}`: file `{}` does not exist", full.display()))
                             .at(n.spans.params.get(name).cloned(), "missing file")
                             .node(n.id)
-                            .note("paths are relative to the graph file's folder"),
-                    );
+                            .note("paths are relative to the graph file's folder");
+                    if let Some(note) = fetch_note(&full) {
+                        diag = diag.note(note);
+                    }
+                    d.push(diag);
                 }
             }
             if kind.stage == Stage::Volume
@@ -332,4 +353,32 @@ fn check_objects(g: &SceneGraph, reg: &Registry, n: &crate::graph::Node, name: &
 
 fn join_ids(ids: &[u32]) -> String {
     ids.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", ")
+}
+
+/// For a missing file under a `data-extra/` folder (data too large or too
+/// restricted to commit), the script that fetches it: the `fetch-*.sh` in
+/// the `scripts/` folder beside `data-extra/` whose text names the file's
+/// subfolder of `data-extra/`.
+fn fetch_note(missing: &Path) -> Option<String> {
+    let comps: Vec<_> = missing.components().collect();
+    let at = comps.iter().position(|c| c.as_os_str() == "data-extra")?;
+    let root: PathBuf = comps[..at].iter().collect();
+    // `data-extra/<folder>` when the file lies in a folder of its own there.
+    let sub = match comps.get(at + 1) {
+        Some(c) if at + 2 < comps.len() => format!("data-extra/{}", c.as_os_str().to_string_lossy()),
+        _ => "data-extra/".to_string(),
+    };
+    let scripts = root.join("scripts");
+    let mut found: Vec<PathBuf> = std::fs::read_dir(&scripts)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().is_some_and(|f| f.to_string_lossy().starts_with("fetch-")))
+        .filter(|p| std::fs::read_to_string(p).is_ok_and(|t| t.contains(&sub)))
+        .collect();
+    found.sort();
+    let rel = |p: &Path| p.strip_prefix(&root).map(Path::to_path_buf).unwrap_or_else(|_| p.to_path_buf());
+    Some(match found.first() {
+        Some(script) => format!("files under data-extra/ are fetched, not committed: run `{}` first", rel(script).display()),
+        None => "files under data-extra/ are fetched, not committed: run the scripts/fetch-*.sh that writes it".into(),
+    })
 }

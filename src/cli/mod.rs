@@ -23,10 +23,18 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Check a graph file and report every problem.
-    Check { graph: PathBuf },
+    Check {
+        graph: PathBuf,
+        /// The volume and table files need not exist (the shader does not depend on the data).
+        #[arg(long)]
+        no_data: bool,
+    },
     /// Compile a graph to WGSL (validated by naga) or show its plan.
     Compile {
         graph: PathBuf,
+        /// The volume and table files need not exist (the shader does not depend on the data).
+        #[arg(long)]
+        no_data: bool,
         #[arg(long, value_enum, default_value = "wgsl")]
         emit: Emit,
         /// Write to this file instead of stdout.
@@ -68,7 +76,7 @@ pub struct RenderArgs {
     #[arg(long, value_parser = parse_size)]
     pub size: Option<[u32; 2]>,
     /// Set a parameter: NODE_ID.PARAM=VALUE, scene.KEY=VALUE or camera.KEY=VALUE (TOML values).
-    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE", allow_hyphen_values = true)]
     pub set: Vec<String>,
     #[command(flatten)]
     pub quick: QuickArgs,
@@ -86,7 +94,7 @@ pub struct QuickArgs {
     #[arg(long)]
     pub ortho: bool,
     /// Quick look: window of the first volume as LO,HI (data units).
-    #[arg(long, value_parser = parse_window)]
+    #[arg(long, value_parser = parse_window, allow_hyphen_values = true)]
     pub window: Option<(f64, f64)>,
     /// Quick look: modality preset for every file instead of guessing.
     #[arg(long)]
@@ -109,7 +117,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub compile_only: bool,
     /// Set a parameter before measuring (as for render).
-    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE", allow_hyphen_values = true)]
     pub set: Vec<String>,
     #[arg(long)]
     pub json: bool,
@@ -160,18 +168,19 @@ pub fn load_graph(path: &Path) -> Result<SceneGraph, String> {
 
 pub fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
-        Command::Check { graph } => {
+        Command::Check { graph, no_data } => {
             let reg = registry(&cli.nodes)?;
             let g = load_graph(&graph)?;
-            crate::check::check(&g, &reg).map_err(|d| render_diags(&d, Some(&g)))?;
-            crate::compile::compile(&g, &reg).map_err(|d| render_diags(&d, Some(&g)))?;
+            let opts = crate::check::Options { no_data, ..Default::default() };
+            crate::compile::compile_with(&g, &reg, &opts).map_err(|d| render_diags(&d, Some(&g)))?;
             eprintln!("{}: ok", graph.display());
             Ok(())
         }
-        Command::Compile { graph, emit, output } => {
+        Command::Compile { graph, emit, output, no_data } => {
             let reg = registry(&cli.nodes)?;
             let g = load_graph(&graph)?;
-            let c = crate::compile::compile(&g, &reg).map_err(|d| render_diags(&d, Some(&g)))?;
+            let opts = crate::check::Options { no_data, ..Default::default() };
+            let c = crate::compile::compile_with(&g, &reg, &opts).map_err(|d| render_diags(&d, Some(&g)))?;
             let text = match emit {
                 Emit::Wgsl => c.wgsl,
                 Emit::Plan => serde_json::to_string_pretty(&c.plan).map_err(|e| e.to_string())? + "\n",

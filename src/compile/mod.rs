@@ -42,7 +42,13 @@ pub struct CompiledPass {
 
 /// Checks, plans, emits and validates.
 pub fn compile(g: &SceneGraph, reg: &Registry) -> Result<Compiled, Diagnostics> {
-    crate::check::check(g, reg)?;
+    compile_with(g, reg, &crate::check::Options::default())
+}
+
+/// [`compile`] with `opts` for the check (e.g. `no_data`: the shader never
+/// depends on the volume files, so they need not exist).
+pub fn compile_with(g: &SceneGraph, reg: &Registry, opts: &crate::check::Options) -> Result<Compiled, Diagnostics> {
+    crate::check::check_with(g, reg, opts)?;
     let plan = plan::plan(g, reg)?;
     let (wgsl, source_map) = emit::emit(&plan, g, reg);
     if let Ok(dir) = std::env::var("VOLGRAPH_DUMP_WGSL") {

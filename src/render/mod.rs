@@ -181,7 +181,7 @@ impl Renderer {
     /// (and builds a pipeline unless one for that structure is cached); a
     /// parameter-only change writes uniforms and LUT rows and nothing else.
     pub fn sync(&mut self, prepared: &mut Option<Prepared>, g: &SceneGraph, reg: &Registry) -> Result<(), RenderError> {
-        crate::check::check(g, reg).map_err(RenderError::Graph)?;
+        crate::check::check_with(g, reg, &self.check_options()).map_err(RenderError::Graph)?;
         let plan = crate::compile::plan::plan(g, reg).map_err(RenderError::Graph)?;
         if let Some(p) = prepared.as_mut()
             && p.compiled.plan == plan
@@ -191,6 +191,11 @@ impl Renderer {
         }
         *prepared = Some(self.prepare(g, reg)?);
         Ok(())
+    }
+
+    /// Volumes held in the cache count as present files.
+    fn check_options(&self) -> crate::check::Options {
+        crate::check::Options { no_data: false, in_memory: self.volumes.paths() }
     }
 
     fn volumes_match(&self, p: &Prepared, g: &SceneGraph, reg: &Registry) -> bool {
@@ -207,7 +212,7 @@ impl Renderer {
 
     /// Compiles `g` and creates everything needed to draw it.
     pub fn prepare(&mut self, g: &SceneGraph, reg: &Registry) -> Result<Prepared, RenderError> {
-        let compiled = crate::compile::compile(g, reg).map_err(RenderError::Graph)?;
+        let compiled = crate::compile::compile_with(g, reg, &self.check_options()).map_err(RenderError::Graph)?;
         let mut volumes = Vec::new();
         for slot in &compiled.plan.volumes {
             volumes.push(self.volumes.get(&g.resolve_path(&slot.file))?);

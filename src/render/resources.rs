@@ -30,8 +30,15 @@ impl VolumeCache {
         self.volumes.insert(path.to_path_buf(), v.clone());
         Ok(v)
     }
+    /// Holds `v` as the volume at `path`: a graph naming `path` draws it
+    /// without reading a file (arrays handed over from Python, the viewer's
+    /// loads), and `check` counts the path as present.
     pub fn insert(&mut self, path: PathBuf, v: Arc<Volume>) {
         self.volumes.insert(path, v);
+    }
+    /// The paths held, as `check::Options::in_memory` takes them.
+    pub fn paths(&self) -> std::collections::BTreeSet<PathBuf> {
+        self.volumes.keys().cloned().collect()
     }
 }
 

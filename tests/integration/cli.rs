@@ -122,3 +122,91 @@ fn bench_compile_only_reports_figures() {
     assert!(v["compile_ms"].as_f64().unwrap() > 0.0);
     assert_eq!(v["volumes"], 2);
 }
+
+/// Negative numbers are values, not flags: `--window -1000,400` (a CT
+/// window) is taken as written, gives the graph that window and renders
+/// the same image as `--window=-1000,400`; `--set` takes a negative array.
+#[test]
+fn negative_numbers_are_accepted_wherever_numbers_are() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    // A CT-like volume in HU: air -1000 around a water/bone block.
+    let mut v = volgraph::phantom::Phantom::centred([12, 12, 12], [1.0; 3]);
+    v.fill(|w, _| if w.abs().max_element() < 3.0 { 700.0 } else { -1000.0 });
+    v.write_nifti(&dir.path().join("ct.nii")).unwrap();
+    let (code, _, err) =
+        volgraph(&["render", &p("ct.nii"), "--window", "-1000,400", "--size", "24x24", "-o", &p("a.png"), "--emit-graph", &p("a.toml")]);
+    assert_eq!(code, 0, "{err}");
+    let g = volgraph::graph::file::load(&dir.path().join("a.toml")).unwrap();
+    let windowed = g.nodes().find(|n| n.params.contains_key("window_center")).expect("a windowed classify");
+    let num = |k: &str| match windowed.params.get(k) {
+        Some(volgraph::value::Value::Float(x)) => *x,
+        other => panic!("{k}: {other:?}"),
+    };
+    assert_eq!((num("window_center"), num("window_width")), (-300.0, 1400.0), "the window LO,HI = -1000,400");
+    if gpu_available() {
+        let (code, _, err) = volgraph(&["render", &p("ct.nii"), "--window=-1000,400", "--size", "24x24", "-o", &p("b.png")]);
+        assert_eq!(code, 0, "{err}");
+        assert_eq!(image::open(p("a.png")).unwrap().to_rgba8(), image::open(p("b.png")).unwrap().to_rgba8());
+        // A negative array in --set moves the camera (the image changes), written either way.
+        let eye = "camera.eye=[-300,-279,184]";
+        let (code, _, err) = volgraph(&["render", "graphs/demo.toml", "--size", "24x24", "--set", eye, "-o", &p("c.png")]);
+        assert_eq!(code, 0, "{err}");
+        let (code, _, err) = volgraph(&["render", "graphs/demo.toml", "--size", "24x24", &format!("--set={eye}"), "-o", &p("d.png")]);
+        assert_eq!(code, 0, "{err}");
+        let (code, _, err) = volgraph(&["render", "graphs/demo.toml", "--size", "24x24", "-o", &p("e.png")]);
+        assert_eq!(code, 0, "{err}");
+        let img = |n: &str| image::open(p(n)).unwrap().to_rgba8();
+        assert_eq!(img("c.png"), img("d.png"));
+        assert_ne!(img("c.png"), img("e.png"), "--set camera.eye had no effect");
+    }
+}
+
+/// `check`/`compile --no-data` need no volume file: the WGSL of a graph
+/// whose files are absent equals the WGSL of the same graph with them
+/// present; without the flag (and for `render`) the missing file is E015.
+#[test]
+fn no_data_compiles_a_graph_whose_files_are_absent() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("graphs/demo.toml")).unwrap();
+    let data = root().join("data");
+    let present = text.replace("../data/", &format!("{}/", data.display()));
+    let absent = text.replace("../data/", "/nonexistent/patient-042/");
+    assert_ne!(present, absent, "demo.toml names files under ../data/");
+    std::fs::write(dir.path().join("present.toml"), &present).unwrap();
+    std::fs::write(dir.path().join("absent.toml"), &absent).unwrap();
+    let path = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let (code, _, err) = volgraph(&["compile", &path("absent.toml")]);
+    assert_eq!(code, 1);
+    assert!(err.contains("E015") && err.contains("/nonexistent/patient-042/"), "{err}");
+    let (code, _, err) = volgraph(&["check", "--no-data", &path("absent.toml")]);
+    assert_eq!(code, 0, "{err}");
+    let (code, want, err) = volgraph(&["compile", &path("present.toml")]);
+    assert_eq!(code, 0, "{err}");
+    let (code, got, err) = volgraph(&["compile", "--no-data", &path("absent.toml")]);
+    assert_eq!(code, 0, "{err}");
+    let body = |s: &str| s.lines().skip(1).collect::<Vec<_>>().join("\n");
+    assert_eq!(body(&got), body(&want), "the shader depends on the data");
+    let (code, plan, _) = volgraph(&["compile", "--no-data", "--emit", "plan", &path("absent.toml")]);
+    assert_eq!(code, 0);
+    assert!(plan.contains("/nonexistent/patient-042/"));
+    let (code, _, err) = volgraph(&["render", &path("absent.toml"), "-o", &path("x.png")]);
+    assert_eq!(code, 1);
+    assert!(err.contains("E015"), "render reads the data: {err}");
+}
+
+/// A missing file under data-extra/ names the script that fetches it.
+#[test]
+fn a_missing_fetched_file_names_its_fetch_script() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("graphs")).unwrap();
+    std::fs::create_dir_all(dir.path().join("scripts")).unwrap();
+    std::fs::write(dir.path().join("scripts/fetch-other.sh"), "# writes data-extra/other\n").unwrap();
+    std::fs::write(dir.path().join("scripts/fetch-scans.sh"), "#!/bin/sh\nout=data-extra/scans\n").unwrap();
+    let text = std::fs::read_to_string(root().join("graphs/demo.toml")).unwrap().replace("../data/", "../data-extra/scans/");
+    std::fs::write(dir.path().join("graphs/g.toml"), text).unwrap();
+    let (code, _, err) = volgraph(&["check", dir.path().join("graphs/g.toml").to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("E015") && err.contains("run `scripts/fetch-scans.sh` first"), "{err}");
+    assert!(!err.contains("fetch-other"), "{err}");
+}
