@@ -59,6 +59,21 @@ pub fn check_with(g: &SceneGraph, reg: &Registry, opts: &Options) -> Result<(), 
                 );
                 continue;
             };
+            let unfilled = crate::graph::template::placeholders_in(v);
+            if !unfilled.is_empty() {
+                let list: Vec<String> = unfilled.iter().map(|n| format!("`${{{n}}}`")).collect();
+                d.push(
+                    Diagnostic::new(
+                        Code::PlaceholderUnfilled,
+                        path,
+                        format!("parameter `{name}`: placeholder {} has no value", list.join(", ")),
+                    )
+                    .at(span, "a case template's placeholder")
+                    .node(n.id)
+                    .note("fill a template from a cases table with `volgraph batch TEMPLATE --cases cases.csv --out DIR`"),
+                );
+                continue;
+            }
             match spec.check(v) {
                 Ok(_) => {}
                 // Reported by check_objects, on the object's own line.

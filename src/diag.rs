@@ -83,6 +83,8 @@ codes! {
     CombineArity = "E018",
     /// an object of an `objects` parameter names a data volume (`volume = k`) whose input `volume<k>` is not connected
     ObjectVolumeNotConnected = "E019",
+    /// a case template's `${name}` placeholder has no value (templates are filled by `volgraph batch` or the Python package)
+    PlaceholderUnfilled = "E020",
     /// the composite's input is not a combine node
     CompositeNotFromCombine = "P001",
     /// a colour chain does not start at a classify node

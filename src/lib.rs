@@ -22,6 +22,7 @@
 #![allow(clippy::result_large_err)]
 
 pub mod autotf;
+pub mod batch;
 pub mod bench;
 pub mod check;
 pub mod cli;

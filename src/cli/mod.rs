@@ -55,6 +55,8 @@ pub enum Command {
     Render(RenderArgs),
     /// Measure compile, pipeline and frame times of a graph.
     Bench(BenchArgs),
+    /// Render a case template over every row of a cases table (a cohort).
+    Batch(BatchArgs),
     /// Open the interactive viewer on a graph, or on volume files (quick look).
     View(view::ViewArgs),
     /// Transfer-function tools.
@@ -102,6 +104,41 @@ pub struct QuickArgs {
     /// Quick look: also write the graph that was built.
     #[arg(long, value_name = "GRAPH")]
     pub emit_graph: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BatchArgs {
+    /// The case template: a graph file whose parameters may hold `${name}` placeholders
+    pub template: PathBuf,
+    /// CSV with a header: `case` (output name), optional `set` (`;`-separated NODE.PARAM=VALUE), one column per placeholder
+    #[arg(long)]
+    pub cases: PathBuf,
+    /// Output folder: <case>.png per row and report.jsonl
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Rows rendered at once
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub jobs: u32,
+    /// Render only shard I of N (1-based): rows I, I+N, I+2N… (a Slurm array task, a Kubernetes indexed Job)
+    #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Image size for every row (default: the template's)
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<[u32; 2]>,
+    /// Render rows whose image is newer than their inputs too
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `I/N` with 1 ≤ I ≤ N.
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (i, n) = s.split_once('/').ok_or("expected I/N, e.g. 3/16")?;
+    let i: usize = i.trim().parse().map_err(|_| format!("bad shard index `{i}`"))?;
+    let n: usize = n.trim().parse().map_err(|_| format!("bad shard count `{n}`"))?;
+    if n == 0 || i == 0 || i > n {
+        return Err(format!("shard {i}/{n}: need 1 ≤ I ≤ N"));
+    }
+    Ok((i, n))
 }
 
 #[derive(clap::Args, Debug)]
@@ -202,6 +239,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         }
         Command::Render(args) => render_cmd(&cli.nodes, args),
         Command::Bench(args) => bench_cmd(&cli.nodes, args),
+        Command::Batch(args) => batch_cmd(&cli.nodes, args),
         Command::View(args) => view::run(&cli.nodes, args),
         Command::Tf { command } => tf::run(command),
     }
@@ -273,6 +311,54 @@ fn render_cmd(dirs: &[PathBuf], args: RenderArgs) -> Result<(), String> {
     crate::render::save_png(&img, &args.output).map_err(|e| e.to_string())?;
     eprintln!("{}: {}×{} ({})", args.output.display(), img.width(), img.height(), renderer.gpu.describe());
     Ok(())
+}
+
+fn batch_cmd(dirs: &[PathBuf], args: BatchArgs) -> Result<(), String> {
+    use std::io::IsTerminal;
+    let reg = registry(dirs)?;
+    let spec = crate::batch::BatchSpec {
+        template: args.template,
+        cases: args.cases,
+        out: args.out,
+        jobs: args.jobs as usize,
+        shard: args.shard,
+        size: args.size,
+        force: args.force,
+    };
+    // A bar with ETA on a terminal; one line per row otherwise (logs).
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} rows, {elapsed} elapsed, ETA {eta} {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar
+    });
+    let mut progress = |r: &crate::batch::CaseReport, done: usize, total: usize| {
+        let status = match r.status {
+            crate::batch::Status::Rendered => "rendered",
+            crate::batch::Status::Skipped => "skipped (up to date)",
+            crate::batch::Status::Failed => "FAILED",
+        };
+        match &bar {
+            Some(bar) => {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+                bar.set_message(format!("{}: {status}", r.case));
+            }
+            None => eprintln!("[{done}/{total}] {}: {status} ({:.0} ms)", r.case, r.ms.get("total").copied().unwrap_or(0.0)),
+        }
+    };
+    let summary = crate::batch::run(&spec, &reg, &mut progress)?;
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    if summary.failed.is_empty() {
+        eprintln!("{summary}");
+        Ok(())
+    } else {
+        Err(summary.to_string())
+    }
 }
 
 fn bench_cmd(dirs: &[PathBuf], args: BenchArgs) -> Result<(), String> {

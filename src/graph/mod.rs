@@ -5,6 +5,7 @@
 
 pub mod file;
 mod set;
+pub mod template;
 
 pub use set::{SetError, apply_sets};
 

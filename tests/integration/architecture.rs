@@ -41,7 +41,7 @@ const LAYERS: &[&[&str]] = &[
     &["encoding"],
     &["crop", "mask"],
     &["reference", "render"],
-    &["bench"],
+    &["bench", "batch"],
     &["viewer"],
     &["cli"],
 ];

@@ -147,7 +147,10 @@ fn negative_numbers_are_accepted_wherever_numbers_are() {
     if gpu_available() {
         let (code, _, err) = volgraph(&["render", &p("ct.nii"), "--window=-1000,400", "--size", "24x24", "-o", &p("b.png")]);
         assert_eq!(code, 0, "{err}");
-        assert_eq!(image::open(p("a.png")).unwrap().to_rgba8(), image::open(p("b.png")).unwrap().to_rgba8());
+        assert!(
+            image::open(p("a.png")).unwrap().to_rgba8() == image::open(p("b.png")).unwrap().to_rgba8(),
+            "--window -1000,400 and --window=-1000,400 differ"
+        );
         // A negative array in --set moves the camera (the image changes), written either way.
         let eye = "camera.eye=[-300,-279,184]";
         let (code, _, err) = volgraph(&["render", "graphs/demo.toml", "--size", "24x24", "--set", eye, "-o", &p("c.png")]);
@@ -157,8 +160,8 @@ fn negative_numbers_are_accepted_wherever_numbers_are() {
         let (code, _, err) = volgraph(&["render", "graphs/demo.toml", "--size", "24x24", "-o", &p("e.png")]);
         assert_eq!(code, 0, "{err}");
         let img = |n: &str| image::open(p(n)).unwrap().to_rgba8();
-        assert_eq!(img("c.png"), img("d.png"));
-        assert_ne!(img("c.png"), img("e.png"), "--set camera.eye had no effect");
+        assert!(img("c.png") == img("d.png"), "--set X and --set=X differ");
+        assert!(img("c.png") != img("e.png"), "--set camera.eye had no effect");
     }
 }
 

@@ -11,6 +11,7 @@ mod architecture;
 
 mod autotf;
 mod avm_nodes;
+mod batch;
 mod bench_against;
 mod cli;
 mod clipped_peeling;
