@@ -332,6 +332,11 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let lim1 = vec3i(frame.volumes[1].dims.xyz) - vec3i(1);
     let lim2 = vec3i(frame.volumes[2].dims.xyz) - vec3i(1);
     let lim3 = vec3i(frame.volumes[3].dims.xyz) - vec3i(1);
+    // Texel decodes (value = texel * z + w): the textures are native width.
+    let dec0 = frame.volumes[0].range.zw;
+    let dec1 = frame.volumes[1].range.zw;
+    let dec2 = frame.volumes[2].range.zw;
+    let dec3 = frame.volumes[3].range.zw;
     let b0 = ray_box(o0, d0, hi0);
     let b2 = ray_box(o2, d2, hi2);
     let b3 = ray_box(o3, d3, hi3);
@@ -435,6 +440,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                         let xb = floor(xv);
                         mask = tri_cell(cell(vol1, vec3i(xb), lim1), xv - xb);
                     }
+                    mask = mask * dec1.x + dec1.y;
                 }
                 let vb = floor(v);
                 let f = v - vb;
@@ -448,6 +454,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     c = cell(vol0, i, lim0);
                     value = tri_cell(c, f);
                 }
+                value = value * dec0.x + dec0.y;
                 let p = params.n11;
                 let x = window01(value, p.window_center, p.window_width);
                 var col: vec4f;
@@ -466,7 +473,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                             gv = gradient_tex(grad0, i, f);
                         } else {
                             if (nearest) { c = cell(vol0, i, lim0); }
-                            gv = gradient(vol0, i, f, lim0, c);
+                            gv = gradient(vol0, i, f, lim0, c) * dec0.x;
                         }
                         let gr = g0 * gv;
                         let gl = length(gr);
@@ -498,6 +505,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     c = cell(vol2, i, lim2);
                     value = tri_cell(c, f);
                 }
+                value = value * dec2.x + dec2.y;
                 let p = params.n21;
                 let l = lut(p.lut, window01(value, p.window_center, p.window_width));
                 var col = vec4f(l.rgb, l.a * p.opacity);
@@ -509,7 +517,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                             gv = gradient_tex(grad2, i, f);
                         } else {
                             if (nearest) { c = cell(vol2, i, lim2); }
-                            gv = gradient(vol2, i, f, lim2, c);
+                            gv = gradient(vol2, i, f, lim2, c) * dec2.x;
                         }
                         let gr = g2 * gv;
                         let gl = length(gr);
@@ -543,6 +551,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     c = cell(vol3, i, lim3);
                     value = tri_cell(c, f);
                 }
+                value = value * dec3.x + dec3.y;
                 let p = params.n31;
                 let l = lut(p.lut, window01(value, p.window_center, p.window_width));
                 var col = vec4f(l.rgb, l.a * p.opacity);
@@ -554,7 +563,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                             gv = gradient_tex(grad3, i, f);
                         } else {
                             if (nearest) { c = cell(vol3, i, lim3); }
-                            gv = gradient(vol3, i, f, lim3, c);
+                            gv = gradient(vol3, i, f, lim3, c) * dec3.x;
                         }
                         let gr = g3 * gv;
                         let gl = length(gr);

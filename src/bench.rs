@@ -55,6 +55,9 @@ pub struct BenchReport {
     pub structural_undo_first_frame_ms: Option<f64>,
     /// The composed shader against a hand-written one ([`AGAINST_ENV`]).
     pub against: Option<AgainstReport>,
+    /// What each volume slot holds on the GPU (texture format, bytes per
+    /// voxel, gradients), after the first frame.
+    pub gpu_memory: Vec<crate::render::SlotMemory>,
 }
 
 /// The environment variable naming a hand-written WGSL file to time the
@@ -204,6 +207,7 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
         structural_edit_first_frame_ms: None,
         structural_undo_first_frame_ms: None,
         against: None,
+        gpu_memory: Vec::new(),
     };
     if compile_only {
         report.device = "none (compile only)".into();
@@ -227,6 +231,7 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
     let t = Instant::now();
     let generated_image = r.render_image(p, g, size)?;
     report.first_frame_ms = Some(ms(t));
+    report.gpu_memory = p.gpu_memory();
     let t = Instant::now();
     let hand_written_image = hand_written.as_ref().map(|hw| r.render_image_hand_written(p, g, size, hw)).transpose()?;
     let hw_first_frame = ms(t);
@@ -329,6 +334,19 @@ impl std::fmt::Display for BenchReport {
         writeln!(f, "pipeline:     {}", opt(r.pipeline_ms))?;
         writeln!(f, "first frame:  {} (after the pipeline; includes a driver's compile at first draw)", opt(r.first_frame_ms))?;
         writeln!(f, "frame:        {} (median of {})", opt(r.median_frame_ms), r.frames)?;
+        for m in &r.gpu_memory {
+            writeln!(
+                f,
+                "gpu memory:   node {} ({}): {} voxels as {} ({} B/voxel) = {:.1} MB, gradients {:.1} MB",
+                m.node,
+                m.file,
+                m.voxels,
+                m.format,
+                m.bytes_per_voxel,
+                m.texture_bytes as f64 / 1e6,
+                m.gradient_bytes as f64 / 1e6
+            )?;
+        }
         match r.samples {
             Some(c) => {
                 writeln!(f, "samples:      {} run, {} skipped ({:.1} % skipped)", c.evaluated, c.skipped, 100.0 * c.skipped_fraction())?

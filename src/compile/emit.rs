@@ -306,6 +306,12 @@ pub fn emit_volume_pass(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &super:
     Out::with_prelude(head, o, &crate::registry::contract::field_fetch_fn(&reads))
 }
 
+/// `expr` (a value read from slot `k`'s texture) as a real value: the
+/// slot's texel decode, `VolumeInfo.range.zw` (see `encoding::texels`).
+fn decoded(expr: &str, k: usize) -> String {
+    format!("{expr} * frame.volumes[{k}].range.z + frame.volumes[{k}].range.w")
+}
+
 /// The extra arguments node `id` of chain `c` receives, after `p`.
 fn extra_args(chain: &Chain, c: usize, id: u32, reg: &Registry) -> String {
     let mut s = String::new();
@@ -510,7 +516,7 @@ fn emit_chain(o: &mut Out, plan: &Plan, c: usize, chain: &Chain, cut: bool, g: &
                 o.line(3, &format!("x{n}.slot = {volume_slot}u;"), Some(e.node));
                 o.line(
                     3,
-                    &format!("if (all(xv{n} >= vec3f(-0.5)) && all(xv{n} <= frame.volumes[{volume_slot}].dims.xyz - vec3f(0.5))) {{ if (params.n{volume}.interpolation == 1u) {{ x{n}.value = voxel_nearest(vol{volume_slot}, xv{n}); }} else {{ x{n}.value = voxel_trilinear(vol{volume_slot}, xv{n}); }} }}"),
+                    &format!("if (all(xv{n} >= vec3f(-0.5)) && all(xv{n} <= frame.volumes[{volume_slot}].dims.xyz - vec3f(0.5))) {{ if (params.n{volume}.interpolation == 1u) {{ x{n}.value = voxel_nearest(vol{volume_slot}, xv{n}); }} else {{ x{n}.value = voxel_trilinear(vol{volume_slot}, xv{n}); }} x{n}.value = {dec}; }}", dec = decoded(&format!("x{n}.value"), *volume_slot)),
                     Some(e.node),
                 );
             }
@@ -551,6 +557,8 @@ fn emit_chain(o: &mut Out, plan: &Plan, c: usize, chain: &Chain, cut: bool, g: &
     } else {
         o.line(3, &format!("if (params.n{v}.interpolation == 1u) {{ s{c}.value = voxel_nearest(vol{k}, v{c}); }} else {{ s{c}.value = voxel_trilinear(vol{k}, v{c}); }}"), Some(v));
     }
+    // Texels to real values (a native-width texture's decode; identity for real values).
+    o.line(3, &format!("s{c}.value = {};", decoded(&format!("s{c}.value"), k)), Some(v));
     extra_sample(o, false);
     // Gradients cost six extra samples: compute them only where they are used,
     // and for shading only where the sample is visible at all.
@@ -559,10 +567,10 @@ fn emit_chain(o: &mut Out, plan: &Plan, c: usize, chain: &Chain, cut: bool, g: &
             // The source is a parameter: both paths exist, a uniform picks one.
             Some(n) => {
                 o.line(indent, &format!("var g{c} = vec3f(0.0);"), Some(v));
-                o.line(indent, &format!("if (params.n{n}.gradient == 1u) {{ g{c} = voxel_gradient_tex(grad{k}, v{c}); }} else {{ g{c} = cell_gradient(vol{k}, cell{c}); }}"), Some(v));
+                o.line(indent, &format!("if (params.n{n}.gradient == 1u) {{ g{c} = voxel_gradient_tex(grad{k}, v{c}); }} else {{ g{c} = cell_gradient(vol{k}, cell{c}) * frame.volumes[{k}].range.z; }}"), Some(v));
                 format!("g{c}")
             }
-            None => format!("cell_gradient(vol{k}, cell{c})"),
+            None => format!("cell_gradient(vol{k}, cell{c}) * frame.volumes[{k}].range.z"),
         };
         o.line(indent, &format!("s{c}.gradient = gw{c} * {voxel_grad};"), Some(v));
         o.line(indent, &format!("let glen{c} = length(s{c}.gradient);"), Some(v));

@@ -20,6 +20,9 @@ pub struct VolumeGeom {
     pub dims: [u32; 3],
     pub frames: u32,
     pub range: (f32, f32),
+    /// How the slot's texels map to real values (`value = texel·x + y`, see
+    /// [`super::texels`]); the renderer sets it from the texture it binds.
+    pub decode: [f32; 2],
 }
 
 /// Everything in the `Frame` uniform.
@@ -83,6 +86,7 @@ pub fn frame_data_with(cam: &Camera, scene: &Scene, volumes: &[&Volume], size: [
                 dims: [v.dims[0] as u32, v.dims[1] as u32, v.dims[2] as u32],
                 frames: v.frames as u32,
                 range: v.value_range(),
+                decode: super::texels::REAL_VALUES,
             }
         })
         .collect();
@@ -122,7 +126,7 @@ pub struct VolumeInfo {
     pub voxel_from_world: [[f32; 4]; 4],
     /// i, j, k extents; w: frames.
     pub dims: [f32; 4],
-    /// x: smallest value, y: largest.
+    /// x: smallest value, y: largest; z, w: the texel decode (value = texel·z + w).
     pub range: [f32; 4],
 }
 
@@ -180,7 +184,7 @@ impl FrameData {
             .map(|v| VolumeInfo {
                 voxel_from_world: v.voxel_from_world.to_cols_array_2d(),
                 dims: [v.dims[0] as f32, v.dims[1] as f32, v.dims[2] as f32, v.frames as f32],
-                range: [v.range.0, v.range.1, 0.0, 0.0],
+                range: [v.range.0, v.range.1, v.decode[0], v.decode[1]],
             })
             .collect();
         if infos.is_empty() {

@@ -14,6 +14,7 @@ pub mod gradients;
 pub mod params;
 pub mod skip;
 pub mod tables;
+pub mod texels;
 
 pub use crate::value::tf::{LUT_WIDTH, LUT2D_ROWS};
 pub use camera::{CameraMatrices, camera_matrices, camera_ray, pixel_jitter, sample_offset};

@@ -307,12 +307,13 @@ pub fn texture_globals_for(slots: &[usize]) -> String {
 
 /// `field_fetch`, which the prelude's field helpers call: per-ray stages
 /// read volumes through a slot number, and WGSL cannot index an array of 3D
-/// textures, so the slot picks its texture here.
+/// textures, so the slot picks its texture here, and its texel decode
+/// (`VolumeInfo.range.zw`) makes the texel a real value.
 pub fn field_fetch_fn(slots: &[usize]) -> String {
     let mut s = String::from("fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {\n    switch slot {\n");
     for k in slots {
         s.push_str(&format!(
-            "        case {k}u: {{ if (nearest) {{ return voxel_nearest(vol{k}, v); }} return voxel_trilinear(vol{k}, v); }}\n"
+            "        case {k}u: {{ var x = voxel_trilinear(vol{k}, v); if (nearest) {{ x = voxel_nearest(vol{k}, v); }} return x * frame.volumes[{k}].range.z + frame.volumes[{k}].range.w; }}\n"
         ));
     }
     s.push_str("        default: { return 0.0; }\n    }\n}\n");

@@ -16,6 +16,13 @@ pub struct Gpu {
 }
 
 impl Gpu {
+    /// Whether the device can hold 16-bit volumes as `R16Unorm` textures
+    /// (wgpu's TEXTURE_FORMAT_16BIT_NORM; absent on the web and on some
+    /// devices someone else opened, such as the viewer's).
+    pub fn has_r16_unorm(&self) -> bool {
+        self.device.features().contains(wgpu::Features::TEXTURE_FORMAT_16BIT_NORM)
+    }
+
     /// Opens the first adapter wgpu offers (a real GPU, or lavapipe).
     pub fn new() -> Result<Gpu, RenderError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
@@ -33,7 +40,8 @@ impl Gpu {
         let adapter_info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("volgraph"),
-            required_features: wgpu::Features::empty(),
+            // 16-bit normalized textures hold int16/uint16 volumes at 2 bytes a voxel.
+            required_features: adapter.features() & wgpu::Features::TEXTURE_FORMAT_16BIT_NORM,
             required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
             experimental_features: wgpu::ExperimentalFeatures::disabled(),
             memory_hints: wgpu::MemoryHints::Performance,

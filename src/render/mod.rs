@@ -81,6 +81,21 @@ pub fn save_png(img: &image::RgbaImage, path: &std::path::Path) -> Result<(), Re
     crate::graph::file::write_atomic(path, &bytes).map_err(|e| fail(e.to_string()))
 }
 
+/// One volume slot's GPU memory (see [`Prepared::gpu_memory`]).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct SlotMemory {
+    /// The volume node of the slot.
+    pub node: u32,
+    pub file: String,
+    pub voxels: u64,
+    /// The texture format (`R8Unorm`, `R16Unorm`, `R32Float`).
+    pub format: String,
+    pub bytes_per_voxel: u32,
+    pub texture_bytes: u64,
+    /// Precomputed gradients (8 bytes a voxel, half floats), 0 while none are bound.
+    pub gradient_bytes: u64,
+}
+
 /// A graph made ready to draw: its pipeline, buffers, textures, bind groups.
 pub struct Prepared {
     pub compiled: Compiled,
@@ -141,6 +156,46 @@ impl Prepared {
     }
     /// The 3D texture bound for volume slot `k` (a time change rewrites it in
     /// place, so it stays the same texture).
+    /// What each volume slot holds on the GPU: its texture's bytes per
+    /// voxel and size, and its precomputed gradients' (0 while none are bound).
+    pub fn gpu_memory(&self) -> Vec<SlotMemory> {
+        let bytes = |t: &wgpu::Texture| {
+            let s = t.size();
+            u64::from(t.format().block_copy_size(None).unwrap_or(4))
+                * u64::from(s.width)
+                * u64::from(s.height)
+                * u64::from(s.depth_or_array_layers)
+        };
+        self.compiled
+            .plan
+            .volumes
+            .iter()
+            .zip(&self.slots)
+            .map(|(plan, slot)| {
+                let voxels = slot.texture.size();
+                let voxels = u64::from(voxels.width) * u64::from(voxels.height) * u64::from(voxels.depth_or_array_layers);
+                let gradients =
+                    if slot.gradients.on { voxels * u64::from(resources::GRADIENT_FORMAT.block_copy_size(None).unwrap_or(16)) } else { 0 };
+                SlotMemory {
+                    node: plan.node,
+                    file: plan.file.clone(),
+                    voxels,
+                    format: format!("{:?}", slot.texture.format()),
+                    bytes_per_voxel: slot.texture.format().block_copy_size(None).unwrap_or(4),
+                    texture_bytes: bytes(&slot.texture),
+                    gradient_bytes: gradients,
+                }
+            })
+            .collect()
+    }
+
+    /// Gives each volume of `f` the texel decode of the texture its slot binds.
+    pub(crate) fn set_decodes(&self, f: &mut encoding::FrameData) {
+        for (geom, slot) in f.volumes.iter_mut().zip(&self.slots) {
+            geom.decode = slot.decode;
+        }
+    }
+
     pub fn volume_texture(&self, k: usize) -> &wgpu::Texture {
         &self.slots[k].texture
     }
@@ -276,7 +331,7 @@ impl Renderer {
         let slots = slot_textures
             .into_iter()
             .zip(derived_keys)
-            .map(|((texture, time), derived_key)| SlotResources::new(texture, time, derived_key, &stand_in))
+            .map(|(texture, derived_key)| SlotResources::new(texture, derived_key, &stand_in))
             .collect();
         let mut p = Prepared {
             compiled,

@@ -177,7 +177,8 @@ impl Renderer {
 
     fn write_frame(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) {
         let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-        let f = encoding::frame_data(g, &p.compiled.plan, &vols, size);
+        let mut f = encoding::frame_data(g, &p.compiled.plan, &vols, size);
+        p.set_decodes(&mut f);
         self.gpu.queue.write_buffer(&p.frame_buf, 0, &encoding::frame_bytes(&f));
     }
 

@@ -8,6 +8,7 @@
 
 use super::{Gpu, Prepared, RenderError, Renderer};
 use crate::encoding;
+use crate::encoding::texels::{REAL_VALUES, TexelFormat};
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::volume::{Volume, VolumeError};
@@ -47,30 +48,51 @@ impl VolumeCache {
 /// precomputed gradients).
 #[derive(Default)]
 pub(super) struct TextureCache {
-    textures: BTreeMap<(PathBuf, usize), Arc<wgpu::Texture>>,
+    /// Each texture with its texel decode (see `encoding::texels`).
+    textures: BTreeMap<(PathBuf, usize), (Arc<wgpu::Texture>, [f32; 2])>,
+}
+
+/// Precomputed gradients: half floats, 8 bytes a voxel instead of 16. A
+/// half keeps 11 significant bits, so a gradient's direction is within
+/// about 1e-3 rad of the f32 one, far below what shading can show.
+pub(super) const GRADIENT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+
+/// Gradients as `GRADIENT_FORMAT` bytes.
+pub(super) fn gradient_texels(grads: &[[f32; 4]]) -> Vec<u8> {
+    grads.iter().flatten().flat_map(|x| half::f16::from_f32(*x).to_le_bytes()).collect()
+}
+
+/// The wgpu format of a texel format.
+pub(super) fn wgpu_format(f: TexelFormat) -> wgpu::TextureFormat {
+    match f {
+        TexelFormat::R8Unorm => wgpu::TextureFormat::R8Unorm,
+        TexelFormat::R16Unorm => wgpu::TextureFormat::R16Unorm,
+        TexelFormat::R32Float => wgpu::TextureFormat::R32Float,
+    }
 }
 
 /// The frame part of a [`TextureCache`] key that stands for the gradients.
 const GRADIENTS: usize = usize::MAX;
 
 impl TextureCache {
-    /// Frame `frame` of `v` as an R32Float texture.
-    fn volume(&mut self, gpu: &Gpu, v: &Volume, frame: usize) -> Result<Arc<wgpu::Texture>, RenderError> {
+    /// Frame `frame` of `v` in its narrowest exact texel format, and the
+    /// texel decode the shader applies.
+    fn volume(&mut self, gpu: &Gpu, v: &Volume, frame: usize) -> Result<(Arc<wgpu::Texture>, [f32; 2]), RenderError> {
         let key = (v.source.clone(), frame);
         if let Some(t) = self.textures.get(&key) {
             return Ok(t.clone());
         }
         check_3d_limit(gpu, v)?;
-        let voxels = v.frame_f32(frame);
-        let tex = Arc::new(texture_3d(gpu, "volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&voxels)));
-        self.textures.insert(key, tex.clone());
-        Ok(tex)
+        let texels = encoding::texels::encode(v, frame, gpu.has_r16_unorm());
+        let tex = Arc::new(texture_3d(gpu, "volume", v.dims, wgpu_format(texels.format), &texels.bytes));
+        self.textures.insert(key, (tex.clone(), texels.decode));
+        Ok((tex, texels.decode))
     }
 
     /// The precomputed gradient texture of `v`'s first frame.
     fn gradients(&mut self, gpu: &Gpu, v: &Volume) -> Arc<wgpu::Texture> {
         let key = (v.source.clone(), GRADIENTS);
-        if let Some(t) = self.textures.get(&key) {
+        if let Some((t, _)) = self.textures.get(&key) {
             return t.clone();
         }
         // Large volumes take a while: show progress on a terminal, stay quiet otherwise.
@@ -91,8 +113,8 @@ impl TextureCache {
         if let Some(pb) = bar {
             pb.finish_and_clear();
         }
-        let tex = Arc::new(texture_3d(gpu, "gradients", v.dims, wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&grads)));
-        self.textures.insert(key, tex.clone());
+        let tex = Arc::new(texture_3d(gpu, "gradients", v.dims, GRADIENT_FORMAT, &gradient_texels(&grads)));
+        self.textures.insert(key, (tex.clone(), REAL_VALUES));
         tex
     }
 }
@@ -104,6 +126,8 @@ pub(super) struct SlotResources {
     /// because it is rewritten in place whenever what it holds changes.
     pub(super) texture: Arc<wgpu::Texture>,
     pub(super) view: wgpu::TextureView,
+    /// How its texels map to real values (`encoding::texels`).
+    pub(super) decode: [f32; 2],
     /// The (clamped) time a 4D slot's own texture holds; `None` for a 3D volume.
     pub(super) time: Option<f32>,
     pub(super) gradients: Gradients,
@@ -127,27 +151,24 @@ pub(super) struct Gradients {
 impl SlotResources {
     /// A slot bound to `texture` (holding `time`, for a 4D volume) and to the
     /// gradient `stand_in`.
-    pub(super) fn new(
-        texture: Arc<wgpu::Texture>,
-        time: Option<f32>,
-        derived_key: Option<crate::crop::Key>,
-        stand_in: &wgpu::TextureView,
-    ) -> SlotResources {
+    pub(super) fn new(texture: SlotTexture, derived_key: Option<crate::crop::Key>, stand_in: &wgpu::TextureView) -> SlotResources {
+        let SlotTexture { texture, time, decode } = texture;
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        SlotResources { texture, view, time, gradients: Gradients { on: false, view: stand_in.clone(), own: None }, derived_key }
+        SlotResources { texture, view, decode, time, gradients: Gradients { on: false, view: stand_in.clone(), own: None }, derived_key }
     }
+}
+
+/// The texture a slot binds, the time it holds (4D volumes) and its texel decode.
+pub(super) struct SlotTexture {
+    pub(super) texture: Arc<wgpu::Texture>,
+    pub(super) time: Option<f32>,
+    pub(super) decode: [f32; 2],
 }
 
 impl Renderer {
     /// The texture for a slot holding `v` at `time`, and the clamped time it
     /// holds for a 4D volume.
-    pub(super) fn slot_texture(
-        &mut self,
-        v: &Volume,
-        time: f32,
-        is_mask: bool,
-        is_derived: bool,
-    ) -> Result<(Arc<wgpu::Texture>, Option<f32>), RenderError> {
+    pub(super) fn slot_texture(&mut self, v: &Volume, time: f32, is_mask: bool, is_derived: bool) -> Result<SlotTexture, RenderError> {
         let gpu = &self.gpu;
         if is_mask {
             // A mask: this slot's own texture, written by the pass's compute module.
@@ -160,21 +181,24 @@ impl Renderer {
                 wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
                 bytemuck::cast_slice(&v.frame_f32(0)),
             );
-            Ok((Arc::new(tex), None))
+            Ok(SlotTexture { texture: Arc::new(tex), time: None, decode: REAL_VALUES })
         } else if is_derived {
             // A derived volume: this slot's own texture, rewritten when its key changes.
             check_3d_limit(gpu, v)?;
             let tex = texture_3d(gpu, "derived volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&v.frame_f32(0)));
-            Ok((Arc::new(tex), None))
+            Ok(SlotTexture { texture: Arc::new(tex), time: None, decode: REAL_VALUES })
         } else if v.frames > 1 {
-            // A 4D volume: this slot's own texture, holding the frame at `time`.
+            // A 4D volume: this slot's own texture, holding the frame at
+            // `time` — real values, since between frames they are blends.
             check_3d_limit(gpu, v)?;
             let t = v.clamp_time(time);
             let voxels = v.time_f32(t);
-            Ok((Arc::new(texture_3d(gpu, "volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&voxels))), Some(t)))
+            let texture = Arc::new(texture_3d(gpu, "volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&voxels)));
+            Ok(SlotTexture { texture, time: Some(t), decode: REAL_VALUES })
         } else {
-            // A 3D volume: shared with every graph that draws its file.
-            Ok((self.textures.volume(gpu, v, 0)?, None))
+            // A 3D volume: shared with every graph that draws its file, in its native width.
+            let (texture, decode) = self.textures.volume(gpu, v, 0)?;
+            Ok(SlotTexture { texture, time: None, decode })
         }
     }
 
@@ -221,7 +245,7 @@ impl Renderer {
             if let Some((tex, held)) = &mut slot.gradients.own {
                 let t = p.volumes[k].clamp_time(times[k]);
                 if t != *held {
-                    write_3d(&self.gpu, tex, bytemuck::cast_slice(&encoding::central_gradients_at(&p.volumes[k], t, |_| {})));
+                    write_3d(&self.gpu, tex, &gradient_texels(&encoding::central_gradients_at(&p.volumes[k], t, |_| {})));
                     *held = t;
                 }
             }
@@ -245,7 +269,7 @@ impl Renderer {
                 let own = gradients.own.get_or_insert_with(|| {
                     let t = v.clamp_time(times[k]);
                     let grads = encoding::central_gradients_at(&v, t, |_| {});
-                    (texture_3d(&self.gpu, "gradients", v.dims, wgpu::TextureFormat::Rgba32Float, bytemuck::cast_slice(&grads)), t)
+                    (texture_3d(&self.gpu, "gradients", v.dims, GRADIENT_FORMAT, &gradient_texels(&grads)), t)
                 });
                 own.0.create_view(&wgpu::TextureViewDescriptor::default())
             } else if *on {
@@ -263,7 +287,7 @@ impl Renderer {
 
 /// A 1×1×1 zero gradient, bound where no node asks for precomputed gradients.
 pub(super) fn stand_in_gradient(gpu: &Gpu) -> wgpu::Texture {
-    texture_3d(gpu, "gradient stand-in", [1, 1, 1], wgpu::TextureFormat::Rgba32Float, &[0u8; 16])
+    texture_3d(gpu, "gradient stand-in", [1, 1, 1], GRADIENT_FORMAT, &[0u8; 8])
 }
 
 /// A 3D texture of `dims` texels holding `bytes` (tightly packed, x fastest).

@@ -132,7 +132,8 @@ impl Renderer {
         let m = &p.masks[i];
         let params = encoding::node_params(g, reg, m.node)?;
         let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
-        let frame = crate::mask::capture_frame(g, &params, &vols);
+        let mut frame = crate::mask::capture_frame(g, &params, &vols);
+        p.set_decodes(&mut frame);
         self.gpu.queue.write_buffer(&m.frame_buf, 0, &encoding::frame_bytes(&frame));
         let mut pass = crate::mask::clip_from_world(&params).to_cols_array().to_vec();
         pass.extend([crate::mask::bias(&params), 0.0, 0.0, 0.0]);

@@ -143,7 +143,7 @@ struct Polygon {
 struct VolumeInfo {
     voxel_from_world: mat4x4f, // inverse of the file affine (voxel index <- world mm)
     dims: vec4f,               // i, j, k extents; w: frames
-    range: vec4f,              // x: min value, y: max value
+    range: vec4f,              // x: min value, y: max value; z, w: texel decode (value = texel * z + w)
 }
 
 struct Frame {

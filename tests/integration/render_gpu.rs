@@ -377,3 +377,74 @@ fn camera_rays_are_accurate_to_a_few_ulp() {
         assert!(worst <= 6.0 * ulp, "{projection:?}: the camera ray is {:.1} ulp off at 530 mm", worst / ulp);
     }
 }
+
+/// `path` (a float32 NIfTI-1 as `Phantom::write_nifti` writes it) rewritten
+/// with datatype `code` / `bitpix`, `scl_slope` and `scl_inter`: each value
+/// r is stored as round((r − inter) / slope), encoded by `put`.
+fn requantize(path: &std::path::Path, out: &std::path::Path, code: i16, bitpix: i16, slope: f32, inter: f32, put: &dyn Fn(f64) -> Vec<u8>) {
+    let bytes = std::fs::read(path).unwrap();
+    let mut h = bytes[..352].to_vec();
+    h[70..72].copy_from_slice(&code.to_le_bytes());
+    h[72..74].copy_from_slice(&bitpix.to_le_bytes());
+    h[112..116].copy_from_slice(&slope.to_le_bytes());
+    h[116..120].copy_from_slice(&inter.to_le_bytes());
+    for v in bytes[352..].chunks(4) {
+        let r = f64::from(f32::from_le_bytes([v[0], v[1], v[2], v[3]]));
+        h.extend(put(((r - f64::from(inter)) / f64::from(slope)).round()));
+    }
+    std::fs::write(out, h).unwrap();
+}
+
+/// Volumes go to the GPU in their native width (uint8/int8 → 1 byte a voxel,
+/// uint16/int16 → 2 where the device has R16Unorm, float → 4) and still
+/// render within 2/255 of the CPU reference, shaded (the gradients decode
+/// too), with scale and intercept applied; int16 keeps −32768 exact.
+#[test]
+fn native_width_textures_match_the_reference_and_take_their_stored_size() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    // Real values from -200 to about 950, as a CT-like range.
+    let mut p = blob();
+    p.fill(|w, _| {
+        let d = ((w.x / 9.0).powi(2) + (w.y / 10.0).powi(2) + (w.z / 9.0).powi(2)).sqrt();
+        (1000.0 * (1.0 - d).max(0.0) + 150.0 * (w.x * 0.3).sin() - 200.0) as f32
+    });
+    let float = dir.path().join("f32.nii");
+    p.write_nifti(&float).unwrap();
+    let r16 = r.gpu.has_r16_unorm();
+    type Put = Box<dyn Fn(f64) -> Vec<u8>>;
+    let cases: Vec<(&str, i16, i16, f32, f32, Put, u32)> = vec![
+        ("u8", 2, 8, 5.0, -360.0, Box::new(|s| vec![s.clamp(0.0, 255.0) as u8]), 1),
+        ("i8", 256, 8, 5.0, 300.0, Box::new(|s| (s.clamp(-128.0, 127.0) as i8).to_le_bytes().to_vec()), 1),
+        ("u16", 512, 16, 0.02, -400.0, Box::new(|s| (s.clamp(0.0, 65535.0) as u16).to_le_bytes().to_vec()), if r16 { 2 } else { 4 }),
+        ("i16", 4, 16, 1.0, 0.0, Box::new(|s| (s.clamp(-32768.0, 32767.0) as i16).to_le_bytes().to_vec()), if r16 { 2 } else { 4 }),
+    ];
+    let mut files = vec![("f32".to_string(), "f32.nii".to_string(), 4)];
+    for (name, code, bitpix, slope, inter, put, bpv) in &cases {
+        let file = format!("{name}.nii");
+        requantize(&float, &dir.path().join(&file), *code, *bitpix, *slope, *inter, put.as_ref());
+        files.push((name.to_string(), file, *bpv));
+    }
+    // int16 with the padding value −32768 in one corner voxel.
+    let i16_pad = dir.path().join("i16pad.nii");
+    let mut bytes = std::fs::read(dir.path().join("i16.nii")).unwrap();
+    bytes[352..354].copy_from_slice(&(-32768i16).to_le_bytes());
+    std::fs::write(&i16_pad, bytes).unwrap();
+    files.push(("i16 with -32768".into(), "i16pad.nii".into(), if r16 { 2 } else { 4 }));
+    for (name, file, bytes_per_voxel) in files {
+        let text = header(40, "perspective", [35.0, -45.0, 20.0], "")
+            + &chain(1, &file, "\"gray\"", 150.0, 300.0, true)
+            + &tail("combine.linear", &[3], "composite.front_to_back");
+        let g = graph_in(dir.path(), "g.toml", &text);
+        let prepared = r.prepare(&g, &reg).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let memory = prepared.gpu_memory();
+        assert_eq!(memory[0].bytes_per_voxel, bytes_per_voxel, "{name}: {memory:?}");
+        assert_eq!(memory[0].texture_bytes, memory[0].voxels * u64::from(bytes_per_voxel));
+        let (gpu, cpu) = gpu_and_reference(&mut r, &g, &reg);
+        keep(&gpu, &format!("native_{}_gpu.png", name.replace(' ', "_")));
+        let d = max_diff(&gpu, &cpu);
+        assert!(d <= 2, "{name}: GPU and CPU reference differ by {d}/255");
+        assert!(gpu.pixels().filter(|p| p.0[0] > 50).count() > 60, "{name}: the blob is not visible");
+    }
+}
