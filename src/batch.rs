@@ -38,6 +38,8 @@ pub struct BatchSpec {
     pub size: Option<[u32; 2]>,
     /// Render rows whose image is up to date too.
     pub force: bool,
+    /// The renderers' GPU memory budget (`Renderer::budget`).
+    pub gpu_memory: Option<u64>,
 }
 
 /// One row of the cases table.
@@ -301,6 +303,7 @@ fn render_row(spec: &BatchSpec, reg: &Registry, template: &SceneGraph, row: &Row
     }
     ms.insert("fill".into(), start.elapsed().as_secs_f64() * 1e3);
     let r = renderer.take().map_or_else(Renderer::new, Ok).and_then(|mut r| {
+        r.budget = spec.gpu_memory;
         let t = Instant::now();
         let result = r.prepare(&g, reg).and_then(|p| {
             ms.insert("prepare".into(), t.elapsed().as_secs_f64() * 1e3);

@@ -58,6 +58,9 @@ pub struct BenchReport {
     /// What each volume slot holds on the GPU (texture format, bytes per
     /// voxel, gradients), after the first frame.
     pub gpu_memory: Vec<crate::render::SlotMemory>,
+    /// What the case needs, estimated before anything is allocated (the
+    /// figure `--gpu-memory` is checked against).
+    pub gpu_need: Option<crate::render::budget::MemoryNeed>,
 }
 
 /// The environment variable naming a hand-written WGSL file to time the
@@ -157,6 +160,8 @@ pub struct BenchSpec {
     /// Only time the compiler (graph → validated WGSL); needs no GPU.
     pub compile_only: bool,
     pub against: Option<Against>,
+    /// The renderer's GPU memory budget (`--gpu-memory`).
+    pub gpu_memory: Option<u64>,
 }
 
 /// Measures `g` as `spec` says (see the module docs for what is measured).
@@ -208,17 +213,21 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
         structural_undo_first_frame_ms: None,
         against: None,
         gpu_memory: Vec::new(),
+        gpu_need: None,
     };
     if compile_only {
         report.device = "none (compile only)".into();
         return Ok(report);
     }
     let mut r = Renderer::new()?;
+    r.budget = spec.gpu_memory;
     report.device = r.gpu.describe();
     // Load volumes first so the pipeline figure is the pipeline alone.
+    let mut loaded = Vec::new();
     for slot in &compiled.plan.volumes {
-        r.volumes.get(&g.resolve_path(&slot.file))?;
+        loaded.push(r.volumes.get(&g.resolve_path(&slot.file))?);
     }
+    report.gpu_need = Some(crate::render::budget::estimate(&compiled.plan, g, reg, &loaded, r.gpu.has_r16_unorm())?);
     let t = Instant::now();
     let mut prepared = Some(r.prepare(g, reg)?);
     report.pipeline_ms = Some(ms(t));
@@ -334,6 +343,13 @@ impl std::fmt::Display for BenchReport {
         writeln!(f, "pipeline:     {}", opt(r.pipeline_ms))?;
         writeln!(f, "first frame:  {} (after the pipeline; includes a driver's compile at first draw)", opt(r.first_frame_ms))?;
         writeln!(f, "frame:        {} (median of {})", opt(r.median_frame_ms), r.frames)?;
+        if let Some(n) = &r.gpu_need {
+            writeln!(
+                f,
+                "gpu need:     {} (estimated before allocating; --gpu-memory is checked against it)",
+                crate::render::budget::mb(n.total_bytes)
+            )?;
+        }
         for m in &r.gpu_memory {
             writeln!(
                 f,

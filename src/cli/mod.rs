@@ -80,6 +80,9 @@ pub struct RenderArgs {
     /// Set a parameter: NODE_ID.PARAM=VALUE, scene.KEY=VALUE or camera.KEY=VALUE (TOML values).
     #[arg(long = "set", value_name = "NODE.PARAM=VALUE", allow_hyphen_values = true)]
     pub set: Vec<String>,
+    /// GPU memory the case may take (e.g. 512M, 4G): a case that needs more is refused before anything is allocated
+    #[arg(long, value_name = "SIZE", value_parser = crate::render::budget::parse_size)]
+    pub gpu_memory: Option<u64>,
     #[command(flatten)]
     pub quick: QuickArgs,
 }
@@ -128,6 +131,9 @@ pub struct BatchArgs {
     /// Render rows whose image is newer than their inputs too
     #[arg(long)]
     pub force: bool,
+    /// GPU memory a row may take (e.g. 512M, 4G); a row that needs more fails before allocating
+    #[arg(long, value_name = "SIZE", value_parser = crate::render::budget::parse_size)]
+    pub gpu_memory: Option<u64>,
 }
 
 /// `I/N` with 1 ≤ I ≤ N.
@@ -156,6 +162,9 @@ pub struct BenchArgs {
     /// Set a parameter before measuring (as for render).
     #[arg(long = "set", value_name = "NODE.PARAM=VALUE", allow_hyphen_values = true)]
     pub set: Vec<String>,
+    /// GPU memory the case may take (e.g. 512M, 4G)
+    #[arg(long, value_name = "SIZE", value_parser = crate::render::budget::parse_size)]
+    pub gpu_memory: Option<u64>,
     #[arg(long)]
     pub json: bool,
 }
@@ -301,6 +310,7 @@ fn render_cmd(dirs: &[PathBuf], args: RenderArgs) -> Result<(), String> {
     let reg = registry(dirs)?;
     let gpu = crate::render::Gpu::new().map_err(|e| e.to_string())?;
     let mut renderer = crate::render::Renderer::with_gpu(gpu);
+    renderer.budget = args.gpu_memory;
     let mut g = input_graph(&args.inputs, &args.quick, args.size, &reg, &mut renderer.volumes)?;
     apply_sets(&mut g, &args.set)?;
     if let Some(s) = args.size {
@@ -324,6 +334,7 @@ fn batch_cmd(dirs: &[PathBuf], args: BatchArgs) -> Result<(), String> {
         shard: args.shard,
         size: args.size,
         force: args.force,
+        gpu_memory: args.gpu_memory,
     };
     // A bar with ETA on a terminal; one line per row otherwise (logs).
     let bar = std::io::stderr().is_terminal().then(|| {
@@ -368,8 +379,12 @@ fn bench_cmd(dirs: &[PathBuf], args: BenchArgs) -> Result<(), String> {
     if let Some(s) = args.size {
         g.scene.size = s;
     }
-    let spec =
-        crate::bench::BenchSpec { frames: args.frames, compile_only: args.compile_only, against: crate::bench::Against::from_env()? };
+    let spec = crate::bench::BenchSpec {
+        frames: args.frames,
+        compile_only: args.compile_only,
+        against: crate::bench::Against::from_env()?,
+        gpu_memory: args.gpu_memory,
+    };
     let report = crate::bench::measure(&g, &reg, &spec).map_err(|e| render_error(e, &g))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
@@ -400,6 +415,25 @@ fn volume_info(v: &crate::volume::Volume, reg: &Registry) -> String {
         s.push_str(&format!("    [{:10.4} {:10.4} {:10.4} {:10.4}]\n", row.x, row.y, row.z, row.w));
     }
     s.push_str(&format!("  hint:      {:?}; quick look uses preset `{}`\n", v.kind_hint, crate::quicklook::guess_modality(v, reg)));
+    // What it takes on the GPU (16-bit data: 2 B where the device has R16Unorm, else 4).
+    let n = v.voxel_count() as u64;
+    let (r8, r16) = (crate::encoding::texels::format_for(v, false), crate::encoding::texels::format_for(v, true));
+    let texture = if v.frames > 1 {
+        format!("{} as R32Float (a 4D volume's texture holds one blended frame)", crate::render::budget::mb(n * 4))
+    } else if r8 == r16 {
+        format!("{} as {r8:?} ({} B/voxel)", crate::render::budget::mb(n * r8.bytes_per_texel() as u64), r8.bytes_per_texel())
+    } else {
+        format!(
+            "{} as {r16:?} ({} B/voxel; {} where the device lacks 16-bit normalized textures)",
+            crate::render::budget::mb(n * r16.bytes_per_texel() as u64),
+            r16.bytes_per_texel(),
+            crate::render::budget::mb(n * 4)
+        )
+    };
+    s.push_str(&format!(
+        "  gpu:       {texture}; precomputed gradients {}\n",
+        crate::render::budget::mb(n * crate::render::budget::GRADIENT_BYTES_PER_VOXEL)
+    ));
     s
 }
 

@@ -49,6 +49,15 @@ pub const REAL_VALUES: [f32; 2] = [1.0, 0.0];
 ///
 /// # Panics
 /// If `frame >= v.frames`.
+/// The format [`encode`] gives `v`'s frames.
+pub fn format_for(v: &Volume, r16: bool) -> TexelFormat {
+    match &v.voxels {
+        Voxels::U8(_) | Voxels::I8(_) => TexelFormat::R8Unorm,
+        Voxels::U16(_) | Voxels::I16(_) if r16 => TexelFormat::R16Unorm,
+        _ => TexelFormat::R32Float,
+    }
+}
+
 pub fn encode(v: &Volume, frame: usize, r16: bool) -> Texels {
     assert!(frame < v.frames, "frame {frame} out of range (volume has {} frames)", v.frames);
     let n = v.voxel_count();
@@ -140,6 +149,7 @@ mod tests {
         for (v, format, stored) in cases {
             let t = encode(&v, 0, true);
             assert_eq!(t.format, format);
+            assert_eq!(format_for(&v, true), format);
             assert_eq!(t.bytes.len(), stored.len() * format.bytes_per_texel());
             for (i, s) in stored.iter().enumerate() {
                 let want = s * v.slope + v.intercept;
@@ -152,6 +162,8 @@ mod tests {
         let v = volume(Voxels::I16(vec![-5, 9]), 1.0, 0.0);
         let t = encode(&v, 0, false);
         assert_eq!((t.format, t.decode), (TexelFormat::R32Float, REAL_VALUES));
+        assert_eq!(format_for(&v, false), TexelFormat::R32Float);
+        assert_eq!(format_for(&v, true), TexelFormat::R16Unorm);
         assert_eq!((texel_value(&t, 0), texel_value(&t, 1)), (-5.0, 9.0));
     }
 }

@@ -16,6 +16,7 @@
 //! and volume passes (masks) in `volume_pass`.
 
 mod against;
+pub mod budget;
 mod device;
 mod prepass;
 mod raycast;
@@ -64,6 +65,9 @@ pub enum RenderError {
     Limits(String),
     #[error("{}: cannot write: {message}", path.display())]
     Write { path: PathBuf, message: String },
+    /// The case needs more GPU memory than the renderer's budget (nothing was allocated).
+    #[error("{0}")]
+    OverBudget(String),
 }
 
 /// One diagnostic (a node's parameters, a pass's mask file) is a graph error.
@@ -208,6 +212,9 @@ pub struct Renderer {
     pub volumes: VolumeCache,
     brick_ranges: skip::RangeCache,
     builds: u64,
+    /// GPU memory a prepared case may need, in bytes (`--gpu-memory`); `None`:
+    /// no limit but the device's own (wgpu cannot tell how much it has).
+    pub budget: Option<u64>,
 }
 
 impl Renderer {
@@ -223,6 +230,7 @@ impl Renderer {
             volumes: VolumeCache::default(),
             brick_ranges: skip::RangeCache::default(),
             builds: 0,
+            budget: None,
         }
     }
 
@@ -288,6 +296,13 @@ impl Renderer {
                 let key = crate::crop::key_for(&compiled.plan, g, reg, &vols, node, times[k])?;
                 volumes[k] = Arc::new(crate::crop::depth_volume(&volumes[k], node, &key));
                 derived_keys[k] = Some(key);
+            }
+        }
+        // Refuse before allocating anything when the case cannot fit.
+        if let Some(budget) = self.budget {
+            let need = budget::estimate(&compiled.plan, g, reg, &volumes, self.gpu.has_r16_unorm())?;
+            if need.total_bytes > budget {
+                return Err(RenderError::OverBudget(budget::over_budget_message(&need, budget)));
             }
         }
         let mut slot_textures = Vec::new();

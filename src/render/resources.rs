@@ -52,6 +52,20 @@ pub(super) struct TextureCache {
     textures: BTreeMap<(PathBuf, usize), (Arc<wgpu::Texture>, [f32; 2])>,
 }
 
+/// Per volume slot, whether a chain's `gradient` parameter asks for precomputed gradients.
+pub(super) fn precomputed_wanted(plan: &crate::compile::Plan, g: &SceneGraph, reg: &Registry) -> Result<Vec<bool>, RenderError> {
+    let mut want = vec![false; plan.volumes.len()];
+    for c in &plan.chains {
+        if let Some(n) = c.gradient_mode {
+            let params = encoding::node_params(g, reg, n)?;
+            if params.get("gradient") == Some(&crate::value::Typed::U32(1)) {
+                want[c.volume_slot] = true;
+            }
+        }
+    }
+    Ok(want)
+}
+
 /// Precomputed gradients: half floats, 8 bytes a voxel instead of 16. A
 /// half keeps 11 significant bits, so a gradient's direction is within
 /// about 1e-3 rad of the f32 one, far below what shading can show.
@@ -250,15 +264,7 @@ impl Renderer {
                 }
             }
         }
-        let mut want = vec![false; p.volumes.len()];
-        for c in &p.compiled.plan.chains {
-            if let Some(n) = c.gradient_mode {
-                let params = encoding::node_params(g, reg, n)?;
-                if params.get("gradient") == Some(&crate::value::Typed::U32(1)) {
-                    want[c.volume_slot] = true;
-                }
-            }
-        }
+        let want = precomputed_wanted(&p.compiled.plan, g, reg)?;
         if want == p.precomputed_gradients() {
             return Ok(());
         }

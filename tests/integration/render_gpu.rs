@@ -448,3 +448,51 @@ fn native_width_textures_match_the_reference_and_take_their_stored_size() {
         assert!(gpu.pixels().filter(|p| p.0[0] > 50).count() > 60, "{name}: the blob is not visible");
     }
 }
+
+/// The memory estimate made before allocating equals what the prepared
+/// case then holds (the renderer's own accounting, per slot, gradients
+/// included); a budget one byte short refuses the case, naming the volumes
+/// and the way out, and a budget of exactly the need renders it.
+#[test]
+fn a_gpu_memory_budget_is_checked_before_anything_is_allocated() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    blob().write_nifti_u8_gz(&dir.path().join("a.nii.gz")).unwrap();
+    blob().write_nifti(&dir.path().join("b.nii")).unwrap();
+    let text = header(24, "perspective", [35.0, -45.0, 20.0], "")
+        + &chain(1, "a.nii.gz", "\"gray\"", 0.5, 1.0, true)
+        + &chain(10, "b.nii", "\"red\"", 0.5, 1.0, true)
+        + &tail("combine.linear", &[3, 12], "composite.front_to_back");
+    let mut g = graph_in(dir.path(), "g.toml", &text);
+    volgraph::graph::apply_sets(&mut g, &["3.gradient=precomputed".to_string()]).unwrap();
+    let compiled = volgraph::compile::compile(&g, &reg).unwrap();
+    let vols: Vec<_> = compiled.plan.volumes.iter().map(|s| r.volumes.get(&g.resolve_path(&s.file)).unwrap()).collect();
+    let need = volgraph::render::budget::estimate(&compiled.plan, &g, &reg, &vols, r.gpu.has_r16_unorm()).unwrap();
+    let p = r.prepare(&g, &reg).unwrap();
+    let held = p.gpu_memory();
+    assert_eq!(held.len(), 2);
+    for (n, h) in need.volumes.iter().zip(&held) {
+        assert_eq!(
+            (n.node, n.texture_bytes, n.gradient_bytes),
+            (h.node, h.texture_bytes, h.gradient_bytes),
+            "estimate vs held: {n:?} {h:?}"
+        );
+    }
+    assert_eq!(held[0].bytes_per_voxel, 1, "the uint8 file is one byte a voxel");
+    assert_eq!(held[1].bytes_per_voxel, 4, "the float file is four");
+    assert!(held[0].gradient_bytes > 0 && held[1].gradient_bytes == 0);
+    drop(p);
+
+    r.budget = Some(need.total_bytes - 1);
+    let err = match r.prepare(&g, &reg) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("a case over its budget was prepared"),
+    };
+    assert!(err.contains("over the budget") && err.contains("node 1 (a.nii.gz)") && err.contains("node 10 (b.nii)"), "{err}");
+    assert!(err.contains("--set 3.gradient=central"), "the way out names the shading node: {err}");
+    r.budget = Some(need.total_bytes);
+    let p = r.prepare(&g, &reg).unwrap();
+    let held: u64 = p.gpu_memory().iter().map(|m| m.texture_bytes + m.gradient_bytes).sum();
+    assert!(held + need.table_bytes <= need.total_bytes);
+}
