@@ -112,6 +112,7 @@ pub fn depth_volume(source: &Volume, node: u32, key: &Key) -> Volume {
         slope: 1.0,
         intercept: 0.0,
         kind_hint: source.kind_hint,
+        notices: Vec::new(),
     }
 }
 

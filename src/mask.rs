@@ -168,6 +168,7 @@ pub fn mask_volume(grid: &Volume, kind: &str, node: u32, values: Vec<f32>) -> Vo
         slope: 1.0,
         intercept: 0.0,
         kind_hint: crate::volume::ModalityHint::Label,
+        notices: Vec::new(),
     }
 }
 

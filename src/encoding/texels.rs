@@ -114,6 +114,7 @@ mod tests {
             slope,
             intercept,
             kind_hint: ModalityHint::Unknown,
+            notices: Vec::new(),
         }
     }
 

@@ -217,6 +217,7 @@ mod tests {
             slope: 1.0,
             intercept: 0.0,
             kind_hint: crate::volume::ModalityHint::Unknown,
+            notices: Vec::new(),
         })
     }
 

@@ -448,6 +448,7 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
         slope,
         intercept,
         kind_hint,
+        notices: Vec::new(),
     })
 }
 

@@ -89,6 +89,10 @@ pub struct Volume {
     pub intercept: f64,
     /// What the file says about itself (see the module docs).
     pub kind_hint: ModalityHint,
+    /// What the loader did to the data that the user should know, one
+    /// sentence each (e.g. a DICOM series resampled onto a regular grid);
+    /// empty for a volume loaded as stored. `volgraph info` prints them.
+    pub notices: Vec<String>,
 }
 
 /// Voxel storage in the file's native sample type (byte order already fixed).

@@ -548,6 +548,7 @@ pub(super) fn load(path: &Path) -> Result<Volume, VolumeError> {
         slope,
         intercept,
         kind_hint,
+        notices: Vec::new(),
     })
 }
 

@@ -497,6 +497,7 @@ pub(super) fn load(path: &Path) -> Result<Volume, VolumeError> {
         slope: 1.0,
         intercept: 0.0,
         kind_hint,
+        notices: Vec::new(),
     })
 }
 
