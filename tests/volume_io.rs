@@ -415,10 +415,12 @@ fn dicom_ct2_as_shipped_is_uneven_and_refused() {
     // pydicom: ImagePositionPatient z of 17106/17136/17166/17196 =
     // -99.480003, 103.019997, 104.269997, 105.519997 → gaps 202.5, 1.25, 1.25 mm.
     let p = data("dicom/ct2");
+    // The 202.5 mm gap is ~161 missing slices at the median spacing 1.25 mm.
     let e = load_err(&p);
     assert!(matches!(e, VolumeError::UnevenSpacing { .. }), "{e}");
     let msg = e.to_string();
-    assert!(msg.contains("202.500") && msg.contains("1.250"), "{msg}");
+    assert!(msg.contains("slices missing") && msg.contains("202.500 mm gap") && msg.contains("1.250 mm"), "{msg}");
+    assert!(msg.contains("slice 1 of 4 (17106") && msg.contains("slice 2 of 4 (17136") && msg.contains("about 161"), "{msg}");
 }
 
 #[test]
@@ -508,6 +510,234 @@ fn dicom_compressed_transfer_syntax_refused() {
     assert!(matches!(e, VolumeError::Unsupported { .. }), "{msg}");
     assert!(msg.contains("1.2.840.10008.1.2.4.50") && msg.contains("JPEG Baseline"), "{msg}");
     assert!(msg.contains(files[1].file_name().unwrap().to_str().unwrap()), "{msg}");
+}
+
+// ---------------------------------------------------------------------------
+// Synthetic DICOM series, written with dicom-rs
+
+/// A synthetic single-frame int16 series: what all its slices share.
+struct Series {
+    dir: PathBuf,
+    uid: String,
+    modality: &'static str,
+    iop: [f64; 6],
+    /// PixelSpacing: row spacing (between rows, along the column direction), column spacing.
+    pixel_spacing: [f64; 2],
+    cols: u16,
+    rows: u16,
+}
+
+/// `values` as a DICOM decimal string list with `decimals` digits each.
+fn ds(values: &[f64], decimals: usize) -> String {
+    values.iter().map(|v| format!("{v:.decimals$}")).collect::<Vec<_>>().join("\\")
+}
+
+impl Series {
+    fn new(dir: &Path, uid: &str, modality: &'static str, iop: [f64; 6], pixel_spacing: [f64; 2], cols: u16, rows: u16) -> Series {
+        Series { dir: dir.to_path_buf(), uid: uid.into(), modality, iop, pixel_spacing, cols, rows }
+    }
+
+    /// Row, column and normal directions as the loader reads them (from the
+    /// 6-decimal ImageOrientationPatient text, normalised).
+    fn axes(&self) -> [glam::DVec3; 3] {
+        let v: Vec<f64> = ds(&self.iop, 6).split('\\').map(|x| x.parse().unwrap()).collect();
+        let row = glam::DVec3::new(v[0], v[1], v[2]).normalize();
+        let col = glam::DVec3::new(v[3], v[4], v[5]).normalize();
+        [row, col, row.cross(col).normalize()]
+    }
+
+    /// Write slice file `name` with ImagePositionPatient text `ipp` and
+    /// `pixels` (cols × rows, x fastest).
+    fn write(&self, name: &str, instance: i32, ipp: &str, pixels: &[i16]) -> PathBuf {
+        self.write_with(name, instance, ipp, &ds(&self.iop, 6), &ds(&self.pixel_spacing, 6), pixels)
+    }
+
+    fn write_with(&self, name: &str, instance: i32, ipp: &str, iop: &str, pixel_spacing: &str, pixels: &[i16]) -> PathBuf {
+        use dicom_core::{DataElement, PrimitiveValue, VR};
+        use dicom_dictionary_std::tags;
+        use dicom_object::{FileMetaTableBuilder, InMemDicomObject};
+        assert_eq!(pixels.len(), self.cols as usize * self.rows as usize);
+        let bytes: Vec<u8> = pixels.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let sop = format!("{}.{instance}", self.uid);
+        let obj = InMemDicomObject::from_element_iter([
+            DataElement::new(tags::SOP_CLASS_UID, VR::UI, "1.2.840.10008.5.1.4.1.1.2"),
+            DataElement::new(tags::SOP_INSTANCE_UID, VR::UI, sop.as_str()),
+            DataElement::new(tags::MODALITY, VR::CS, self.modality),
+            DataElement::new(tags::SERIES_INSTANCE_UID, VR::UI, self.uid.as_str()),
+            DataElement::new(tags::INSTANCE_NUMBER, VR::IS, instance.to_string().as_str()),
+            DataElement::new(tags::IMAGE_POSITION_PATIENT, VR::DS, ipp),
+            DataElement::new(tags::IMAGE_ORIENTATION_PATIENT, VR::DS, iop),
+            DataElement::new(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16)),
+            DataElement::new(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, "MONOCHROME2"),
+            DataElement::new(tags::ROWS, VR::US, PrimitiveValue::from(self.rows)),
+            DataElement::new(tags::COLUMNS, VR::US, PrimitiveValue::from(self.cols)),
+            DataElement::new(tags::PIXEL_SPACING, VR::DS, pixel_spacing),
+            DataElement::new(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16)),
+            DataElement::new(tags::BITS_STORED, VR::US, PrimitiveValue::from(16u16)),
+            DataElement::new(tags::HIGH_BIT, VR::US, PrimitiveValue::from(15u16)),
+            DataElement::new(tags::PIXEL_REPRESENTATION, VR::US, PrimitiveValue::from(1u16)),
+            DataElement::new(tags::RESCALE_INTERCEPT, VR::DS, "0"),
+            DataElement::new(tags::RESCALE_SLOPE, VR::DS, "1"),
+            DataElement::new(tags::PIXEL_DATA, VR::OW, PrimitiveValue::from(bytes)),
+        ]);
+        let file = obj.with_meta(FileMetaTableBuilder::new().transfer_syntax("1.2.840.10008.1.2.1")).unwrap();
+        let path = self.dir.join(name);
+        file.write_to_file(&path).unwrap();
+        path
+    }
+}
+
+/// LPS (DICOM) → RAS (volgraph world).
+fn ras(p: glam::DVec3) -> glam::DVec3 {
+    glam::DVec3::new(-p.x, -p.y, p.z)
+}
+
+#[test]
+fn dicom_positions_rounded_to_0_1_mm_load_with_the_fitted_spacing() {
+    // An oblique stack, true spacing 7/3 mm, ImagePositionPatient written to
+    // 0.1 mm: spacings between stored positions vary by ±0.1 mm (> 1%).
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (10f64.to_radians(), 20f64.to_radians());
+    let iop = [a.cos(), a.sin(), 0.0, -a.sin() * b.cos(), a.cos() * b.cos(), -b.sin()];
+    let s = Series::new(dir.path(), "2.25.1001", "MR", iop, [0.8, 0.9], 8, 8);
+    let [_, _, normal] = s.axes();
+    let (n, step) = (30, 7.0 / 3.0);
+    let p0 = glam::DVec3::new(-101.27, 33.333, 57.91);
+    let mut stored = Vec::new();
+    for k in 0..n {
+        let p = p0 + normal * (step * k as f64);
+        let pixels: Vec<i16> = (0..64).map(|i| (100 * k + i) as i16).collect();
+        // Names in another order than positions.
+        let text = ds(&p.to_array(), 1);
+        stored.push(text.clone());
+        s.write(&format!("im{:02}", (k * 7) % n), k as i32 + 1, &text, &pixels);
+    }
+    let gaps: Vec<f64> = stored
+        .windows(2)
+        .map(|w| {
+            let p = |t: &str| glam::DVec3::from_slice(&t.split('\\').map(|x| x.parse().unwrap()).collect::<Vec<f64>>());
+            (p(&w[1]) - p(&w[0])).dot(normal)
+        })
+        .collect();
+    assert!(gaps.iter().any(|g| (g - step).abs() > 0.01 * step), "the stored positions must be uneven beyond 1%: {gaps:?}");
+
+    let v = volume::load(dir.path()).unwrap();
+    assert_eq!(v.dims, [8, 8, n]);
+    assert_close(v.spacing[2] as f64, step, 1e-3, "fitted slice spacing");
+    let col2 = v.affine.col(2).truncate();
+    assert!((col2 - ras(normal) * step).length() < 1e-3, "slice step {col2} is not the normal × 7/3");
+    assert!((v.affine.col(3).truncate() - ras(p0)).length() < 0.05, "origin {} far from {}", v.affine.col(3), ras(p0));
+    for k in 0..n {
+        for i in [0, 5, 63] {
+            assert_eq!(v.value(i % 8, i / 8, k, 0), (100 * k + i) as f32, "voxel {i} of slice {k}");
+        }
+    }
+    assert_eq!(v.notices.len(), 1, "{:?}", v.notices);
+    let note = &v.notices[0];
+    assert!(note.contains("2.25.1001") && note.contains("precision") && note.contains("given to 0.1 mm"), "{note}");
+    assert!(note.contains(&format!("spacing {:.4} mm", v.spacing[2])), "{note}");
+}
+
+#[test]
+fn dicom_regular_series_unchanged() {
+    // A regular oblique stack written to 6 decimals (so each position is off
+    // by up to 5e-7 mm, as scanners write them): as before fitting was added,
+    // the first slice is the origin, the step is (last − first)/(N − 1), the
+    // voxels are as stored, nothing is noticed.
+    let dir = tempfile::tempdir().unwrap();
+    let t = 30f64.to_radians();
+    let s = Series::new(dir.path(), "2.25.1002", "CT", [1.0, 0.0, 0.0, 0.0, t.cos(), t.sin()], [0.5, 0.75], 4, 3);
+    let [row, col, normal] = s.axes();
+    let p0 = glam::DVec3::new(-101.27, 33.333, 57.91);
+    let mut all = Vec::new();
+    let mut text = Vec::new();
+    for k in 0..5 {
+        let pixels: Vec<i16> = (0..12).map(|i| (i * 7 - 40 * k) as i16).collect();
+        all.extend_from_slice(&pixels);
+        text.push(ds(&(p0 + normal * (1.25 * k as f64)).to_array(), 6));
+        s.write(&format!("s{}", 4 - k), k + 1, &text[k as usize], &pixels);
+    }
+    let v = volume::load(dir.path()).unwrap();
+    assert_eq!(v.dims, [4, 3, 5]);
+    assert_eq!(v.voxels, Voxels::I16(all));
+    let parse = |t: &str| glam::DVec3::from_slice(&t.split('\\').map(|x| x.parse().unwrap()).collect::<Vec<f64>>());
+    let (first, last) = (parse(&text[0]), parse(&text[4]));
+    let flip = DMat4::from_diagonal(DVec4::new(-1.0, -1.0, 1.0, 1.0));
+    let want =
+        flip * DMat4::from_cols((row * 0.75).extend(0.0), (col * 0.5).extend(0.0), ((last - first) / 4.0).extend(0.0), first.extend(1.0));
+    assert_eq!(v.affine, want, "bit for bit");
+    assert!(v.notices.is_empty(), "{:?}", v.notices);
+}
+
+/// An axial series of `n` 4×4 slices `spacing` mm apart; slice k holds k+1.
+fn axial_series(dir: &Path, uid: &str, n: usize, spacing: f64, skip: Option<usize>) -> Series {
+    let s = Series::new(dir, uid, "CT", [1.0, 0.0, 0.0, 0.0, 1.0, 0.0], [1.0, 1.0], 4, 4);
+    for k in (0..n).filter(|k| Some(*k) != skip) {
+        s.write(&format!("ax{k}"), k as i32 + 1, &ds(&[-8.0, -8.0, 40.0 + spacing * k as f64], 3), &[k as i16 + 1; 16]);
+    }
+    s
+}
+
+#[test]
+fn dicom_missing_slice_refused_naming_the_gap() {
+    // 10 slices 2.5 mm apart without the 5th (InstanceNumber 5, z = 50):
+    // a 5 mm gap between z = 47.5 and 52.5.
+    let dir = tempfile::tempdir().unwrap();
+    axial_series(dir.path(), "2.25.1003", 10, 2.5, Some(4));
+    let e = load_err(dir.path());
+    assert!(matches!(e, VolumeError::UnevenSpacing { .. }), "{e}");
+    let msg = e.to_string();
+    for part in
+        ["2.25.1003", "slices missing", "5.000 mm gap", "47.500 mm", "52.500 mm", "InstanceNumber 4", "InstanceNumber 6", "2.500 mm"]
+    {
+        assert!(msg.contains(part), "{part:?} not in {msg}");
+    }
+    // The same series with the slice present loads.
+    let full = tempfile::tempdir().unwrap();
+    axial_series(full.path(), "2.25.1003", 10, 2.5, None);
+    let v = volume::load(full.path()).unwrap();
+    assert_eq!(v.dims, [4, 4, 10]);
+    assert_eq!(v.value(0, 0, 4, 0), 5.0);
+}
+
+#[test]
+fn dicom_mixed_orientation_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = axial_series(dir.path(), "2.25.1004", 5, 2.0, Some(2));
+    // Slice 3 rotated 2° about the normal.
+    let (c, sn) = (2f64.to_radians().cos(), 2f64.to_radians().sin());
+    let odd = s.write_with("ax2", 3, "-8.000\\-8.000\\44.000", &ds(&[c, sn, 0.0, -sn, c, 0.0], 6), "1\\1", &[3; 16]);
+    let e = load_err(dir.path());
+    assert!(matches!(e, VolumeError::Dicom { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(msg.contains("mixed orientations") && msg.contains("2.25.1004") && msg.contains("2.000°"), "{msg}");
+    assert!(msg.contains(odd.file_name().unwrap().to_str().unwrap()), "{msg}");
+}
+
+#[test]
+fn dicom_inconsistent_series_refused_naming_why() {
+    // Two slices at one position.
+    let dir = tempfile::tempdir().unwrap();
+    let s = axial_series(dir.path(), "2.25.1005", 4, 2.0, None);
+    s.write("dup", 9, "-8.000\\-8.000\\44.000", &[9; 16]);
+    let e = load_err(dir.path());
+    assert!(matches!(e, VolumeError::UnevenSpacing { .. }), "{e}");
+    assert!(e.to_string().contains("same position") && e.to_string().contains("44.000 mm"), "{e}");
+
+    // Mixed pixel spacing.
+    let dir = tempfile::tempdir().unwrap();
+    let s = axial_series(dir.path(), "2.25.1006", 4, 2.0, None);
+    s.write_with("ax1", 2, "-8.000\\-8.000\\42.000", &ds(&s.iop, 6), "1.0\\0.9", &[2; 16]);
+    let e = load_err(dir.path());
+    assert!(e.to_string().contains("mixed pixel spacing"), "{e}");
+
+    // Mixed image sizes.
+    let dir = tempfile::tempdir().unwrap();
+    let s = axial_series(dir.path(), "2.25.1007", 4, 2.0, None);
+    let small = Series::new(dir.path(), "2.25.1007", "CT", s.iop, [1.0, 1.0], 2, 8);
+    small.write("ax1", 2, "-8.000\\-8.000\\42.000", &[2; 16]);
+    let e = load_err(dir.path());
+    assert!(e.to_string().contains("mixed image sizes"), "{e}");
 }
 
 /// Length of the file meta group after the 132-byte preamble + "DICM":

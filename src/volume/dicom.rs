@@ -9,18 +9,49 @@
 //!   unreadable or non-image files are skipped. Files are grouped by
 //!   SeriesInstanceUID and **the largest series is loaded** (ties: the
 //!   smallest UID) — unless a single file was named, then its series is.
-//! * Slices are sorted by their position along the slice normal
+//! * **Refused as inconsistent**, naming why: slices of mixed orientation
+//!   (an ImageOrientationPatient value differing from the first slice's by
+//!   more than 1e-3, ≈ 0.06°), mixed Rows/Columns/bit depth, mixed
+//!   PixelSpacing (more than 1e-4 mm apart), a missing ImageOrientationPatient,
+//!   ImagePositionPatient or PixelSpacing.
+//! * Slices are sorted by their position `d` along the slice normal
 //!   `n = row × column` (the two ImageOrientationPatient direction cosines).
-//!   All slices must share orientation, size, pixel spacing and pixel format.
-//!   If the spacing between neighbours varies by more than 1% of the mean
-//!   (or two slices share a position) the series is refused with the
-//!   spacings found: resampling an irregular stack is not this module's job.
+//! * **Position precision.** ImagePositionPatient is decimal text: a value
+//!   written with `m` decimals (`-125.3`: m = 1) is off by up to half a unit
+//!   of its last digit (0.05 mm). Along a direction `w` a slice's position
+//!   can thus be off by `Σ |w_c| · half-unit_c` over its three values; the
+//!   series' *precision* along `w` is the largest over its slices. The
+//!   tolerance along `w` is that precision, but never below 1e-3 × the mean
+//!   spacing (1 µm per mm: values written from single-precision floats carry
+//!   more digits than they are accurate to).
+//! * **Refused as inconsistent**: two slices closer along `n` than twice the
+//!   precision (or 1 µm): duplicates or a second acquisition; and **missing
+//!   slices**: a gap between neighbours wider than 1.5 × the median spacing
+//!   (the lower median, so that of two gaps the smaller counts). The message
+//!   names the gap in mm, its two slices (position order, file,
+//!   InstanceNumber) and their positions along `n`. Interpolating across a
+//!   missing slice would invent anatomy, so it is not resampled.
+//! * **Regular within precision, accepted.** If some line `d_k = a + b·k`
+//!   (k the slice's rank) passes within the tolerance of every slice (tested
+//!   exactly, by the minimax line fit: least-squares residuals of rounded
+//!   positions can exceed the rounding bound by a factor of two or more),
+//!   and the in-plane offsets of all slices from the first agree within the
+//!   tolerance along row and column (the stack runs along `n`), the spread
+//!   is rounding: the grid is the
+//!   least-squares line through the `d_k` (step `b·n`, origin at `a` along
+//!   `n` and at the mean in-plane offset), and [`Volume::notices`] says so,
+//!   with the spacings found and the largest deviation of a slice from the
+//!   grid. Where every slice lies within 1e-3 × the mean spacing of the line
+//!   through the first and the last slice, nothing needs fitting: origin =
+//!   first slice, step = (last − first)/(N − 1), no notice (as before).
+//! * A stack that is not regular within the precision is refused with the
+//!   spacings found. A gantry-tilted stack (in-plane offsets beyond the
+//!   tolerance) keeps the tilt as a shear in the affine.
 //! * Affine (LPS, then x and y negated into RAS+): column 0 = row cosine ×
 //!   PixelSpacing\[1\] (column spacing), column 1 = column cosine ×
-//!   PixelSpacing\[0\] (row spacing), column 2 = (last position − first
-//!   position)/(N − 1) (so gantry tilt shows up as shear; a single slice uses
-//!   `n` × SpacingBetweenSlices or SliceThickness or 1), origin = first
-//!   slice's ImagePositionPatient. Oblique orientations stay in the affine.
+//!   PixelSpacing\[0\] (row spacing), column 2 = the slice step above (a
+//!   single slice uses `n` × SpacingBetweenSlices or SliceThickness or 1),
+//!   column 3 = the origin. Oblique orientations stay in the affine.
 //! * Values: BitsAllocated 8/16/32 with PixelRepresentation (unsigned/signed)
 //!   and BitsStored masking/sign extension; RescaleSlope/RescaleIntercept
 //!   become [`Volume::slope`]/[`Volume::intercept`] (HU for CT). If slices
@@ -86,6 +117,10 @@ struct Slice {
     samples: u64,
     frames: u64,
     ipp: Option<[f64; 3]>,
+    /// Half a unit in the last digit of each ImagePositionPatient value as
+    /// stored (see [`ds_half_unit`]); 0 where the text gives no precision.
+    ipp_half_unit: [f64; 3],
+    instance: Option<i64>,
     iop: Option<[f64; 6]>,
     pixel_spacing: Option<[f64; 2]>,
     slope: f64,
@@ -117,6 +152,33 @@ fn get_u64(obj: &DefaultDicomObject, tag: Tag) -> Option<u64> {
     u64::try_from(v).ok()
 }
 
+/// Half a unit in the last digit of a decimal string (DS) value: the most a
+/// value rounded to that many digits can be off by. `"103.02"` → 0.005,
+/// `"-125"` → 0.5, `"1.5E+02"` → 5. `None` if it is not a decimal number.
+fn ds_half_unit(s: &str) -> Option<f64> {
+    let s = s.trim_matches(|c: char| c.is_whitespace() || c == '\0');
+    s.parse::<f64>().ok().filter(|v| v.is_finite())?;
+    let (mantissa, exp) = match s.find(['e', 'E']) {
+        Some(i) => (&s[..i], s[i + 1..].parse::<i32>().ok()?),
+        None => (s, 0),
+    };
+    let decimals = mantissa.find('.').map_or(0, |i| (mantissa.len() - i - 1) as i32);
+    Some(0.5 * 10f64.powi(exp - decimals))
+}
+
+/// [`ds_half_unit`] of each of the three ImagePositionPatient values; zeros
+/// when they are not stored as three decimal strings.
+fn ipp_precision(obj: &DefaultDicomObject) -> [f64; 3] {
+    let Some(text) = get_str(obj, tags::IMAGE_POSITION_PATIENT) else {
+        return [0.0; 3];
+    };
+    let parts: Vec<Option<f64>> = text.split('\\').map(ds_half_unit).collect();
+    match parts[..] {
+        [Some(a), Some(b), Some(c)] => [a, b, c],
+        _ => [0.0; 3],
+    }
+}
+
 /// Read the header of one candidate file; `Err` text says why it is skipped.
 fn read_slice(path: &Path) -> Result<Slice, String> {
     let head = raw::read_prefix(path, 132).map_err(|e| e.to_string())?;
@@ -144,6 +206,8 @@ fn read_slice(path: &Path) -> Result<Slice, String> {
         samples: get_u64(&obj, tags::SAMPLES_PER_PIXEL).unwrap_or(1),
         frames: get_u64(&obj, tags::NUMBER_OF_FRAMES).unwrap_or(1),
         ipp: f3(tags::IMAGE_POSITION_PATIENT).filter(|v| v.len() == 3).map(|v| [v[0], v[1], v[2]]),
+        ipp_half_unit: ipp_precision(&obj),
+        instance: obj.element_opt(tags::INSTANCE_NUMBER).ok().flatten().and_then(|e| e.to_int::<i64>().ok()),
         iop: f3(tags::IMAGE_ORIENTATION_PATIENT).filter(|v| v.len() == 6).map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]]),
         pixel_spacing: f3(tags::PIXEL_SPACING).filter(|v| v.len() == 2).map(|v| [v[0], v[1]]),
         slope: get_f64(&obj, tags::RESCALE_SLOPE).unwrap_or(1.0),
@@ -227,6 +291,16 @@ pub(super) fn load_folder(dir: &Path, wanted: Option<&Path>) -> Result<Volume, V
     stack(dir, &uid, series_slices)
 }
 
+fn file_name(p: &Path) -> String {
+    p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| p.display().to_string())
+}
+
+/// A slice's ImagePositionPatient (LPS mm; checked present before use).
+fn pos(s: &Slice) -> DVec3 {
+    let p = s.ipp.unwrap_or([0.0; 3]);
+    DVec3::new(p[0], p[1], p[2])
+}
+
 fn same_file(a: &Path, b: &Path) -> bool {
     match (a.canonicalize(), b.canonicalize()) {
         (Ok(x), Ok(y)) => x == y,
@@ -279,8 +353,14 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
             return Err(dicom_err(
                 &s.path,
                 format!(
-                    "slice is {}×{} ({}-bit) but the series' first slice is {}×{} ({}-bit)",
-                    s.cols, s.rows, s.bits_allocated, first.cols, first.rows, first.bits_allocated
+                    "mixed image sizes in series {label}: slice is {}×{} ({}-bit) but {} is {}×{} ({}-bit)",
+                    s.cols,
+                    s.rows,
+                    s.bits_allocated,
+                    file_name(&first.path),
+                    first.cols,
+                    first.rows,
+                    first.bits_allocated
                 ),
             ));
         }
@@ -289,7 +369,7 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
         }
     }
 
-    // Geometry.
+    // Geometry: consistency first (refused), then where the slices lie.
     let Some(iop) = first.iop else {
         return Err(dicom_err(&first.path, "no ImageOrientationPatient; cannot place slices in space"));
     };
@@ -306,46 +386,21 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
         let Some(o) = s.iop else {
             return Err(dicom_err(&s.path, "no ImageOrientationPatient"));
         };
-        if o.iter().zip(iop.iter()).any(|(a, b)| (a - b).abs() > 1e-3) {
-            return Err(dicom_err(&s.path, format!("orientation {o:?} differs from the series' {iop:?}; cannot stack")));
+        if o.iter().zip(iop.iter()).any(|(a, b)| (a - b).abs() > IOP_TOLERANCE) {
+            let angle = |a: DVec3, b: DVec3| a.normalize_or_zero().dot(b).clamp(-1.0, 1.0).acos().to_degrees();
+            let (r, c) = (DVec3::new(o[0], o[1], o[2]), DVec3::new(o[3], o[4], o[5]));
+            return Err(dicom_err(
+                &s.path,
+                format!(
+                    "mixed orientations in series {label}: ImageOrientationPatient {o:?} differs from {iop:?} (of {}) by {:.3}° (rows) and {:.3}° (columns), more than {IOP_TOLERANCE} per direction cosine; cannot stack",
+                    file_name(&first.path),
+                    angle(r, row),
+                    angle(c, col)
+                ),
+            ));
         }
         if s.ipp.is_none() {
             return Err(dicom_err(&s.path, "no ImagePositionPatient; cannot place slice in space"));
-        }
-    }
-    let pos = |s: &Slice| {
-        let p = s.ipp.unwrap_or([0.0; 3]);
-        DVec3::new(p[0], p[1], p[2])
-    };
-    slices.sort_by(|a, b| normal.dot(pos(a)).total_cmp(&normal.dot(pos(b))));
-    let dists: Vec<f64> = slices.iter().map(|s| normal.dot(pos(s))).collect();
-    let gaps: Vec<f64> = dists.windows(2).map(|w| w[1] - w[0]).collect();
-    if !gaps.is_empty() {
-        let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
-        let list = || {
-            let shown: Vec<String> = gaps.iter().take(20).map(|g| format!("{g:.3}")).collect();
-            let more = if gaps.len() > 20 { format!(", … ({} gaps)", gaps.len()) } else { String::new() };
-            format!("{}{more}", shown.join(", "))
-        };
-        if gaps.iter().any(|&g| g < 1e-3) {
-            return Err(VolumeError::UnevenSpacing {
-                path: dir.to_path_buf(),
-                detail: format!(
-                    "series {label}: {} slices, two or more at the same position (spacings found: {} mm); duplicate or multi-acquisition series cannot be stacked",
-                    slices.len(),
-                    list()
-                ),
-            });
-        }
-        if gaps.iter().any(|&g| (g - mean).abs() > 0.01 * mean) {
-            return Err(VolumeError::UnevenSpacing {
-                path: dir.to_path_buf(),
-                detail: format!(
-                    "series {label}: {} slices with spacings {} mm (mean {mean:.3} mm, more than 1% apart); refusing to load an irregular stack",
-                    slices.len(),
-                    list()
-                ),
-            });
         }
     }
     let Some(ps) = first.pixel_spacing else {
@@ -354,16 +409,24 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
     for s in &slices {
         let same = s.pixel_spacing.is_some_and(|p| (p[0] - ps[0]).abs() < 1e-4 && (p[1] - ps[1]).abs() < 1e-4);
         if !same {
-            return Err(dicom_err(&s.path, format!("PixelSpacing {:?} differs from the series' {ps:?}", s.pixel_spacing)));
+            return Err(dicom_err(
+                &s.path,
+                format!(
+                    "mixed pixel spacing in series {label}: PixelSpacing {:?} differs from {ps:?} (of {})",
+                    s.pixel_spacing,
+                    file_name(&first.path)
+                ),
+            ));
         }
     }
+    slices.sort_by(|a, b| normal.dot(pos(a)).total_cmp(&normal.dot(pos(b))));
     let n = slices.len();
-    let origin = pos(&slices[0]);
-    let step_k = if n > 1 {
-        (pos(&slices[n - 1]) - origin) / (n - 1) as f64
+    let (origin, step_k, notice) = if n > 1 {
+        let g = place(dir, &label, &slices, [row, col, normal])?;
+        (g.origin, g.step, g.notice)
     } else {
         let t = first.between.or(first.thickness).filter(|t| t.is_finite() && *t > 0.0).unwrap_or(1.0);
-        normal * t
+        (pos(&slices[0]), normal * t, None)
     };
     let lps = DMat4::from_cols((row * ps[1]).extend(0.0), (col * ps[0]).extend(0.0), step_k.extend(0.0), origin.extend(1.0));
     let affine = DMat4::from_diagonal(DVec4::new(-1.0, -1.0, 1.0, 1.0)) * lps;
@@ -448,8 +511,183 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
         slope,
         intercept,
         kind_hint,
-        notices: Vec::new(),
+        notices: notice.into_iter().collect(),
     })
+}
+
+/// Largest difference of one direction cosine (ImageOrientationPatient
+/// value) between slices of one series (≈ 0.06°).
+const IOP_TOLERANCE: f64 = 1e-3;
+
+/// A gap between neighbouring slices wider than this many median spacings
+/// means slices are missing.
+const MISSING_GAP: f64 = 1.5;
+
+/// The position tolerance is never below this fraction of the mean spacing
+/// (1 µm per mm): positions written from single-precision floats are off by
+/// up to ~1e-7 of their magnitude, whatever digits their text carries.
+const SPACING_FLOOR: f64 = 1e-3;
+
+/// Where the voxel grid of a series lies (LPS).
+struct Placement {
+    /// Position of voxel (0, 0, 0).
+    origin: DVec3,
+    /// World step per slice index k.
+    step: DVec3,
+    /// What the user should know about how the slices were placed.
+    notice: Option<String>,
+}
+
+/// Places `slices` (two or more, sorted along `axes[2]`, the slice normal;
+/// `axes[0]`, `axes[1]` are the row and column directions) on a regular
+/// grid, or refuses them (see the module docs for the rules).
+fn place(dir: &Path, label: &str, slices: &[Slice], axes: [DVec3; 3]) -> Result<Placement, VolumeError> {
+    let [row, col, normal] = axes;
+    let n = slices.len();
+    let p0 = pos(&slices[0]);
+    let rel: Vec<DVec3> = slices.iter().map(|s| pos(s) - p0).collect();
+    // Along the normal from the first slice, and in-plane offsets from it.
+    let depth: Vec<f64> = rel.iter().map(|r| r.dot(normal)).collect();
+    let shift: Vec<[f64; 2]> = rel.iter().map(|r| [r.dot(row), r.dot(col)]).collect();
+    // How far rounding of the stored decimals can move a position along w.
+    let bound = |w: DVec3| slices.iter().map(|s| w.abs().dot(DVec3::from(s.ipp_half_unit))).fold(0.0, f64::max);
+    let prec = [bound(row), bound(col), bound(normal)];
+    let unit = slices.iter().flat_map(|s| s.ipp_half_unit).fold(0.0, f64::max) * 2.0;
+    let gaps: Vec<f64> = depth.windows(2).map(|w| w[1] - w[0]).collect();
+    let mean = depth[n - 1] / (n - 1) as f64;
+    let floor = SPACING_FLOOR * mean;
+    let uneven = |detail: String| VolumeError::UnevenSpacing { path: dir.to_path_buf(), detail: format!("series {label}: {detail}") };
+    let name = |k: usize| {
+        let s = &slices[k];
+        let num = s.instance.map(|i| format!(", InstanceNumber {i}")).unwrap_or_default();
+        format!("slice {} of {n} ({}{num})", k + 1, file_name(&s.path))
+    };
+    let at = |k: usize| format!("{:.3} mm", normal.dot(pos(&slices[k])));
+    let range = {
+        let lo = gaps.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = gaps.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        format!("{lo:.3}–{hi:.3} mm")
+    };
+
+    // Two slices in one place: a duplicate or a second acquisition.
+    let same = (2.0 * prec[2]).max(1e-3);
+    if let Some(k) = gaps.iter().position(|&g| g <= same) {
+        return Err(uneven(format!(
+            "{} and {} are at the same position ({} along the slice normal, {:.3} mm apart); duplicate or multi-acquisition series cannot be stacked",
+            name(k),
+            name(k + 1),
+            at(k),
+            gaps[k]
+        )));
+    }
+    // Missing slices: a gap much wider than the usual spacing (the lower
+    // median, so that one wide gap of two still counts).
+    let mut sorted = gaps.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[(sorted.len() - 1) / 2];
+    if let Some(k) = gaps.iter().position(|&g| g > MISSING_GAP * median) {
+        let missing = ((gaps[k] / median).round() as i64 - 1).max(1);
+        return Err(uneven(format!(
+            "slices missing: a {:.3} mm gap between {} at {} and {} at {} along the slice normal is more than {MISSING_GAP} × the median spacing {median:.3} mm (about {missing} slice(s) missing); refusing to interpolate across it",
+            gaps[k],
+            name(k),
+            at(k),
+            name(k + 1),
+            at(k + 1)
+        )));
+    }
+
+    let tol = [prec[0].max(floor), prec[1].max(floor), prec[2].max(floor)];
+    let within = |dev: f64, tol: f64| dev <= tol * (1.0 + 1e-9);
+    let dev_n = minimax_deviation(&depth);
+    let regular = within(dev_n, tol[2]);
+    let drift = |c: usize| {
+        let (lo, hi) = shift.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s[c]), hi.max(s[c])));
+        0.5 * (hi - lo)
+    };
+    let drift = [drift(0), drift(1)];
+    let tilted = !within(drift[0], tol[0]) || !within(drift[1], tol[1]);
+    // Within the floor of the line through the first and last slice: as
+    // stored (the first slice is the origin), exactly as before fitting was
+    // added. So is a gantry tilt, as a shear.
+    let negligible =
+        depth.iter().enumerate().all(|(k, d)| (d - k as f64 * mean).abs() <= floor) && shift.iter().flatten().all(|s| s.abs() <= floor);
+    if negligible || (regular && tilted) {
+        return Ok(Placement { origin: p0, step: rel[n - 1] / (n - 1) as f64, notice: None });
+    }
+    if !regular {
+        let shown: Vec<String> = gaps.iter().take(20).map(|g| format!("{g:.3}")).collect();
+        let more = if gaps.len() > 20 { format!(", … ({} gaps)", gaps.len()) } else { String::new() };
+        return Err(uneven(format!(
+            "{n} slices with spacings {}{more} mm lie up to {dev_n:.3} mm off any regular grid, more than the ±{:.3} mm the precision of their ImagePositionPatient explains; refusing to load an irregular stack",
+            shown.join(", "),
+            tol[2]
+        )));
+    }
+    // Regular within the stored precision: the least-squares grid.
+    let (a, b) = fit_line(&depth);
+    let mean_shift = |c: usize| shift.iter().map(|s| s[c]).sum::<f64>() / n as f64;
+    let origin = p0 + normal * a + row * mean_shift(0) + col * mean_shift(1);
+    let step = normal * b;
+    let worst = slices.iter().enumerate().map(|(k, s)| (pos(s) - (origin + step * k as f64)).length()).fold(0.0, f64::max);
+    let notice = format!(
+        "series {label}: slice positions deviate up to {worst:.3} mm from a regular grid (spacings {range}), within what the precision of ImagePositionPatient explains (values given to {unit} mm: ±{:.3} mm along the slice normal); loaded on the least-squares regular grid, spacing {b:.4} mm",
+        tol[2]
+    );
+    Ok(Placement { origin, step, notice: Some(notice) })
+}
+
+/// Least-squares line `y ≈ a + b·k` through `(k, y[k])`, k = 0, 1, …
+/// (two or more points). Fitted as a correction to the line through the
+/// end points, so points exactly on that line give it back exactly.
+fn fit_line(y: &[f64]) -> (f64, f64) {
+    let n = y.len();
+    let g = (y[n - 1] - y[0]) / (n - 1) as f64;
+    let e: Vec<f64> = y.iter().enumerate().map(|(k, v)| v - (y[0] + g * k as f64)).collect();
+    let kbar = (n - 1) as f64 / 2.0;
+    let ebar = e.iter().sum::<f64>() / n as f64;
+    let sxx: f64 = (0..n).map(|k| (k as f64 - kbar).powi(2)).sum();
+    let sxy: f64 = e.iter().enumerate().map(|(k, v)| (k as f64 - kbar) * (v - ebar)).sum();
+    let slope = sxy / sxx;
+    (y[0] + (ebar - slope * kbar), g + slope)
+}
+
+/// The smallest possible largest deviation of `(k, y[k])` (k = 0, 1, …) from
+/// any straight line (the minimax / Chebyshev line fit): half the narrowest
+/// vertical width of their convex hull, which is reached with one side of the
+/// strip along a hull edge.
+fn minimax_deviation(y: &[f64]) -> f64 {
+    if y.len() < 3 {
+        return 0.0;
+    }
+    let pts: Vec<(f64, f64)> = y.iter().enumerate().map(|(k, &v)| (k as f64, v)).collect();
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
+    let hull = |keep_left: bool| {
+        let mut h: Vec<(f64, f64)> = Vec::new();
+        for &p in &pts {
+            while h.len() >= 2 {
+                let c = cross(h[h.len() - 2], h[h.len() - 1], p);
+                if (keep_left && c <= 0.0) || (!keep_left && c >= 0.0) {
+                    h.pop();
+                } else {
+                    break;
+                }
+            }
+            h.push(p);
+        }
+        h
+    };
+    let (lower, upper) = (hull(true), hull(false));
+    let width = |edges: &[(f64, f64)], others: &[(f64, f64)], sign: f64| {
+        edges
+            .windows(2)
+            .map(|w| {
+                let slope = (w[1].1 - w[0].1) / (w[1].0 - w[0].0);
+                others.iter().map(|p| sign * (p.1 - (w[0].1 + slope * (p.0 - w[0].0)))).fold(0.0, f64::max)
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    0.5 * width(&lower, &upper, 1.0).min(width(&upper, &lower, -1.0))
 }
 
 fn empty_with_capacity(dtype: DType, n: usize) -> Voxels {
@@ -545,4 +783,56 @@ fn read_pixels(s: &Slice, dtype: DType, count: usize) -> Result<Voxels, VolumeEr
         _ => {}
     }
     Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn half_unit_of_decimal_strings() {
+        assert_eq!(ds_half_unit("103.02"), Some(0.005));
+        assert_eq!(ds_half_unit(" -125 "), Some(0.5));
+        assert_eq!(ds_half_unit("-128.100006"), Some(0.5e-6));
+        assert_eq!(ds_half_unit("1.5E+02"), Some(5.0));
+        assert_eq!(ds_half_unit("2.5e-3"), Some(0.5e-4));
+        assert_eq!(ds_half_unit("7."), Some(0.5));
+        assert_eq!(ds_half_unit(""), None);
+        assert_eq!(ds_half_unit("abc"), None);
+    }
+
+    #[test]
+    fn least_squares_line() {
+        // On a line: that line back, exactly.
+        assert_eq!(fit_line(&[1.5, 2.75, 4.0, 5.25]), (1.5, 1.25));
+        assert_eq!(fit_line(&[3.0, -1.0]), (3.0, -4.0));
+        // y = 0, 0, 0, 1: slope 0.3, intercept 0.25 − 0.3 × 1.5 = −0.2.
+        let (a, b) = fit_line(&[0.0, 0.0, 0.0, 1.0]);
+        assert!((a + 0.2).abs() < 1e-12 && (b - 0.3).abs() < 1e-12, "{a} {b}");
+    }
+
+    #[test]
+    fn minimax_line_deviation() {
+        assert_eq!(minimax_deviation(&[0.0, 7.0]), 0.0);
+        assert_eq!(minimax_deviation(&[2.0, 4.5, 7.0, 9.5]), 0.0);
+        // Three points: half the middle one's distance from the chord.
+        assert!((minimax_deviation(&[0.0, 1.25, 3.0]) - 0.125).abs() < 1e-12);
+        // (0,0) (1,0) (2,0) (3,1): best line x/3 − 1/3, residuals ±1/3 at k = 0, 2, 3.
+        assert!((minimax_deviation(&[0.0, 0.0, 0.0, 1.0]) - 1.0 / 3.0).abs() < 1e-12);
+        // Never more than the least-squares line's largest residual, and
+        // every line through two of the points deviates at least as much.
+        let y: Vec<f64> = (0..40).map(|k| 2.0 * k as f64 + ((k * 37 % 11) as f64 - 5.0) * 0.01).collect();
+        let dev = minimax_deviation(&y);
+        let (a, b) = fit_line(&y);
+        let ls = y.iter().enumerate().map(|(k, v)| (v - a - b * k as f64).abs()).fold(0.0, f64::max);
+        assert!(dev <= ls + 1e-12 && dev > 0.0, "{dev} {ls}");
+        for i in 0..y.len() {
+            for j in i + 1..y.len() {
+                let s = (y[j] - y[i]) / (j - i) as f64;
+                let r: Vec<f64> = y.iter().enumerate().map(|(k, v)| v - (y[i] + s * (k as f64 - i as f64))).collect();
+                let (lo, hi) = r.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+                assert!(0.5 * (hi - lo) >= dev - 1e-12, "slope {s}: {} < {dev}", 0.5 * (hi - lo));
+            }
+        }
+    }
 }
