@@ -470,14 +470,133 @@ fn dicom_four_slices_sorted_after_repair() {
 }
 
 #[test]
-fn dicom_synthetic_uneven_spacing() {
+fn dicom_synthetic_uneven_spacing_is_resampled() {
     let dir = tempfile::tempdir().unwrap();
     let files = copy_ct2(dir.path(), &CT2[1..], "");
-    // 103.02, 104.27, 106.02 → gaps 1.25 and 1.75 mm.
+    let regular = volume::load(dir.path()).unwrap();
+    // 103.02, 104.27, 106.02 → gaps 1.25 and 1.75 mm: beyond what 6 decimals
+    // explain, so resampled at the mean spacing 1.5 mm: planes at 103.02,
+    // 104.52, 106.02; the middle one is 1/7 of the way from 104.27 to 106.02.
     set_ipp(&files[2], "-125.000000\\-128.100006\\106.019997");
-    let e = load_err(dir.path());
-    assert!(matches!(e, VolumeError::UnevenSpacing { .. }), "{e}");
-    assert!(e.to_string().contains("1.750"), "{e}");
+    let v = volume::load(dir.path()).unwrap();
+    assert_eq!(v.dims, [16, 16, 3]);
+    assert_close(v.spacing[2] as f64, 1.5, 1e-6, "mean spacing");
+    assert_close(v.affine.col(3).z, 103.019997, 1e-6, "origin z");
+    for (i, j) in [(5, 3), (0, 0), (15, 15), (7, 11)] {
+        let (a, b) = (regular.value(i, j, 1, 0), regular.value(i, j, 2, 0));
+        assert_eq!(v.value(i, j, 0, 0), regular.value(i, j, 0, 0), "first plane is the first slice");
+        assert_close(v.value(i, j, 1, 0) as f64, (6.0 * a as f64 + b as f64) / 7.0, 1e-3, "middle plane");
+        assert_eq!(v.value(i, j, 2, 0), b, "last plane is the last slice");
+    }
+    assert_eq!(v.notices.len(), 1, "{:?}", v.notices);
+    let note = &v.notices[0];
+    for part in [
+        "uneven slice spacing 1.250–1.750 mm",
+        "resampled",
+        "mean spacing 1.5000 mm",
+        "largest deviation of a slice from a regular stack along the normal 0.250 mm",
+    ] {
+        assert!(note.contains(part), "{part:?} not in {note}");
+    }
+}
+
+#[test]
+fn dicom_irregular_stack_resampled_linearly() {
+    // Axial slices at z = 0, 2, 4, 6.8, 8.8, 11.3, 13.3 whose values are
+    // 100·z + i: linear along z, so resampling at the mean spacing 13.3/6
+    // must give exactly 100·z(plane) + i.
+    let dir = tempfile::tempdir().unwrap();
+    let s = Series::new(dir.path(), "2.25.1008", "MR", [1.0, 0.0, 0.0, 0.0, 1.0, 0.0], [1.0, 1.0], 3, 2);
+    let z = [0.0, 2.0, 4.0, 6.8, 8.8, 11.3, 13.3];
+    for (k, z) in z.iter().enumerate() {
+        let pixels: Vec<i16> = (0..6).map(|i| (100.0 * z) as i16 + (i % 3) as i16).collect();
+        s.write(&format!("z{k}"), k as i32 + 1, &ds(&[0.0, 0.0, *z], 2), &pixels);
+    }
+    let v = volume::load(dir.path()).unwrap();
+    let step = 13.3 / 6.0;
+    assert_eq!(v.dims, [3, 2, 7]);
+    assert_close(v.spacing[2] as f64, step, 1e-6, "mean spacing");
+    for k in 0..7 {
+        for i in 0..3 {
+            assert_close(v.value(i, 1, k, 0) as f64, 100.0 * step * k as f64 + i as f64, 1e-3, &format!("voxel ({i}, 1, {k})"));
+        }
+    }
+    // Largest deviation: z = 4 vs the plane at 2 × 13.3/6 = 4.433.
+    let note = v.notices.join("\n");
+    assert!(note.contains("2.25.1008") && note.contains("uneven") && note.contains("along the normal 0.433 mm"), "{note}");
+}
+
+#[test]
+fn dicom_label_series_resampled_nearest() {
+    // SEG slices at z = 0, 1, 2.5 holding labels 1, 2, 3: the middle plane
+    // (z = 1.25) is 1/6 of the way from label 2 to label 3, so it is 2 (a
+    // linear blend would be 2.167, no label at all).
+    let dir = tempfile::tempdir().unwrap();
+    let s = Series::new(dir.path(), "2.25.1011", "SEG", [1.0, 0.0, 0.0, 0.0, 1.0, 0.0], [1.0, 1.0], 2, 2);
+    for (k, z) in [0.0, 1.0, 2.5].iter().enumerate() {
+        s.write(&format!("l{k}"), k as i32 + 1, &ds(&[0.0, 0.0, *z], 1), &[k as i16 + 1; 4]);
+    }
+    let v = volume::load(dir.path()).unwrap();
+    assert_eq!(v.kind_hint, ModalityHint::Label);
+    assert_eq!((v.value(0, 0, 0, 0), v.value(1, 1, 1, 0), v.value(0, 1, 2, 0)), (1.0, 2.0, 3.0));
+    assert!(v.notices[0].contains("resampled") && v.notices[0].contains("nearest"), "{:?}", v.notices);
+}
+
+#[test]
+fn dicom_gantry_tilt_resampled_onto_the_normal() {
+    // A CT stack with 15° gantry tilt: image planes tilted about x
+    // (column direction (0, cos 15°, −sin 15°)), positions moving along the
+    // table (z, 2 mm a slice), so each slice is offset 2 sin 15° = 0.518 mm
+    // along its columns from the normal through the previous one.
+    let dir = tempfile::tempdir().unwrap();
+    let t = 15f64.to_radians();
+    let s = Series::new(dir.path(), "2.25.1009", "CT", [1.0, 0.0, 0.0, 0.0, t.cos(), -t.sin()], [1.1, 0.9], 16, 16);
+    let [row, col, normal] = s.axes();
+    let p0 = glam::DVec3::new(-7.0, -8.0, 20.0);
+    let (bright_k, bright_x, bright_y) = (6, 5, 9);
+    let mut world = glam::DVec3::ZERO;
+    for k in 0..12 {
+        let p = p0 + glam::DVec3::Z * (2.0 * k as f64);
+        let mut pixels = vec![100i16; 256];
+        if k == 0 {
+            pixels[0] = 50; // the series' minimum: what uncovered grid points get
+        }
+        if k == bright_k {
+            pixels[bright_x + 16 * bright_y] = 2000;
+            world = p + row * (0.9 * bright_x as f64) + col * (1.1 * bright_y as f64);
+        }
+        s.write(&format!("t{k}"), k + 1, &ds(&p.to_array(), 4), &pixels);
+    }
+    let v = volume::load(dir.path()).unwrap();
+    // An orthogonal grid along the normal, spanning every slice's offset.
+    let cols: Vec<glam::DVec3> = (0..3).map(|c| v.affine.col(c).truncate()).collect();
+    assert!(cols[2].normalize().dot(ras(normal)) > 1.0 - 1e-9, "slice axis {} is not the normal {}", cols[2], ras(normal));
+    assert!(cols[2].dot(cols[0]).abs() < 1e-9 && cols[2].dot(cols[1]).abs() < 1e-9, "axes not orthogonal: {cols:?}");
+    assert_close(v.spacing[2] as f64, 2.0 * t.cos(), 1e-6, "spacing along the normal");
+    assert_eq!((v.dims[0], v.dims[2]), (16, 12));
+    assert!(v.dims[1] > 16, "grid {:?} does not cover the offsets", v.dims);
+    // The bright voxel ends up at its world point (within half a voxel).
+    let vals = v.frame_f32(0);
+    let (max_at, &max) = vals.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap();
+    let [nx, ny, _] = v.dims;
+    let ijk = glam::DVec3::new((max_at % nx) as f64, ((max_at / nx) % ny) as f64, (max_at / (nx * ny)) as f64);
+    let want = v.world_to_voxel().transform_point3(ras(world));
+    assert!((want - ijk).abs().max_element() <= 0.5 + 1e-9, "bright voxel at {ijk}, its world point at voxel {want}");
+    assert!((v.affine.transform_point3(ijk) - ras(world)).length() <= 0.5 * 1.1 + 1e-9, "world point off");
+    assert!(max > 1000.0, "bright voxel spread too thin: {max}");
+    // Background where a slice covers the grid, the series' minimum elsewhere:
+    // the grid's first rows lie beyond the first slice, its last rows beyond
+    // the last slice (offset 5.2 pixels up).
+    assert_eq!(v.value(8, 8, 0, 0), 100.0);
+    assert_eq!(v.value(8, 0, 0, 0), 50.0);
+    assert_eq!(v.value(8, 0, 11, 0), 100.0);
+    assert_eq!(v.value(8, v.dims[1] - 1, 11, 0), 50.0);
+    assert_eq!(v.value(8, v.dims[1] - 1, 0, 0), 100.0);
+    assert_eq!(v.value_range(), (50.0, max));
+    let note = v.notices.join("\n");
+    assert!(note.contains("2.25.1009") && note.contains("gantry tilt ≈ 15.0°") && note.contains("resampled"), "{note}");
+    // Largest deviation: the last slice, 22 sin 15° = 5.694 mm off the normal through the first.
+    assert!(note.contains("along the normal 5.694 mm"), "{note}");
 }
 
 #[test]
@@ -634,7 +753,7 @@ fn dicom_positions_rounded_to_0_1_mm_load_with_the_fitted_spacing() {
     }
     assert_eq!(v.notices.len(), 1, "{:?}", v.notices);
     let note = &v.notices[0];
-    assert!(note.contains("2.25.1001") && note.contains("precision") && note.contains("given to 0.1 mm"), "{note}");
+    assert!(note.contains("2.25.1001") && note.contains("rounding") && note.contains("ImagePositionPatient to 0.1 mm"), "{note}");
     assert!(note.contains(&format!("spacing {:.4} mm", v.spacing[2])), "{note}");
 }
 
@@ -667,6 +786,28 @@ fn dicom_regular_series_unchanged() {
         flip * DMat4::from_cols((row * 0.75).extend(0.0), (col * 0.5).extend(0.0), ((last - first) / 4.0).extend(0.0), first.extend(1.0));
     assert_eq!(v.affine, want, "bit for bit");
     assert!(v.notices.is_empty(), "{:?}", v.notices);
+}
+
+#[test]
+fn dicom_orientation_rounding_is_no_tilt() {
+    // ImageOrientationPatient written to 4 decimals (34.9° rounds 6.5e-5 rad
+    // off), positions along the true normal: over 297 mm the slices drift
+    // 0.019 mm in-plane from the rounded normal, 3× the 1e-3 × spacing floor
+    // but explained by the orientation's precision: no tilt, not resampled.
+    let dir = tempfile::tempdir().unwrap();
+    let t = 34.9f64.to_radians();
+    let iop = [1.0, 0.0, 0.0, 0.0, t.cos(), t.sin()];
+    let s = Series::new(dir.path(), "2.25.1010", "MR", iop, [1.0, 1.0], 2, 2);
+    let normal = glam::DVec3::new(1.0, 0.0, 0.0).cross(glam::DVec3::new(0.0, t.cos(), t.sin()));
+    for k in 0..100 {
+        let p = glam::DVec3::new(-3.0, 40.0, -12.0) + normal * (3.0 * k as f64);
+        s.write_with(&format!("o{k}"), k + 1, &ds(&p.to_array(), 6), &ds(&iop, 4), "1\\1", &[k as i16; 4]);
+    }
+    let v = volume::load(dir.path()).unwrap();
+    assert_eq!(v.dims, [2, 2, 100]);
+    assert!(matches!(v.voxels, Voxels::I16(_)), "resampled: {:?}", v.notices);
+    assert!(v.notices.iter().all(|n| !n.contains("tilt")), "{:?}", v.notices);
+    assert_close(v.spacing[2] as f64, 3.0, 1e-3, "spacing");
 }
 
 /// An axial series of `n` 4×4 slices `spacing` mm apart; slice k holds k+1.

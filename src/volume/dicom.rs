@@ -1,7 +1,8 @@
 //! DICOM series reader: a folder of single-frame slices, via `dicom-object`.
 //!
 //! This module owns grouping files into series, ordering slices in space,
-//! building the affine, and stacking pixel data.
+//! building the affine, stacking pixel data, and resampling stacks that are
+//! not on a regular grid.
 //!
 //! Rules:
 //! * Every regular file of the folder (not recursive; hidden files and
@@ -18,12 +19,17 @@
 //!   `n = row × column` (the two ImageOrientationPatient direction cosines).
 //! * **Position precision.** ImagePositionPatient is decimal text: a value
 //!   written with `m` decimals (`-125.3`: m = 1) is off by up to half a unit
-//!   of its last digit (0.05 mm). Along a direction `w` a slice's position
-//!   can thus be off by `Σ |w_c| · half-unit_c` over its three values; the
-//!   series' *precision* along `w` is the largest over its slices. The
-//!   tolerance along `w` is that precision, but never below 1e-3 × the mean
-//!   spacing (1 µm per mm: values written from single-precision floats carry
-//!   more digits than they are accurate to).
+//!   of its last digit (0.05 mm); a value whose trailing zeros were dropped
+//!   counts with the digits it shows, which only widens the tolerance. Along
+//!   a direction `w` a slice's position can thus be off by
+//!   `Σ |w_c| · half-unit_c` over its three values; the series' *precision*
+//!   along `w` is the largest over its slices. The tolerance along `w` is
+//!   that precision, but never below 1e-3 × the mean spacing (1 µm per mm:
+//!   values written from single-precision floats carry more digits than they
+//!   are accurate to). In-plane (along row and column) it also allows for the
+//!   rounding of ImageOrientationPatient: its values' half unit `h` puts the
+//!   normal within `2√3·h` rad, so slices may drift `2√3·h` × the stack's
+//!   length off it.
 //! * **Refused as inconsistent**: two slices closer along `n` than twice the
 //!   precision (or 1 µm): duplicates or a second acquisition; and **missing
 //!   slices**: a gap between neighbours wider than 1.5 × the median spacing
@@ -37,16 +43,47 @@
 //!   positions can exceed the rounding bound by a factor of two or more),
 //!   and the in-plane offsets of all slices from the first agree within the
 //!   tolerance along row and column (the stack runs along `n`), the spread
-//!   is rounding: the grid is the
-//!   least-squares line through the `d_k` (step `b·n`, origin at `a` along
-//!   `n` and at the mean in-plane offset), and [`Volume::notices`] says so,
-//!   with the spacings found and the largest deviation of a slice from the
-//!   grid. Where every slice lies within 1e-3 × the mean spacing of the line
-//!   through the first and the last slice, nothing needs fitting: origin =
-//!   first slice, step = (last − first)/(N − 1), no notice (as before).
-//! * A stack that is not regular within the precision is refused with the
-//!   spacings found. A gantry-tilted stack (in-plane offsets beyond the
-//!   tolerance) keeps the tilt as a shear in the affine.
+//!   is rounding: the grid is the least-squares line through the `d_k`
+//!   (step `b·n`, origin at `a` along `n` and at the mean in-plane offset),
+//!   and [`Volume::notices`] says so, with the spacings found and the largest
+//!   deviation of a slice from the grid. Where every slice lies within
+//!   1e-3 × the mean spacing of the line through the first and the last
+//!   slice, nothing needs fitting: origin = first slice, step =
+//!   (last − first)/(N − 1), no notice (exactly as before fitting existed).
+//! * **Resampled** (with a notice naming the series, the reason, the grid and
+//!   the largest distance of a slice's ImagePositionPatient from where a
+//!   regular stack along the normal from the first slice puts it, in mm):
+//!   - a stack *not regular within the precision* (but without missing
+//!     slices): N planes from the first slice to the last at the **mean
+//!     spacing** (so the grid covers exactly the acquired stack with the
+//!     acquired number of slices; the minimum spacing would multiply the
+//!     slices to no benefit, as no gap exceeds 1.5 × the median);
+//!   - a **gantry-tilted** stack (slice positions not along `n`: in-plane
+//!     offsets beyond the tolerance): the grid runs along `n` (at the
+//!     least-squares spacing when regular along `n`, so each plane is a
+//!     slice), on the first slice's pixel lattice, widened in-plane to cover
+//!     every slice's offset footprint. The tilt angle (least-squares offset
+//!     per mm along `n`) is in the notice.
+//!
+//!   Each grid plane interpolates linearly between the two slices around it
+//!   (exactly one where it lies on a slice), each sampled bilinearly at the
+//!   grid point's position in that slice (exact pixels when not tilted);
+//!   nearest neighbour for both when the Modality is SEG. A point only one
+//!   of its two slices covers (to half a pixel beyond its outer pixel
+//!   centres) takes that slice's value, one neither covers the series'
+//!   smallest value (air for CT). Resampled values are f32 real values
+//!   (rescale applied, slope 1, intercept 0).
+//!
+//!   Why resample a tilt rather than keep it as a sheared affine: the ray
+//!   caster and the CPU reference sample through the inverse affine and
+//!   transform gradients by its transpose, so they would be exact with a
+//!   shear; but other code takes [`Volume::spacing`] (the column lengths) as
+//!   the steps of orthogonal axes: the crop node's distance transform (mm
+//!   distances per axis), the quick-look and viewer pixel aspect and step
+//!   sizes; a sheared column is `spacing/cos(tilt)` long, not the slice
+//!   spacing. An orthogonal grid is right for all of them; 3D Slicer (when
+//!   it hardens its acquisition geometry regularization) and dcm2niix (gantry
+//!   tilt correction) resample too.
 //! * Affine (LPS, then x and y negated into RAS+): column 0 = row cosine ×
 //!   PixelSpacing\[1\] (column spacing), column 1 = column cosine ×
 //!   PixelSpacing\[0\] (row spacing), column 2 = the slice step above (a
@@ -120,6 +157,8 @@ struct Slice {
     /// Half a unit in the last digit of each ImagePositionPatient value as
     /// stored (see [`ds_half_unit`]); 0 where the text gives no precision.
     ipp_half_unit: [f64; 3],
+    /// The largest [`ds_half_unit`] of the ImageOrientationPatient values.
+    iop_half_unit: f64,
     instance: Option<i64>,
     iop: Option<[f64; 6]>,
     pixel_spacing: Option<[f64; 2]>,
@@ -166,15 +205,17 @@ fn ds_half_unit(s: &str) -> Option<f64> {
     Some(0.5 * 10f64.powi(exp - decimals))
 }
 
+/// [`ds_half_unit`] of each value of a decimal-string element; `None` for
+/// an absent element or one not all decimal text.
+fn ds_precision(obj: &DefaultDicomObject, tag: Tag) -> Option<Vec<f64>> {
+    get_str(obj, tag)?.split('\\').map(ds_half_unit).collect()
+}
+
 /// [`ds_half_unit`] of each of the three ImagePositionPatient values; zeros
 /// when they are not stored as three decimal strings.
 fn ipp_precision(obj: &DefaultDicomObject) -> [f64; 3] {
-    let Some(text) = get_str(obj, tags::IMAGE_POSITION_PATIENT) else {
-        return [0.0; 3];
-    };
-    let parts: Vec<Option<f64>> = text.split('\\').map(ds_half_unit).collect();
-    match parts[..] {
-        [Some(a), Some(b), Some(c)] => [a, b, c],
+    match ds_precision(obj, tags::IMAGE_POSITION_PATIENT).as_deref() {
+        Some(&[a, b, c]) => [a, b, c],
         _ => [0.0; 3],
     }
 }
@@ -207,6 +248,7 @@ fn read_slice(path: &Path) -> Result<Slice, String> {
         frames: get_u64(&obj, tags::NUMBER_OF_FRAMES).unwrap_or(1),
         ipp: f3(tags::IMAGE_POSITION_PATIENT).filter(|v| v.len() == 3).map(|v| [v[0], v[1], v[2]]),
         ipp_half_unit: ipp_precision(&obj),
+        iop_half_unit: ds_precision(&obj, tags::IMAGE_ORIENTATION_PATIENT).map_or(0.0, |v| v.into_iter().fold(0.0, f64::max)),
         instance: obj.element_opt(tags::INSTANCE_NUMBER).ok().flatten().and_then(|e| e.to_int::<i64>().ok()),
         iop: f3(tags::IMAGE_ORIENTATION_PATIENT).filter(|v| v.len() == 6).map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]]),
         pixel_spacing: f3(tags::PIXEL_SPACING).filter(|v| v.len() == 2).map(|v| [v[0], v[1]]),
@@ -419,14 +461,22 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
             ));
         }
     }
+    let kind_hint = match first.modality.to_ascii_uppercase().as_str() {
+        "CT" => ModalityHint::Ct,
+        "MR" => ModalityHint::Mr,
+        "PT" | "NM" => ModalityHint::Pet,
+        "SEG" => ModalityHint::Label,
+        _ => ModalityHint::Unknown,
+    };
+
     slices.sort_by(|a, b| normal.dot(pos(a)).total_cmp(&normal.dot(pos(b))));
     let n = slices.len();
-    let (origin, step_k, notice) = if n > 1 {
-        let g = place(dir, &label, &slices, [row, col, normal])?;
-        (g.origin, g.step, g.notice)
+    let (origin, step_k, notice, resampling) = if n > 1 {
+        let g = place(dir, &label, &slices, [row, col, normal], ps, kind_hint == ModalityHint::Label)?;
+        (g.origin, g.step, g.notice, g.resample)
     } else {
         let t = first.between.or(first.thickness).filter(|t| t.is_finite() && *t > 0.0).unwrap_or(1.0);
-        (pos(&slices[0]), normal * t, None)
+        (pos(&slices[0]), normal * t, None, None)
     };
     let lps = DMat4::from_cols((row * ps[1]).extend(0.0), (col * ps[0]).extend(0.0), step_k.extend(0.0), origin.extend(1.0));
     let affine = DMat4::from_diagonal(DVec4::new(-1.0, -1.0, 1.0, 1.0)) * lps;
@@ -446,6 +496,14 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
     };
     let dims = [first.cols, first.rows, n as u64];
     let (total, total_bytes) = raw::checked_size(dir, dims, 1, dtype)?;
+    let out_dims = match &resampling {
+        Some(r) => {
+            let d = [r.size[0] as u64, r.size[1] as u64, n as u64];
+            raw::checked_size(dir, d, 1, DType::F32)?;
+            d
+        }
+        None => dims,
+    };
     let per_slice = (first.cols * first.rows) as usize;
     let slice_bytes = per_slice as u64 * dtype.size();
     for s in &slices {
@@ -479,7 +537,10 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
     }
 
     let uniform = slices.iter().all(|s| s.slope == first.slope && s.intercept == first.intercept);
-    let (voxels, slope, intercept) = if uniform {
+    let (voxels, slope, intercept) = if let Some(r) = &resampling {
+        let layout = [first.cols as usize, first.rows as usize];
+        (Voxels::F32(resample(&acc, &slices, layout, r)), 1.0, 0.0)
+    } else if uniform {
         let slope = if first.slope == 0.0 { 1.0 } else { first.slope };
         (acc, slope, first.intercept)
     } else {
@@ -493,17 +554,9 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
         (Voxels::F32(out), 1.0, 0.0)
     };
 
-    let kind_hint = match first.modality.to_ascii_uppercase().as_str() {
-        "CT" => ModalityHint::Ct,
-        "MR" => ModalityHint::Mr,
-        "PT" | "NM" => ModalityHint::Pet,
-        "SEG" => ModalityHint::Label,
-        _ => ModalityHint::Unknown,
-    };
-
     Ok(Volume {
         source: dir.to_path_buf(),
-        dims: [dims[0] as usize, dims[1] as usize, n],
+        dims: [out_dims[0] as usize, out_dims[1] as usize, n],
         frames: 1,
         spacing,
         affine,
@@ -536,14 +589,33 @@ struct Placement {
     step: DVec3,
     /// What the user should know about how the slices were placed.
     notice: Option<String>,
+    /// Set when the slices must be resampled onto this grid.
+    resample: Option<Resample>,
+}
+
+/// How to resample a stack onto its [`Placement`] grid.
+struct Resample {
+    /// Grid size along i and j (k: one plane per slice).
+    size: [usize; 2],
+    /// Each slice's position along the normal, mm from the first slice.
+    depth: Vec<f64>,
+    /// Each grid plane's position along the normal, mm from the first slice.
+    planes: Vec<f64>,
+    /// Per slice: its pixel coordinates (x, y) of grid point (i, j) are
+    /// `(i + offset[0], j + offset[1])`.
+    offset: Vec<[f64; 2]>,
+    /// Nearest neighbour instead of (bi)linear interpolation (labels).
+    nearest: bool,
 }
 
 /// Places `slices` (two or more, sorted along `axes[2]`, the slice normal;
-/// `axes[0]`, `axes[1]` are the row and column directions) on a regular
-/// grid, or refuses them (see the module docs for the rules).
-fn place(dir: &Path, label: &str, slices: &[Slice], axes: [DVec3; 3]) -> Result<Placement, VolumeError> {
+/// `axes[0]`, `axes[1]` are the row and column directions; `ps` their
+/// PixelSpacing) on a regular grid, resampled there if need be (nearest
+/// neighbour for `labels`), or refuses them (see the module docs).
+fn place(dir: &Path, label: &str, slices: &[Slice], axes: [DVec3; 3], ps: [f64; 2], labels: bool) -> Result<Placement, VolumeError> {
     let [row, col, normal] = axes;
     let n = slices.len();
+    let extent = [slices[0].cols, slices[0].rows];
     let p0 = pos(&slices[0]);
     let rel: Vec<DVec3> = slices.iter().map(|s| pos(s) - p0).collect();
     // Along the normal from the first slice, and in-plane offsets from it.
@@ -552,7 +624,6 @@ fn place(dir: &Path, label: &str, slices: &[Slice], axes: [DVec3; 3]) -> Result<
     // How far rounding of the stored decimals can move a position along w.
     let bound = |w: DVec3| slices.iter().map(|s| w.abs().dot(DVec3::from(s.ipp_half_unit))).fold(0.0, f64::max);
     let prec = [bound(row), bound(col), bound(normal)];
-    let unit = slices.iter().flat_map(|s| s.ipp_half_unit).fold(0.0, f64::max) * 2.0;
     let gaps: Vec<f64> = depth.windows(2).map(|w| w[1] - w[0]).collect();
     let mean = depth[n - 1] / (n - 1) as f64;
     let floor = SPACING_FLOOR * mean;
@@ -597,7 +668,24 @@ fn place(dir: &Path, label: &str, slices: &[Slice], axes: [DVec3; 3]) -> Result<
         )));
     }
 
-    let tol = [prec[0].max(floor), prec[1].max(floor), prec[2].max(floor)];
+    // In-plane, the offsets may also drift by the error of the normal
+    // (rounded ImageOrientationPatient text: each cosine within its half
+    // unit h, so row and column within √3·h each, their cross product within
+    // 2√3·h) times the distance along it.
+    let iop_h = slices.iter().map(|s| s.iop_half_unit).fold(0.0, f64::max);
+    let digits = {
+        let unit = slices.iter().flat_map(|s| s.ipp_half_unit).fold(0.0, f64::max) * 2.0;
+        let mut d = Vec::new();
+        if unit > 0.0 {
+            d.push(format!("ImagePositionPatient to {unit} mm"));
+        }
+        if iop_h > 0.0 {
+            d.push(format!("ImageOrientationPatient to {}", 2.0 * iop_h));
+        }
+        if d.is_empty() { "values not stored as decimal text".to_string() } else { d.join(", ") }
+    };
+    let slack = depth[n - 1] * 2.0 * 3f64.sqrt() * iop_h;
+    let tol = [prec[0].max(floor) + slack, prec[1].max(floor) + slack, prec[2].max(floor)];
     let within = |dev: f64, tol: f64| dev <= tol * (1.0 + 1e-9);
     let dev_n = minimax_deviation(&depth);
     let regular = within(dev_n, tol[2]);
@@ -609,32 +697,105 @@ fn place(dir: &Path, label: &str, slices: &[Slice], axes: [DVec3; 3]) -> Result<
     let tilted = !within(drift[0], tol[0]) || !within(drift[1], tol[1]);
     // Within the floor of the line through the first and last slice: as
     // stored (the first slice is the origin), exactly as before fitting was
-    // added. So is a gantry tilt, as a shear.
+    // added.
     let negligible =
         depth.iter().enumerate().all(|(k, d)| (d - k as f64 * mean).abs() <= floor) && shift.iter().flatten().all(|s| s.abs() <= floor);
-    if negligible || (regular && tilted) {
-        return Ok(Placement { origin: p0, step: rel[n - 1] / (n - 1) as f64, notice: None });
+    if negligible {
+        return Ok(Placement { origin: p0, step: rel[n - 1] / (n - 1) as f64, notice: None, resample: None });
+    }
+    let (a, b) = fit_line(&depth);
+    let mean_shift = [0, 1].map(|c| shift.iter().map(|s| s[c]).sum::<f64>() / n as f64);
+    if regular && !tilted {
+        // Regular within the stored precision: the least-squares grid.
+        let origin = p0 + normal * a + row * mean_shift[0] + col * mean_shift[1];
+        let step = normal * b;
+        let worst = slices.iter().enumerate().map(|(k, s)| (pos(s) - (origin + step * k as f64)).length()).fold(0.0, f64::max);
+        let notice = format!(
+            "series {label}: slice positions deviate up to {worst:.3} mm from a regular grid (spacings {range}), within the rounding of their stored values ({}: tolerance ±{:.3} mm along the slice normal, ±{:.3} mm in-plane); loaded on the least-squares regular grid, spacing {b:.4} mm",
+            digits,
+            tol[2],
+            tol[0].max(tol[1])
+        );
+        return Ok(Placement { origin, step, notice: Some(notice), resample: None });
+    }
+
+    // Resampled. Along the normal: a stack regular within precision keeps
+    // its least-squares planes (so output planes are the slices); an uneven
+    // one gets N planes at the mean spacing from the first slice to the last.
+    let (at_depth, planes, spacing, which) = if regular {
+        let fitted: Vec<f64> = (0..n).map(|k| a + b * k as f64).collect();
+        (fitted.clone(), fitted, b, "the least-squares spacing")
+    } else {
+        let mut planes: Vec<f64> = (0..n).map(|k| mean * k as f64).collect();
+        planes[n - 1] = depth[n - 1];
+        (depth.clone(), planes, mean, "the mean spacing")
+    };
+    // In-plane: a tilted stack keeps each slice's own offset and the grid
+    // spans all of them (on the first slice's pixel lattice); an untilted
+    // one has one offset, the mean.
+    let shifts: Vec<[f64; 2]> = if tilted { shift.clone() } else { vec![mean_shift; n] };
+    let reference = if tilted { [0.0; 2] } else { mean_shift };
+    let pixel = [ps[1], ps[0]];
+    let mut lo = [0i64; 2];
+    let mut size = [0usize; 2];
+    for c in 0..2 {
+        let (min, max) = shifts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), s| (l.min(s[c]), h.max(s[c])));
+        // Lattice points within half a pixel of some slice's outer pixels.
+        let first = ((min - reference[c]) / pixel[c] - 0.5 - 1e-6).ceil() as i64;
+        let last = ((max - reference[c]) / pixel[c] + extent[c] as f64 - 0.5 + 1e-6).floor() as i64;
+        lo[c] = first;
+        size[c] = (last - first + 1).max(1) as usize;
+    }
+    let origin = p0 + row * (reference[0] + lo[0] as f64 * pixel[0]) + col * (reference[1] + lo[1] as f64 * pixel[1]) + normal * planes[0];
+    let step = normal * spacing;
+    let worst = (0..n)
+        .map(|k| {
+            let along = depth[k] - planes[k];
+            let across = if tilted { shift[k][0].hypot(shift[k][1]) } else { 0.0 };
+            along.hypot(across)
+        })
+        .fold(0.0, f64::max);
+    let mut why = Vec::new();
+    if tilted {
+        // Offset per mm along the normal (least squares): tan(tilt).
+        let dbar = depth.iter().sum::<f64>() / n as f64;
+        let sdd: f64 = depth.iter().map(|d| (d - dbar).powi(2)).sum();
+        let slope = [0, 1].map(|c| depth.iter().zip(&shift).map(|(d, s)| (d - dbar) * (s[c] - mean_shift[c])).sum::<f64>() / sdd);
+        let off = shift.iter().map(|s| s[0].hypot(s[1])).fold(0.0, f64::max);
+        why.push(format!(
+            "gantry tilt ≈ {:.1}° (slices offset up to {off:.3} mm in-plane from the slice normal)",
+            slope[0].hypot(slope[1]).atan().to_degrees()
+        ));
     }
     if !regular {
-        let shown: Vec<String> = gaps.iter().take(20).map(|g| format!("{g:.3}")).collect();
-        let more = if gaps.len() > 20 { format!(", … ({} gaps)", gaps.len()) } else { String::new() };
-        return Err(uneven(format!(
-            "{n} slices with spacings {}{more} mm lie up to {dev_n:.3} mm off any regular grid, more than the ±{:.3} mm the precision of their ImagePositionPatient explains; refusing to load an irregular stack",
-            shown.join(", "),
+        why.push(format!(
+            "uneven slice spacing {range}, up to {dev_n:.3} mm off any regular grid, beyond the ±{:.3} mm tolerance along the slice normal (rounding of {digits}; at least 1e-3 × the spacing)",
             tol[2]
-        )));
+        ));
     }
-    // Regular within the stored precision: the least-squares grid.
-    let (a, b) = fit_line(&depth);
-    let mean_shift = |c: usize| shift.iter().map(|s| s[c]).sum::<f64>() / n as f64;
-    let origin = p0 + normal * a + row * mean_shift(0) + col * mean_shift(1);
-    let step = normal * b;
-    let worst = slices.iter().enumerate().map(|(k, s)| (pos(s) - (origin + step * k as f64)).length()).fold(0.0, f64::max);
     let notice = format!(
-        "series {label}: slice positions deviate up to {worst:.3} mm from a regular grid (spacings {range}), within what the precision of ImagePositionPatient explains (values given to {unit} mm: ±{:.3} mm along the slice normal); loaded on the least-squares regular grid, spacing {b:.4} mm",
-        tol[2]
+        "series {label}: {}; resampled onto a regular {} × {} × {n} grid along the slice normal with {which} {spacing:.4} mm ({}); largest deviation of a slice from a regular stack along the normal {worst:.3} mm",
+        why.join("; "),
+        size[0],
+        size[1],
+        match (labels, tilted) {
+            (true, _) => "labels: nearest slice and pixel",
+            (false, true) => "linear between neighbouring slices, bilinear within them",
+            (false, false) => "linear between neighbouring slices",
+        }
     );
-    Ok(Placement { origin, step, notice: Some(notice) })
+    Ok(Placement {
+        origin,
+        step,
+        notice: Some(notice),
+        resample: Some(Resample {
+            size,
+            depth: at_depth,
+            planes,
+            offset: shifts.iter().map(|s| [0, 1].map(|c| lo[c] as f64 + (reference[c] - s[c]) / pixel[c])).collect(),
+            nearest: labels,
+        }),
+    })
 }
 
 /// Least-squares line `y ≈ a + b·k` through `(k, y[k])`, k = 0, 1, …
@@ -688,6 +849,84 @@ fn minimax_deviation(y: &[f64]) -> f64 {
             .fold(f64::INFINITY, f64::min)
     };
     0.5 * width(&lower, &upper, 1.0).min(width(&upper, &lower, -1.0))
+}
+
+/// The stack `acc` (`slices` of `layout` = cols × rows pixels, x fastest,
+/// each with its own rescale) resampled onto the grid `r` describes, as real
+/// values: per grid plane, linear interpolation between the two slices around
+/// it (or the one it lies on), each sampled bilinearly at the grid point's
+/// pixel coordinates (nearest neighbour for both when `r.nearest`, for labels).
+/// A grid point that only one of its two slices covers (to half a pixel
+/// beyond its outer pixel centres) takes that slice's value; one neither
+/// covers takes the smallest value of the series (air for CT).
+fn resample(acc: &Voxels, slices: &[Slice], layout: [usize; 2], r: &Resample) -> Vec<f32> {
+    let [cols, rows] = layout;
+    let nearest = r.nearest;
+    let per = cols * rows;
+    let n = slices.len();
+    let rescale: Vec<(f64, f64)> = slices.iter().map(|s| (if s.slope == 0.0 { 1.0 } else { s.slope }, s.intercept)).collect();
+    let real = |k: usize, x: usize, y: usize| {
+        let (m, b) = rescale[k];
+        sample(acc, k * per + x + cols * y) * m + b
+    };
+    let fill = (0..n).flat_map(|k| (0..per).map(move |i| (k, i))).map(|(k, i)| real(k, i % cols, i / cols)).fold(f64::INFINITY, f64::min);
+    // Pixels `(p0, p1, f)` to blend along one axis at coordinate `x`.
+    let taps = |x: f64, m: usize| -> Option<(usize, usize, f64)> {
+        if !(x >= -0.5 - 1e-6 && x <= m as f64 - 0.5 + 1e-6) {
+            return None;
+        }
+        let x = x.clamp(0.0, (m - 1) as f64);
+        if nearest {
+            let p = x.round() as usize;
+            return Some((p, p, 0.0));
+        }
+        let p = x.floor() as usize;
+        let f = x - p as f64;
+        Some(if f < 1e-6 {
+            (p, p, 0.0)
+        } else if f > 1.0 - 1e-6 {
+            (p + 1, p + 1, 0.0)
+        } else {
+            (p, p + 1, f)
+        })
+    };
+    let [nx, ny] = r.size;
+    let mut out = Vec::with_capacity(nx * ny * r.planes.len());
+    let mut below = 0usize;
+    for &plane in &r.planes {
+        while below + 2 < n && r.depth[below + 1] <= plane {
+            below += 1;
+        }
+        let t = ((plane - r.depth[below]) / (r.depth[below + 1] - r.depth[below])).clamp(0.0, 1.0);
+        let mut pair = [(below, 1.0 - t), (below + 1, t)];
+        if nearest {
+            pair = if t <= 0.5 { [(below, 1.0), (below + 1, 0.0)] } else { [(below, 0.0), (below + 1, 1.0)] };
+        }
+        // Per contributing slice: its weight and taps along x (per i) and y (per j).
+        let used: Vec<_> = pair
+            .iter()
+            .filter(|(_, w)| *w > 1e-9)
+            .map(|&(k, w)| {
+                let xs: Vec<_> = (0..nx).map(|i| taps(i as f64 + r.offset[k][0], cols)).collect();
+                let ys: Vec<_> = (0..ny).map(|j| taps(j as f64 + r.offset[k][1], rows)).collect();
+                (k, w, xs, ys)
+            })
+            .collect();
+        for j in 0..ny {
+            for i in 0..nx {
+                let (mut sum, mut weight) = (0.0, 0.0);
+                for (k, w, xs, ys) in &used {
+                    if let (Some((x0, x1, fx)), Some((y0, y1, fy))) = (xs[i], ys[j]) {
+                        let line = |y: usize| (1.0 - fx) * real(*k, x0, y) + fx * real(*k, x1, y);
+                        sum += w * ((1.0 - fy) * line(y0) + fy * line(y1));
+                        weight += w;
+                    }
+                }
+                out.push(if weight > 0.0 { sum / weight } else { fill } as f32);
+            }
+        }
+    }
+    out
 }
 
 fn empty_with_capacity(dtype: DType, n: usize) -> Voxels {
