@@ -415,10 +415,12 @@ fn dicom_ct2_as_shipped_is_uneven_and_refused() {
     // pydicom: ImagePositionPatient z of 17106/17136/17166/17196 =
     // -99.480003, 103.019997, 104.269997, 105.519997 → gaps 202.5, 1.25, 1.25 mm.
     let p = data("dicom/ct2");
+    // The 202.5 mm gap is ~161 missing slices at the median spacing 1.25 mm.
     let e = load_err(&p);
     assert!(matches!(e, VolumeError::UnevenSpacing { .. }), "{e}");
     let msg = e.to_string();
-    assert!(msg.contains("202.500") && msg.contains("1.250"), "{msg}");
+    assert!(msg.contains("slices missing") && msg.contains("202.500 mm gap") && msg.contains("1.250 mm"), "{msg}");
+    assert!(msg.contains("slice 1 of 4 (17106") && msg.contains("slice 2 of 4 (17136") && msg.contains("about 161"), "{msg}");
 }
 
 #[test]
@@ -468,14 +470,133 @@ fn dicom_four_slices_sorted_after_repair() {
 }
 
 #[test]
-fn dicom_synthetic_uneven_spacing() {
+fn dicom_synthetic_uneven_spacing_is_resampled() {
     let dir = tempfile::tempdir().unwrap();
     let files = copy_ct2(dir.path(), &CT2[1..], "");
-    // 103.02, 104.27, 106.02 → gaps 1.25 and 1.75 mm.
+    let regular = volume::load(dir.path()).unwrap();
+    // 103.02, 104.27, 106.02 → gaps 1.25 and 1.75 mm: beyond what 6 decimals
+    // explain, so resampled at the mean spacing 1.5 mm: planes at 103.02,
+    // 104.52, 106.02; the middle one is 1/7 of the way from 104.27 to 106.02.
     set_ipp(&files[2], "-125.000000\\-128.100006\\106.019997");
-    let e = load_err(dir.path());
-    assert!(matches!(e, VolumeError::UnevenSpacing { .. }), "{e}");
-    assert!(e.to_string().contains("1.750"), "{e}");
+    let v = volume::load(dir.path()).unwrap();
+    assert_eq!(v.dims, [16, 16, 3]);
+    assert_close(v.spacing[2] as f64, 1.5, 1e-6, "mean spacing");
+    assert_close(v.affine.col(3).z, 103.019997, 1e-6, "origin z");
+    for (i, j) in [(5, 3), (0, 0), (15, 15), (7, 11)] {
+        let (a, b) = (regular.value(i, j, 1, 0), regular.value(i, j, 2, 0));
+        assert_eq!(v.value(i, j, 0, 0), regular.value(i, j, 0, 0), "first plane is the first slice");
+        assert_close(v.value(i, j, 1, 0) as f64, (6.0 * a as f64 + b as f64) / 7.0, 1e-3, "middle plane");
+        assert_eq!(v.value(i, j, 2, 0), b, "last plane is the last slice");
+    }
+    assert_eq!(v.notices.len(), 1, "{:?}", v.notices);
+    let note = &v.notices[0];
+    for part in [
+        "uneven slice spacing 1.250–1.750 mm",
+        "resampled",
+        "mean spacing 1.5000 mm",
+        "largest deviation of a slice from a regular stack along the normal 0.250 mm",
+    ] {
+        assert!(note.contains(part), "{part:?} not in {note}");
+    }
+}
+
+#[test]
+fn dicom_irregular_stack_resampled_linearly() {
+    // Axial slices at z = 0, 2, 4, 6.8, 8.8, 11.3, 13.3 whose values are
+    // 100·z + i: linear along z, so resampling at the mean spacing 13.3/6
+    // must give exactly 100·z(plane) + i.
+    let dir = tempfile::tempdir().unwrap();
+    let s = Series::new(dir.path(), "2.25.1008", "MR", [1.0, 0.0, 0.0, 0.0, 1.0, 0.0], [1.0, 1.0], 3, 2);
+    let z = [0.0, 2.0, 4.0, 6.8, 8.8, 11.3, 13.3];
+    for (k, z) in z.iter().enumerate() {
+        let pixels: Vec<i16> = (0..6).map(|i| (100.0 * z) as i16 + (i % 3) as i16).collect();
+        s.write(&format!("z{k}"), k as i32 + 1, &ds(&[0.0, 0.0, *z], 2), &pixels);
+    }
+    let v = volume::load(dir.path()).unwrap();
+    let step = 13.3 / 6.0;
+    assert_eq!(v.dims, [3, 2, 7]);
+    assert_close(v.spacing[2] as f64, step, 1e-6, "mean spacing");
+    for k in 0..7 {
+        for i in 0..3 {
+            assert_close(v.value(i, 1, k, 0) as f64, 100.0 * step * k as f64 + i as f64, 1e-3, &format!("voxel ({i}, 1, {k})"));
+        }
+    }
+    // Largest deviation: z = 4 vs the plane at 2 × 13.3/6 = 4.433.
+    let note = v.notices.join("\n");
+    assert!(note.contains("2.25.1008") && note.contains("uneven") && note.contains("along the normal 0.433 mm"), "{note}");
+}
+
+#[test]
+fn dicom_label_series_resampled_nearest() {
+    // SEG slices at z = 0, 1, 2.5 holding labels 1, 2, 3: the middle plane
+    // (z = 1.25) is 1/6 of the way from label 2 to label 3, so it is 2 (a
+    // linear blend would be 2.167, no label at all).
+    let dir = tempfile::tempdir().unwrap();
+    let s = Series::new(dir.path(), "2.25.1011", "SEG", [1.0, 0.0, 0.0, 0.0, 1.0, 0.0], [1.0, 1.0], 2, 2);
+    for (k, z) in [0.0, 1.0, 2.5].iter().enumerate() {
+        s.write(&format!("l{k}"), k as i32 + 1, &ds(&[0.0, 0.0, *z], 1), &[k as i16 + 1; 4]);
+    }
+    let v = volume::load(dir.path()).unwrap();
+    assert_eq!(v.kind_hint, ModalityHint::Label);
+    assert_eq!((v.value(0, 0, 0, 0), v.value(1, 1, 1, 0), v.value(0, 1, 2, 0)), (1.0, 2.0, 3.0));
+    assert!(v.notices[0].contains("resampled") && v.notices[0].contains("nearest"), "{:?}", v.notices);
+}
+
+#[test]
+fn dicom_gantry_tilt_resampled_onto_the_normal() {
+    // A CT stack with 15° gantry tilt: image planes tilted about x
+    // (column direction (0, cos 15°, −sin 15°)), positions moving along the
+    // table (z, 2 mm a slice), so each slice is offset 2 sin 15° = 0.518 mm
+    // along its columns from the normal through the previous one.
+    let dir = tempfile::tempdir().unwrap();
+    let t = 15f64.to_radians();
+    let s = Series::new(dir.path(), "2.25.1009", "CT", [1.0, 0.0, 0.0, 0.0, t.cos(), -t.sin()], [1.1, 0.9], 16, 16);
+    let [row, col, normal] = s.axes();
+    let p0 = glam::DVec3::new(-7.0, -8.0, 20.0);
+    let (bright_k, bright_x, bright_y) = (6, 5, 9);
+    let mut world = glam::DVec3::ZERO;
+    for k in 0..12 {
+        let p = p0 + glam::DVec3::Z * (2.0 * k as f64);
+        let mut pixels = vec![100i16; 256];
+        if k == 0 {
+            pixels[0] = 50; // the series' minimum: what uncovered grid points get
+        }
+        if k == bright_k {
+            pixels[bright_x + 16 * bright_y] = 2000;
+            world = p + row * (0.9 * bright_x as f64) + col * (1.1 * bright_y as f64);
+        }
+        s.write(&format!("t{k}"), k + 1, &ds(&p.to_array(), 4), &pixels);
+    }
+    let v = volume::load(dir.path()).unwrap();
+    // An orthogonal grid along the normal, spanning every slice's offset.
+    let cols: Vec<glam::DVec3> = (0..3).map(|c| v.affine.col(c).truncate()).collect();
+    assert!(cols[2].normalize().dot(ras(normal)) > 1.0 - 1e-9, "slice axis {} is not the normal {}", cols[2], ras(normal));
+    assert!(cols[2].dot(cols[0]).abs() < 1e-9 && cols[2].dot(cols[1]).abs() < 1e-9, "axes not orthogonal: {cols:?}");
+    assert_close(v.spacing[2] as f64, 2.0 * t.cos(), 1e-6, "spacing along the normal");
+    assert_eq!((v.dims[0], v.dims[2]), (16, 12));
+    assert!(v.dims[1] > 16, "grid {:?} does not cover the offsets", v.dims);
+    // The bright voxel ends up at its world point (within half a voxel).
+    let vals = v.frame_f32(0);
+    let (max_at, &max) = vals.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap();
+    let [nx, ny, _] = v.dims;
+    let ijk = glam::DVec3::new((max_at % nx) as f64, ((max_at / nx) % ny) as f64, (max_at / (nx * ny)) as f64);
+    let want = v.world_to_voxel().transform_point3(ras(world));
+    assert!((want - ijk).abs().max_element() <= 0.5 + 1e-9, "bright voxel at {ijk}, its world point at voxel {want}");
+    assert!((v.affine.transform_point3(ijk) - ras(world)).length() <= 0.5 * 1.1 + 1e-9, "world point off");
+    assert!(max > 1000.0, "bright voxel spread too thin: {max}");
+    // Background where a slice covers the grid, the series' minimum elsewhere:
+    // the grid's first rows lie beyond the first slice, its last rows beyond
+    // the last slice (offset 5.2 pixels up).
+    assert_eq!(v.value(8, 8, 0, 0), 100.0);
+    assert_eq!(v.value(8, 0, 0, 0), 50.0);
+    assert_eq!(v.value(8, 0, 11, 0), 100.0);
+    assert_eq!(v.value(8, v.dims[1] - 1, 11, 0), 50.0);
+    assert_eq!(v.value(8, v.dims[1] - 1, 0, 0), 100.0);
+    assert_eq!(v.value_range(), (50.0, max));
+    let note = v.notices.join("\n");
+    assert!(note.contains("2.25.1009") && note.contains("gantry tilt ≈ 15.0°") && note.contains("resampled"), "{note}");
+    // Largest deviation: the last slice, 22 sin 15° = 5.694 mm off the normal through the first.
+    assert!(note.contains("along the normal 5.694 mm"), "{note}");
 }
 
 #[test]
@@ -508,6 +629,256 @@ fn dicom_compressed_transfer_syntax_refused() {
     assert!(matches!(e, VolumeError::Unsupported { .. }), "{msg}");
     assert!(msg.contains("1.2.840.10008.1.2.4.50") && msg.contains("JPEG Baseline"), "{msg}");
     assert!(msg.contains(files[1].file_name().unwrap().to_str().unwrap()), "{msg}");
+}
+
+// ---------------------------------------------------------------------------
+// Synthetic DICOM series, written with dicom-rs
+
+/// A synthetic single-frame int16 series: what all its slices share.
+struct Series {
+    dir: PathBuf,
+    uid: String,
+    modality: &'static str,
+    iop: [f64; 6],
+    /// PixelSpacing: row spacing (between rows, along the column direction), column spacing.
+    pixel_spacing: [f64; 2],
+    cols: u16,
+    rows: u16,
+}
+
+/// `values` as a DICOM decimal string list with `decimals` digits each.
+fn ds(values: &[f64], decimals: usize) -> String {
+    values.iter().map(|v| format!("{v:.decimals$}")).collect::<Vec<_>>().join("\\")
+}
+
+impl Series {
+    fn new(dir: &Path, uid: &str, modality: &'static str, iop: [f64; 6], pixel_spacing: [f64; 2], cols: u16, rows: u16) -> Series {
+        Series { dir: dir.to_path_buf(), uid: uid.into(), modality, iop, pixel_spacing, cols, rows }
+    }
+
+    /// Row, column and normal directions as the loader reads them (from the
+    /// 6-decimal ImageOrientationPatient text, normalised).
+    fn axes(&self) -> [glam::DVec3; 3] {
+        let v: Vec<f64> = ds(&self.iop, 6).split('\\').map(|x| x.parse().unwrap()).collect();
+        let row = glam::DVec3::new(v[0], v[1], v[2]).normalize();
+        let col = glam::DVec3::new(v[3], v[4], v[5]).normalize();
+        [row, col, row.cross(col).normalize()]
+    }
+
+    /// Write slice file `name` with ImagePositionPatient text `ipp` and
+    /// `pixels` (cols × rows, x fastest).
+    fn write(&self, name: &str, instance: i32, ipp: &str, pixels: &[i16]) -> PathBuf {
+        self.write_with(name, instance, ipp, &ds(&self.iop, 6), &ds(&self.pixel_spacing, 6), pixels)
+    }
+
+    fn write_with(&self, name: &str, instance: i32, ipp: &str, iop: &str, pixel_spacing: &str, pixels: &[i16]) -> PathBuf {
+        use dicom_core::{DataElement, PrimitiveValue, VR};
+        use dicom_dictionary_std::tags;
+        use dicom_object::{FileMetaTableBuilder, InMemDicomObject};
+        assert_eq!(pixels.len(), self.cols as usize * self.rows as usize);
+        let bytes: Vec<u8> = pixels.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let sop = format!("{}.{instance}", self.uid);
+        let obj = InMemDicomObject::from_element_iter([
+            DataElement::new(tags::SOP_CLASS_UID, VR::UI, "1.2.840.10008.5.1.4.1.1.2"),
+            DataElement::new(tags::SOP_INSTANCE_UID, VR::UI, sop.as_str()),
+            DataElement::new(tags::MODALITY, VR::CS, self.modality),
+            DataElement::new(tags::SERIES_INSTANCE_UID, VR::UI, self.uid.as_str()),
+            DataElement::new(tags::INSTANCE_NUMBER, VR::IS, instance.to_string().as_str()),
+            DataElement::new(tags::IMAGE_POSITION_PATIENT, VR::DS, ipp),
+            DataElement::new(tags::IMAGE_ORIENTATION_PATIENT, VR::DS, iop),
+            DataElement::new(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16)),
+            DataElement::new(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, "MONOCHROME2"),
+            DataElement::new(tags::ROWS, VR::US, PrimitiveValue::from(self.rows)),
+            DataElement::new(tags::COLUMNS, VR::US, PrimitiveValue::from(self.cols)),
+            DataElement::new(tags::PIXEL_SPACING, VR::DS, pixel_spacing),
+            DataElement::new(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16)),
+            DataElement::new(tags::BITS_STORED, VR::US, PrimitiveValue::from(16u16)),
+            DataElement::new(tags::HIGH_BIT, VR::US, PrimitiveValue::from(15u16)),
+            DataElement::new(tags::PIXEL_REPRESENTATION, VR::US, PrimitiveValue::from(1u16)),
+            DataElement::new(tags::RESCALE_INTERCEPT, VR::DS, "0"),
+            DataElement::new(tags::RESCALE_SLOPE, VR::DS, "1"),
+            DataElement::new(tags::PIXEL_DATA, VR::OW, PrimitiveValue::from(bytes)),
+        ]);
+        let file = obj.with_meta(FileMetaTableBuilder::new().transfer_syntax("1.2.840.10008.1.2.1")).unwrap();
+        let path = self.dir.join(name);
+        file.write_to_file(&path).unwrap();
+        path
+    }
+}
+
+/// LPS (DICOM) → RAS (volgraph world).
+fn ras(p: glam::DVec3) -> glam::DVec3 {
+    glam::DVec3::new(-p.x, -p.y, p.z)
+}
+
+#[test]
+fn dicom_positions_rounded_to_0_1_mm_load_with_the_fitted_spacing() {
+    // An oblique stack, true spacing 7/3 mm, ImagePositionPatient written to
+    // 0.1 mm: spacings between stored positions vary by ±0.1 mm (> 1%).
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (10f64.to_radians(), 20f64.to_radians());
+    let iop = [a.cos(), a.sin(), 0.0, -a.sin() * b.cos(), a.cos() * b.cos(), -b.sin()];
+    let s = Series::new(dir.path(), "2.25.1001", "MR", iop, [0.8, 0.9], 8, 8);
+    let [_, _, normal] = s.axes();
+    let (n, step) = (30, 7.0 / 3.0);
+    let p0 = glam::DVec3::new(-101.27, 33.333, 57.91);
+    let mut stored = Vec::new();
+    for k in 0..n {
+        let p = p0 + normal * (step * k as f64);
+        let pixels: Vec<i16> = (0..64).map(|i| (100 * k + i) as i16).collect();
+        // Names in another order than positions.
+        let text = ds(&p.to_array(), 1);
+        stored.push(text.clone());
+        s.write(&format!("im{:02}", (k * 7) % n), k as i32 + 1, &text, &pixels);
+    }
+    let gaps: Vec<f64> = stored
+        .windows(2)
+        .map(|w| {
+            let p = |t: &str| glam::DVec3::from_slice(&t.split('\\').map(|x| x.parse().unwrap()).collect::<Vec<f64>>());
+            (p(&w[1]) - p(&w[0])).dot(normal)
+        })
+        .collect();
+    assert!(gaps.iter().any(|g| (g - step).abs() > 0.01 * step), "the stored positions must be uneven beyond 1%: {gaps:?}");
+
+    let v = volume::load(dir.path()).unwrap();
+    assert_eq!(v.dims, [8, 8, n]);
+    assert_close(v.spacing[2] as f64, step, 1e-3, "fitted slice spacing");
+    let col2 = v.affine.col(2).truncate();
+    assert!((col2 - ras(normal) * step).length() < 1e-3, "slice step {col2} is not the normal × 7/3");
+    assert!((v.affine.col(3).truncate() - ras(p0)).length() < 0.05, "origin {} far from {}", v.affine.col(3), ras(p0));
+    for k in 0..n {
+        for i in [0, 5, 63] {
+            assert_eq!(v.value(i % 8, i / 8, k, 0), (100 * k + i) as f32, "voxel {i} of slice {k}");
+        }
+    }
+    assert_eq!(v.notices.len(), 1, "{:?}", v.notices);
+    let note = &v.notices[0];
+    assert!(note.contains("2.25.1001") && note.contains("rounding") && note.contains("ImagePositionPatient to 0.1 mm"), "{note}");
+    assert!(note.contains(&format!("spacing {:.4} mm", v.spacing[2])), "{note}");
+}
+
+#[test]
+fn dicom_regular_series_unchanged() {
+    // A regular oblique stack written to 6 decimals (so each position is off
+    // by up to 5e-7 mm, as scanners write them): as before fitting was added,
+    // the first slice is the origin, the step is (last − first)/(N − 1), the
+    // voxels are as stored, nothing is noticed.
+    let dir = tempfile::tempdir().unwrap();
+    let t = 30f64.to_radians();
+    let s = Series::new(dir.path(), "2.25.1002", "CT", [1.0, 0.0, 0.0, 0.0, t.cos(), t.sin()], [0.5, 0.75], 4, 3);
+    let [row, col, normal] = s.axes();
+    let p0 = glam::DVec3::new(-101.27, 33.333, 57.91);
+    let mut all = Vec::new();
+    let mut text = Vec::new();
+    for k in 0..5 {
+        let pixels: Vec<i16> = (0..12).map(|i| (i * 7 - 40 * k) as i16).collect();
+        all.extend_from_slice(&pixels);
+        text.push(ds(&(p0 + normal * (1.25 * k as f64)).to_array(), 6));
+        s.write(&format!("s{}", 4 - k), k + 1, &text[k as usize], &pixels);
+    }
+    let v = volume::load(dir.path()).unwrap();
+    assert_eq!(v.dims, [4, 3, 5]);
+    assert_eq!(v.voxels, Voxels::I16(all));
+    let parse = |t: &str| glam::DVec3::from_slice(&t.split('\\').map(|x| x.parse().unwrap()).collect::<Vec<f64>>());
+    let (first, last) = (parse(&text[0]), parse(&text[4]));
+    let flip = DMat4::from_diagonal(DVec4::new(-1.0, -1.0, 1.0, 1.0));
+    let want =
+        flip * DMat4::from_cols((row * 0.75).extend(0.0), (col * 0.5).extend(0.0), ((last - first) / 4.0).extend(0.0), first.extend(1.0));
+    assert_eq!(v.affine, want, "bit for bit");
+    assert!(v.notices.is_empty(), "{:?}", v.notices);
+}
+
+#[test]
+fn dicom_orientation_rounding_is_no_tilt() {
+    // ImageOrientationPatient written to 4 decimals (34.9° rounds 6.5e-5 rad
+    // off), positions along the true normal: over 297 mm the slices drift
+    // 0.019 mm in-plane from the rounded normal, 3× the 1e-3 × spacing floor
+    // but explained by the orientation's precision: no tilt, not resampled.
+    let dir = tempfile::tempdir().unwrap();
+    let t = 34.9f64.to_radians();
+    let iop = [1.0, 0.0, 0.0, 0.0, t.cos(), t.sin()];
+    let s = Series::new(dir.path(), "2.25.1010", "MR", iop, [1.0, 1.0], 2, 2);
+    let normal = glam::DVec3::new(1.0, 0.0, 0.0).cross(glam::DVec3::new(0.0, t.cos(), t.sin()));
+    for k in 0..100 {
+        let p = glam::DVec3::new(-3.0, 40.0, -12.0) + normal * (3.0 * k as f64);
+        s.write_with(&format!("o{k}"), k + 1, &ds(&p.to_array(), 6), &ds(&iop, 4), "1\\1", &[k as i16; 4]);
+    }
+    let v = volume::load(dir.path()).unwrap();
+    assert_eq!(v.dims, [2, 2, 100]);
+    assert!(matches!(v.voxels, Voxels::I16(_)), "resampled: {:?}", v.notices);
+    assert!(v.notices.iter().all(|n| !n.contains("tilt")), "{:?}", v.notices);
+    assert_close(v.spacing[2] as f64, 3.0, 1e-3, "spacing");
+}
+
+/// An axial series of `n` 4×4 slices `spacing` mm apart; slice k holds k+1.
+fn axial_series(dir: &Path, uid: &str, n: usize, spacing: f64, skip: Option<usize>) -> Series {
+    let s = Series::new(dir, uid, "CT", [1.0, 0.0, 0.0, 0.0, 1.0, 0.0], [1.0, 1.0], 4, 4);
+    for k in (0..n).filter(|k| Some(*k) != skip) {
+        s.write(&format!("ax{k}"), k as i32 + 1, &ds(&[-8.0, -8.0, 40.0 + spacing * k as f64], 3), &[k as i16 + 1; 16]);
+    }
+    s
+}
+
+#[test]
+fn dicom_missing_slice_refused_naming_the_gap() {
+    // 10 slices 2.5 mm apart without the 5th (InstanceNumber 5, z = 50):
+    // a 5 mm gap between z = 47.5 and 52.5.
+    let dir = tempfile::tempdir().unwrap();
+    axial_series(dir.path(), "2.25.1003", 10, 2.5, Some(4));
+    let e = load_err(dir.path());
+    assert!(matches!(e, VolumeError::UnevenSpacing { .. }), "{e}");
+    let msg = e.to_string();
+    for part in
+        ["2.25.1003", "slices missing", "5.000 mm gap", "47.500 mm", "52.500 mm", "InstanceNumber 4", "InstanceNumber 6", "2.500 mm"]
+    {
+        assert!(msg.contains(part), "{part:?} not in {msg}");
+    }
+    // The same series with the slice present loads.
+    let full = tempfile::tempdir().unwrap();
+    axial_series(full.path(), "2.25.1003", 10, 2.5, None);
+    let v = volume::load(full.path()).unwrap();
+    assert_eq!(v.dims, [4, 4, 10]);
+    assert_eq!(v.value(0, 0, 4, 0), 5.0);
+}
+
+#[test]
+fn dicom_mixed_orientation_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = axial_series(dir.path(), "2.25.1004", 5, 2.0, Some(2));
+    // Slice 3 rotated 2° about the normal.
+    let (c, sn) = (2f64.to_radians().cos(), 2f64.to_radians().sin());
+    let odd = s.write_with("ax2", 3, "-8.000\\-8.000\\44.000", &ds(&[c, sn, 0.0, -sn, c, 0.0], 6), "1\\1", &[3; 16]);
+    let e = load_err(dir.path());
+    assert!(matches!(e, VolumeError::Dicom { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(msg.contains("mixed orientations") && msg.contains("2.25.1004") && msg.contains("2.000°"), "{msg}");
+    assert!(msg.contains(odd.file_name().unwrap().to_str().unwrap()), "{msg}");
+}
+
+#[test]
+fn dicom_inconsistent_series_refused_naming_why() {
+    // Two slices at one position.
+    let dir = tempfile::tempdir().unwrap();
+    let s = axial_series(dir.path(), "2.25.1005", 4, 2.0, None);
+    s.write("dup", 9, "-8.000\\-8.000\\44.000", &[9; 16]);
+    let e = load_err(dir.path());
+    assert!(matches!(e, VolumeError::UnevenSpacing { .. }), "{e}");
+    assert!(e.to_string().contains("same position") && e.to_string().contains("44.000 mm"), "{e}");
+
+    // Mixed pixel spacing.
+    let dir = tempfile::tempdir().unwrap();
+    let s = axial_series(dir.path(), "2.25.1006", 4, 2.0, None);
+    s.write_with("ax1", 2, "-8.000\\-8.000\\42.000", &ds(&s.iop, 6), "1.0\\0.9", &[2; 16]);
+    let e = load_err(dir.path());
+    assert!(e.to_string().contains("mixed pixel spacing"), "{e}");
+
+    // Mixed image sizes.
+    let dir = tempfile::tempdir().unwrap();
+    let s = axial_series(dir.path(), "2.25.1007", 4, 2.0, None);
+    let small = Series::new(dir.path(), "2.25.1007", "CT", s.iop, [1.0, 1.0], 2, 8);
+    small.write("ax1", 2, "-8.000\\-8.000\\42.000", &[2; 16]);
+    let e = load_err(dir.path());
+    assert!(e.to_string().contains("mixed image sizes"), "{e}");
 }
 
 /// Length of the file meta group after the 132-byte preamble + "DICM":

@@ -123,6 +123,7 @@ mod tests {
             slope,
             intercept,
             kind_hint: ModalityHint::Unknown,
+            notices: Vec::new(),
         }
     }
 
