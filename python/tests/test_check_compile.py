@@ -55,6 +55,19 @@ def test_every_diagnostic_where_the_cli_puts_it(name: str) -> None:
     assert located == cli_locations(graph)
 
 
+def test_columns_count_characters_as_the_cli_does(tmp_path: Path) -> None:
+    # Non-ASCII text before a span on its line: columns are characters, not bytes.
+    text = (BROKEN / "out_of_range.toml").read_text()
+    assert "params = { opacity = 3.5 }" in text
+    graph = tmp_path / "grün.toml"
+    graph.write_text(text.replace("params = { opacity = 3.5 }", 'params = { tf = "grün→blau", opacity = 3.5 }'))
+    got = volgraph.check(graph)
+    (d,) = [d for d in got if d.code == "E005"]
+    assert (d.line, d.column) == (12, 40)  # byte 43 of the line
+    located = [(str(d).removesuffix(f" ({d.file})"), d.file, d.line, d.column) for d in got if d.line is not None]
+    assert located == cli_locations(graph)
+
+
 def test_unparsable_graph_raises_on_load() -> None:
     with pytest.raises(volgraph.GraphError) as e:
         volgraph.load_graph(BROKEN / "syntax_error.toml")
