@@ -116,8 +116,8 @@ def main(argv: list[str] | None = None) -> int:
 
     for r in sorted(done, key=lambda r: r["case"]):
         print(f"{r['case']}: {r['path']} ({r['seconds']:.2f} s, worker pid {r['worker']})")
-    for name, e in failed:
-        print(f"{name}: FAILED: {type(e).__name__}: {e}", file=sys.stderr)
+    for name, error in failed:
+        print(f"{name}: FAILED: {type(error).__name__}: {error}", file=sys.stderr)
     workers = len({r["worker"] for r in done})
     print(f"rendered {len(done)} of {len(cases)} cases in {total:.1f} s on {args.workers} workers ({workers} used)")
     return 1 if failed else 0

@@ -98,7 +98,10 @@ def render(
     GPU textures for later renders; ``clear_cache()`` drops them.
     """
     vols = [_volume_arg(key, value) for key, value in (volumes or {}).items()]
-    return _volgraph.render(graph, None if size is None else tuple(size), set, vols)
+    if size is not None and len(size) != 2:
+        raise ValueError(f"size {size!r}: expected (width, height)")
+    wh = None if size is None else (int(size[0]), int(size[1]))
+    return _volgraph.render(graph, wh, set, vols)
 
 
 def _volume_arg(key: int | str, value: Any) -> tuple[Any, np.ndarray, np.ndarray, float, float, bool]:
