@@ -415,6 +415,7 @@ fn volume_info(v: &crate::volume::Volume, reg: &Registry) -> String {
         s.push_str(&format!("    [{:10.4} {:10.4} {:10.4} {:10.4}]\n", row.x, row.y, row.z, row.w));
     }
     s.push_str(&format!("  hint:      {:?}; quick look uses preset `{}`\n", v.kind_hint, crate::quicklook::guess_modality(v, reg)));
+    s.extend(v.notices.iter().map(|n| format!("  notice:    {n}\n")));
     // What it takes on the GPU (16-bit data: 2 B where the device has R16Unorm, else 4).
     let n = v.voxel_count() as u64;
     let (r8, r16) = (crate::encoding::texels::format_for(v, false), crate::encoding::texels::format_for(v, true));
