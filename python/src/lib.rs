@@ -31,6 +31,8 @@ use arrays::ArrayArgs;
 #[pyclass(module = "volgraph", name = "Graph")]
 struct Graph {
     g: SceneGraph,
+    /// The template placeholder values it was filled with (for pickling).
+    fill: BTreeMap<String, String>,
     /// The assignments applied since loading, in order (for pickling).
     sets: Vec<String>,
 }
@@ -99,7 +101,7 @@ impl Graph {
 
     /// An independent copy (edits to one do not reach the other).
     fn copy(&self) -> Graph {
-        Graph { g: self.g.clone(), sets: self.sets.clone() }
+        Graph { g: self.g.clone(), fill: self.fill.clone(), sets: self.sets.clone() }
     }
 
     fn __copy__(&self) -> Graph {
@@ -117,9 +119,13 @@ impl Graph {
     /// Pickles as the file's text and the assignments applied, so a worker
     /// process rebuilds the same graph (with the same diagnostics' lines).
     #[allow(clippy::type_complexity)]
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, Option<String>, Vec<String>))> {
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, (String, Option<String>, BTreeMap<String, String>, Vec<String>))> {
         let restore = py.import("volgraph._volgraph")?.getattr("_restore_graph")?;
-        Ok((restore, (self.g.path.display().to_string(), self.g.source.clone(), self.sets.clone())))
+        Ok((restore, (self.g.path.display().to_string(), self.g.source.clone(), self.fill.clone(), self.sets.clone())))
     }
 }
 
@@ -129,21 +135,70 @@ fn load(py: Python<'_>, path: &std::path::Path) -> PyResult<SceneGraph> {
 
 /// Rebuilds a pickled `Graph` (see `Graph.__reduce__`).
 #[pyfunction]
-fn _restore_graph(py: Python<'_>, path: PathBuf, source: Option<String>, sets: Vec<String>) -> PyResult<Graph> {
+fn _restore_graph(
+    py: Python<'_>,
+    path: PathBuf,
+    source: Option<String>,
+    fill: BTreeMap<String, String>,
+    sets: Vec<String>,
+) -> PyResult<Graph> {
     let g = match source {
         Some(text) => graph_file::parse(&path, &text).map_err(|d| errors::graph_error(py, &d, &[(path.clone(), text.clone())]))?,
         None => load(py, &path)?,
     };
-    let mut graph = Graph { g, sets: Vec::new() };
+    let mut graph = Graph { g, fill: BTreeMap::new(), sets: Vec::new() };
+    graph.fill_template(py, fill)?;
     graph.apply(sets)?;
     Ok(graph)
 }
 
+impl Graph {
+    /// Fills the graph's `${name}` placeholders (a case template, as
+    /// `volgraph batch` fills it from a row); problems raise GraphError.
+    fn fill_template(&mut self, py: Python<'_>, values: BTreeMap<String, String>) -> PyResult<()> {
+        if values.is_empty() {
+            return Ok(());
+        }
+        let reg = registry(py)?;
+        volgraph::graph::template::fill(&mut self.g, &reg, &values).map_err(|d| errors::graph_error(py, &d, &[]))?;
+        self.fill = values;
+        Ok(())
+    }
+}
+
+/// A placeholder value as the cases table would hold it: text as is,
+/// booleans as TOML writes them, numbers and lists by their `str`.
+fn fill_text(v: &Bound<'_, PyAny>) -> PyResult<String> {
+    if let Ok(b) = v.cast::<PyBool>() {
+        return Ok(if b.is_true() { "true" } else { "false" }.to_string());
+    }
+    if let Ok(s) = v.cast::<PyString>() {
+        return Ok(s.to_str()?.to_string());
+    }
+    if let Ok(p) = v.extract::<PathBuf>() {
+        return Ok(p.display().to_string());
+    }
+    Ok(v.str()?.to_str()?.to_string())
+}
+
 /// Loads a graph file. A file that cannot be read or parsed raises
-/// GraphError (G001/G002); everything else is found by `check`.
+/// GraphError (G001/G002); everything else is found by `check`. `fill`
+/// gives a case template's `${name}` placeholders their values (one row of
+/// a `volgraph batch` cases table: {"anatomy": "/data/p7/t1.nii.gz",
+/// "window_center": 150}); a placeholder left without one raises GraphError (E020).
 #[pyfunction]
-fn load_graph(py: Python<'_>, path: PathBuf) -> PyResult<Graph> {
-    Ok(Graph { g: load(py, &path)?, sets: Vec::new() })
+#[pyo3(signature = (path, fill = None))]
+fn load_graph(py: Python<'_>, path: PathBuf, fill: Option<&Bound<'_, PyDict>>) -> PyResult<Graph> {
+    let mut values = BTreeMap::new();
+    if let Some(fill) = fill {
+        for (k, v) in fill.iter() {
+            let name: String = k.extract().map_err(|_| PyTypeError::new_err("fill's keys must be placeholder names (str)"))?;
+            values.insert(name, fill_text(&v)?);
+        }
+    }
+    let mut g = Graph { g: load(py, &path)?, fill: BTreeMap::new(), sets: Vec::new() };
+    g.fill_template(py, values)?;
+    Ok(g)
 }
 
 /// A `Graph`, or a path to load one from.

@@ -28,8 +28,12 @@ class Graph:
     def __copy__(self) -> Graph: ...
     def __deepcopy__(self, memo: Any) -> Graph: ...
 
-def load_graph(path: str | os.PathLike[str]) -> Graph:
-    """Loads a graph file; GraphError (G001/G002) when it cannot be read or parsed."""
+def load_graph(path: str | os.PathLike[str], fill: dict[str, Any] | None = None) -> Graph:
+    """Loads a graph file; GraphError (G001/G002) when it cannot be read or parsed.
+
+    `fill` gives a case template's `${name}` placeholders their values, as a
+    row of a `volgraph batch` cases table does; GraphError (E020) for one left unfilled.
+    """
 
 def check(graph: Graph | str | os.PathLike[str], no_data: bool = False) -> list[Diagnostic]: ...
 def compile(graph: Graph | str | os.PathLike[str], no_data: bool = False) -> tuple[str, str]: ...
