@@ -61,16 +61,12 @@ pub fn check_with(g: &SceneGraph, reg: &Registry, opts: &Options) -> Result<(), 
             };
             let unfilled = crate::graph::template::placeholders_in(v);
             if !unfilled.is_empty() {
-                let list: Vec<String> = unfilled.iter().map(|n| format!("`${{{n}}}`")).collect();
+                let message = crate::graph::template::unfilled_message(unfilled.iter().map(String::as_str));
                 d.push(
-                    Diagnostic::new(
-                        Code::PlaceholderUnfilled,
-                        path,
-                        format!("parameter `{name}`: placeholder {} has no value", list.join(", ")),
-                    )
-                    .at(span, "a case template's placeholder")
-                    .node(n.id)
-                    .note("fill a template from a cases table with `volgraph batch TEMPLATE --cases cases.csv --out DIR`"),
+                    Diagnostic::new(Code::PlaceholderUnfilled, path, format!("parameter `{name}`: {message}"))
+                        .at(span, "a case template's placeholder")
+                        .node(n.id)
+                        .note("fill a template from a cases table with `volgraph batch TEMPLATE --cases cases.csv --out DIR`"),
                 );
                 continue;
             }

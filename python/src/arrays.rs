@@ -1,16 +1,14 @@
 //! NumPy arrays as volgraph [`Volume`]s, filled the way the NIfTI loader
 //! fills them, so an array behaves like the same data saved as NIfTI.
 
-use std::collections::HashSet;
-use std::hash::Hash;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use glam::{DMat3, DMat4, DVec4};
+use glam::{DMat4, DVec4};
 use numpy::{Element, PyArrayDescrMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use volgraph::volume::{LABEL_MAX_DISTINCT, MAX_SAMPLES, ModalityHint, Volume, Voxels};
+use volgraph::volume::{MAX_SAMPLES, ModalityHint, Volume, Voxels};
 
 /// Numbers the in-memory volumes, so each gets a source of its own (the
 /// renderer keys its textures by source).
@@ -80,11 +78,7 @@ pub fn volume(py: Python<'_>, what: &str, args: &ArrayArgs<'_>) -> PyResult<Volu
     } else {
         (args.slope, if args.intercept.is_finite() { args.intercept } else { 0.0 })
     };
-    let kind_hint = if args.label_intent || (slope == 1.0 && intercept == 0.0 && few_distinct(&voxels)) {
-        ModalityHint::Label
-    } else {
-        ModalityHint::Unknown
-    };
+    let kind_hint = if args.label_intent { ModalityHint::Label } else { volgraph::volume::guess_hint(&voxels, slope, intercept) };
     let n = NEXT.fetch_add(1, Ordering::Relaxed);
     Ok(Volume {
         source: PathBuf::from(format!("<memory:{n}:{what}>")),
@@ -132,35 +126,9 @@ fn affine(what: &str, obj: &Bound<'_, PyAny>) -> PyResult<DMat4> {
         DVec4::new(a[[0, 2]], a[[1, 2]], a[[2, 2]], 0.0),
         DVec4::new(a[[0, 3]], a[[1, 3]], a[[2, 3]], 1.0),
     );
-    // What the NIfTI loader accepts as an affine: positive column lengths
-    // and a determinant that is not negligible against them.
-    let m3 = DMat3::from_mat4(m);
-    let lengths = [0, 1, 2].map(|c| m3.col(c).length());
-    if lengths.iter().any(|&l| l <= 0.0) || m3.determinant().abs() <= 1e-9 * lengths.iter().product::<f64>() {
+    // What every loader accepts as an affine: finite, invertible.
+    if !volgraph::volume::affine_ok(&m) {
         return Err(bad(what, "the affine is singular (its first three columns must span 3D space)"));
     }
     Ok(m)
-}
-
-/// Integer data with at most `LABEL_MAX_DISTINCT` distinct values (the
-/// loaders' hint for masks and small atlases).
-fn few_distinct(v: &Voxels) -> bool {
-    fn few<T: Copy + Eq + Hash>(v: &[T]) -> bool {
-        let mut seen = HashSet::new();
-        for &x in v {
-            if seen.insert(x) && seen.len() > LABEL_MAX_DISTINCT {
-                return false;
-            }
-        }
-        true
-    }
-    match v {
-        Voxels::U8(v) => few(v),
-        Voxels::I8(v) => few(v),
-        Voxels::U16(v) => few(v),
-        Voxels::I16(v) => few(v),
-        Voxels::U32(v) => few(v),
-        Voxels::I32(v) => few(v),
-        Voxels::F32(_) | Voxels::F64(_) => false,
-    }
 }

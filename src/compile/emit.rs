@@ -7,7 +7,7 @@
 
 use super::plan::{Chain, ExtraSource, PerRay, Plan};
 use crate::graph::SceneGraph;
-use crate::registry::contract::{gradient_globals, instance_name, namespace_body_with, object_accessors, params_struct};
+use crate::registry::contract::{decoded, gradient_globals, instance_name, namespace_body_with, object_accessors, params_struct};
 use crate::registry::{Registry, Stage};
 use std::fmt::Write;
 use std::ops::Range;
@@ -304,12 +304,6 @@ pub fn emit_volume_pass(plan: &Plan, g: &SceneGraph, reg: &Registry, vp: &super:
     o.line(1, "textureStore(vg_mask, id, vec4f(peeled, 0.0, 0.0, 1.0));", Some(node));
     o.line(0, "}", Some(node));
     Out::with_prelude(head, o, &crate::registry::contract::field_fetch_fn(&reads))
-}
-
-/// `expr` (a value read from slot `k`'s texture) as a real value: the
-/// slot's texel decode, `VolumeInfo.range.zw` (see `encoding::texels`).
-fn decoded(expr: &str, k: usize) -> String {
-    format!("{expr} * frame.volumes[{k}].range.z + frame.volumes[{k}].range.w")
 }
 
 /// The extra arguments node `id` of chain `c` receives, after `p`.

@@ -42,6 +42,12 @@ pub fn placeholders(g: &SceneGraph) -> BTreeSet<String> {
     out
 }
 
+/// "placeholder `${a}`, `${b}` has no value", for E020.
+pub fn unfilled_message<'a>(names: impl IntoIterator<Item = &'a str>) -> String {
+    let list: Vec<String> = names.into_iter().map(|n| format!("`${{{n}}}`")).collect();
+    format!("placeholder {} has no value", list.join(", "))
+}
+
 /// The placeholder names in one parameter value (empty: nothing to fill).
 pub fn placeholders_in(v: &Value) -> BTreeSet<String> {
     let mut out = BTreeSet::new();
@@ -105,11 +111,7 @@ fn fill_value(v: &mut Value, values: &BTreeMap<String, String>, textual: bool) -
                 .filter(|n| !values.contains_key(*n))
                 .collect();
             if !missing.is_empty() {
-                let list: Vec<String> = missing.iter().map(|n| format!("`${{{n}}}`")).collect();
-                return Err((
-                    Code::PlaceholderUnfilled,
-                    format!("placeholder {} has no value (give it a column in the cases table)", list.join(", ")),
-                ));
+                return Err((Code::PlaceholderUnfilled, format!("{} (give it a column in the cases table)", unfilled_message(missing))));
             }
             let filled = match pieces.as_slice() {
                 [Piece::Name(n)] if !textual => {

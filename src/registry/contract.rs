@@ -305,6 +305,12 @@ pub fn texture_globals_for(slots: &[usize]) -> String {
     s
 }
 
+/// `expr` (a value read from slot `k`'s texture) as a real value: the
+/// slot's texel decode, `VolumeInfo.range.zw` (see `encoding::texels`).
+pub fn decoded(expr: &str, k: usize) -> String {
+    format!("{expr} * frame.volumes[{k}].range.z + frame.volumes[{k}].range.w")
+}
+
 /// `field_fetch`, which the prelude's field helpers call: per-ray stages
 /// read volumes through a slot number, and WGSL cannot index an array of 3D
 /// textures, so the slot picks its texture here, and its texel decode
@@ -313,7 +319,9 @@ pub fn field_fetch_fn(slots: &[usize]) -> String {
     let mut s = String::from("fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {\n    switch slot {\n");
     for k in slots {
         s.push_str(&format!(
-            "        case {k}u: {{ var x = voxel_trilinear(vol{k}, v); if (nearest) {{ x = voxel_nearest(vol{k}, v); }} return x * frame.volumes[{k}].range.z + frame.volumes[{k}].range.w; }}\n"
+            "        case {k}u: {{ if (nearest) {{ return {}; }} return {}; }}\n",
+            decoded(&format!("voxel_nearest(vol{k}, v)"), *k),
+            decoded(&format!("voxel_trilinear(vol{k}, v)"), *k)
         ));
     }
     s.push_str("        default: { return 0.0; }\n    }\n}\n");

@@ -409,8 +409,9 @@ pub fn load(path: &Path) -> Result<Volume, VolumeError> {
     })
 }
 
-/// Pick the modality hint for formats without a modality field.
-fn guess_hint(voxels: &Voxels, slope: f64, intercept: f64) -> ModalityHint {
+/// Pick the modality hint for formats without a modality field (and for
+/// arrays handed over in memory, so they are hinted as their files would be).
+pub fn guess_hint(voxels: &Voxels, slope: f64, intercept: f64) -> ModalityHint {
     if slope == 1.0 && intercept == 0.0 && raw::few_distinct(voxels, LABEL_MAX_DISTINCT) {
         ModalityHint::Label
     } else {
@@ -431,8 +432,9 @@ fn spacing_of(affine: &DMat4) -> Option<[f32; 3]> {
     Some(s)
 }
 
-/// True when the affine is finite and invertible (not degenerate).
-fn affine_ok(affine: &DMat4) -> bool {
+/// True when the affine is finite and invertible (not degenerate): what
+/// every loader (and an array handed over in memory) must have.
+pub fn affine_ok(affine: &DMat4) -> bool {
     let finite = affine.to_cols_array().iter().all(|x| x.is_finite());
     if !finite || spacing_of(affine).is_none() {
         return false;

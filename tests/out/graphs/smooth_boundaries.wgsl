@@ -338,8 +338,8 @@ fn camera_ray(pixel: vec2f) -> Ray {
 }
 fn field_fetch(slot: u32, v: vec3f, nearest: bool) -> f32 {
     switch slot {
-        case 0u: { var x = voxel_trilinear(vol0, v); if (nearest) { x = voxel_nearest(vol0, v); } return x * frame.volumes[0].range.z + frame.volumes[0].range.w; }
-        case 1u: { var x = voxel_trilinear(vol1, v); if (nearest) { x = voxel_nearest(vol1, v); } return x * frame.volumes[1].range.z + frame.volumes[1].range.w; }
+        case 0u: { if (nearest) { return voxel_nearest(vol0, v) * frame.volumes[0].range.z + frame.volumes[0].range.w; } return voxel_trilinear(vol0, v) * frame.volumes[0].range.z + frame.volumes[0].range.w; }
+        case 1u: { if (nearest) { return voxel_nearest(vol1, v) * frame.volumes[1].range.z + frame.volumes[1].range.w; } return voxel_trilinear(vol1, v) * frame.volumes[1].range.z + frame.volumes[1].range.w; }
         default: { return 0.0; }
     }
 }
