@@ -232,7 +232,7 @@ pub fn run(spec: &BatchSpec, reg: &Registry, progress: &mut dyn FnMut(&CaseRepor
     let (tx, rx) = mpsc::channel::<CaseReport>();
     let mut summary = Summary { report: report.clone(), ..Default::default() };
     std::thread::scope(|scope| -> Result<(), String> {
-        for _ in 0..spec.jobs.clamp(1, total.max(1)) {
+        for _ in 0..spec.jobs.clamp(1, total.clamp(1, crate::limits::MAX_BATCH_JOBS)) {
             let (queue, tx, template) = (queue.clone(), tx.clone(), &template);
             scope.spawn(move || {
                 // A renderer per worker, made when its first row needs one.

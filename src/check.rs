@@ -157,9 +157,9 @@ pub fn check_with(g: &SceneGraph, reg: &Registry, opts: &Options) -> Result<(), 
                 );
                 continue;
             };
-            if let (true, Some((lo, hi))) = (pspec.multi, kind.arity)
-                && !(lo as usize..=hi as usize).contains(&sources.len())
-            {
+            // A kind without a declared arity takes up to the global limit.
+            let (lo, hi) = kind.arity.unwrap_or((0, crate::limits::MAX_COMBINE_INPUTS));
+            if pspec.multi && !(lo as usize..=hi as usize).contains(&sources.len()) {
                 d.push(
                     Diagnostic::new(
                         Code::CombineArity,
@@ -167,7 +167,13 @@ pub fn check_with(g: &SceneGraph, reg: &Registry, opts: &Options) -> Result<(), 
                         format!(
                             "`{}` takes {} inputs, but {} {} connected",
                             kind.name,
-                            if lo == hi { lo.to_string() } else { format!("{lo} to {hi}") },
+                            if lo == hi {
+                                lo.to_string()
+                            } else if lo == 0 {
+                                format!("at most {hi}")
+                            } else {
+                                format!("{lo} to {hi}")
+                            },
                             sources.len(),
                             if sources.len() == 1 { "is" } else { "are" }
                         ),
@@ -299,6 +305,7 @@ pub fn check_with(g: &SceneGraph, reg: &Registry, opts: &Options) -> Result<(), 
             );
         }
     }
+    check_limits(g, &mut d);
     // Diagnostics in file order, then by code, so output never flaps.
     d.0.sort_by(|a, b| {
         (a.span.as_ref().map(|s| s.start), a.code.as_str(), &a.message).cmp(&(
@@ -308,6 +315,38 @@ pub fn check_with(g: &SceneGraph, reg: &Registry, opts: &Options) -> Result<(), 
         ))
     });
     if d.is_empty() { Ok(()) } else { Err(d) }
+}
+
+/// The bounds of [`crate::limits`] that a whole graph, not one value, can
+/// break: its node count and the samples its step asks of each ray.
+fn check_limits(g: &SceneGraph, d: &mut Diagnostics) {
+    use crate::limits::{MAX_NODES, MIN_STEP_MM, MIN_STEP_VOXELS};
+    if let Some(n) = g.nodes().nth(MAX_NODES) {
+        d.push(
+            Diagnostic::new(
+                Code::OverLimit,
+                &g.path,
+                format!("the graph has {} nodes; a graph holds at most {MAX_NODES}", g.nodes().count()),
+            )
+            .at(n.spans.node.clone(), format!("node {} is past the limit", MAX_NODES + 1))
+            .node(n.id),
+        );
+    }
+    let (min, unit) = match g.scene.step_unit {
+        crate::graph::StepUnit::Voxel => (MIN_STEP_VOXELS, "voxel"),
+        crate::graph::StepUnit::Mm => (MIN_STEP_MM, "mm"),
+    };
+    if g.scene.step < min {
+        d.push(
+            Diagnostic::new(
+                Code::BadSetting,
+                &g.path,
+                format!("`scene.step` = {} {unit} is below the smallest step, {min} {unit}", g.scene.step),
+            )
+            .at(g.setting_spans.0.get("scene.step").cloned(), "step too small")
+            .note("finer steps do not change the image; they only multiply each ray's samples"),
+        );
+    }
 }
 
 /// An `objects` parameter: its entries (typed errors on the entry's line),

@@ -85,6 +85,8 @@ codes! {
     ObjectVolumeNotConnected = "E019",
     /// a case template's `${name}` placeholder has no value (templates are filled by `volgraph batch` or the Python package)
     PlaceholderUnfilled = "E020",
+    /// the graph is past one of volgraph's documented limits (`docs/limits.md`), such as its number of nodes
+    OverLimit = "E021",
     /// the composite's input is not a combine node
     CompositeNotFromCombine = "P001",
     /// a colour chain does not start at a classify node

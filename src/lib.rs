@@ -31,6 +31,7 @@ pub mod crop;
 pub mod diag;
 pub mod encoding;
 pub mod graph;
+pub mod limits;
 pub mod mask;
 pub mod phantom;
 pub mod quicklook;

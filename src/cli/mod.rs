@@ -120,7 +120,7 @@ pub struct BatchArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Rows rendered at once
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=crate::limits::MAX_BATCH_JOBS as i64))]
     pub jobs: u32,
     /// Render only shard I of N (1-based): rows I, I+N, I+2N… (a Slurm array task, a Kubernetes indexed Job)
     #[arg(long, value_name = "I/N", value_parser = parse_shard)]
@@ -173,8 +173,9 @@ pub(crate) fn parse_size(s: &str) -> Result<[u32; 2], String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or("expected WIDTHxHEIGHT, e.g. 512x512")?;
     let w: u32 = w.trim().parse().map_err(|_| format!("bad width `{w}`"))?;
     let h: u32 = h.trim().parse().map_err(|_| format!("bad height `{h}`"))?;
-    if w == 0 || h == 0 || w > 16384 || h > 16384 {
-        return Err("width and height must be between 1 and 16384".into());
+    let max = crate::limits::MAX_IMAGE_SIDE;
+    if w == 0 || h == 0 || w > max || h > max {
+        return Err(format!("width and height must be between 1 and {max}"));
     }
     Ok([w, h])
 }

@@ -12,7 +12,7 @@ use bytemuck::{Pod, Zeroable};
 use glam::{DVec4, Mat4, Vec3};
 
 /// Hard cap on samples per ray: a guard against hangs, far above any real ray.
-pub const MAX_SAMPLES_CAP: u32 = 1 << 20;
+pub const MAX_SAMPLES_CAP: u32 = crate::limits::MAX_SAMPLES_PER_RAY;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct VolumeGeom {

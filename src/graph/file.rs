@@ -73,6 +73,17 @@ struct RawNode {
 /// Reads and parses a graph file. Syntax errors fail here; everything else
 /// (unknown kinds, bad values, missing inputs…) is found by `check`.
 pub fn load(path: &Path) -> Result<SceneGraph, Diagnostics> {
+    let max = crate::limits::MAX_GRAPH_FILE_BYTES;
+    if let Ok(meta) = std::fs::metadata(path)
+        && meta.is_file()
+        && meta.len() > max
+    {
+        return Err(one(
+            Code::GraphUnreadable,
+            path,
+            format!("graph file is {} bytes; graph files are at most {max} bytes (16 MiB)", meta.len()),
+        ));
+    }
     let bytes = std::fs::read(path).map_err(|e| one(Code::GraphUnreadable, path, format!("cannot read graph file: {e}")))?;
     let text = String::from_utf8(bytes).map_err(|_| one(Code::GraphUnreadable, path, "graph file is not UTF-8 text".into()))?;
     parse(path, &text)
@@ -248,8 +259,9 @@ pub fn set_setting(g: &mut SceneGraph, name: &str, v: &Value) -> Result<(), Stri
     match name {
         "scene.size" => {
             let [w, h] = floats::<2>(v)?;
-            if !(w >= 1.0 && h >= 1.0 && w <= 16384.0 && h <= 16384.0 && w.fract() == 0.0 && h.fract() == 0.0) {
-                return Err("size must be two whole numbers between 1 and 16384".into());
+            let max = crate::limits::MAX_IMAGE_SIDE as f32;
+            if !(w >= 1.0 && h >= 1.0 && w <= max && h <= max && w.fract() == 0.0 && h.fract() == 0.0) {
+                return Err(format!("size must be two whole numbers between 1 and {max}"));
             }
             g.scene.size = [w as u32, h as u32];
         }
@@ -365,6 +377,24 @@ pub fn to_string(g: &SceneGraph) -> String {
     s
 }
 
+/// Removes `prefix<pid>` files in `dir` left by saves that were killed
+/// before their rename: those whose process no longer runs. Where process
+/// ids cannot be looked up (no `/proc`), nothing is removed.
+fn remove_stale_temps(dir: &Path, prefix: &str) {
+    let proc_fs = Path::new("/proc");
+    if !proc_fs.join("self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name.to_str().and_then(|n| n.strip_prefix(prefix)).and_then(|p| p.parse::<u32>().ok()) else { continue };
+        if pid != std::process::id() && !proc_fs.join(pid.to_string()).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// A TOML key, quoted when it is not a bare key.
 fn key(k: &str) -> String {
     if !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
@@ -384,7 +414,9 @@ pub fn save(g: &SceneGraph, path: &Path) -> std::io::Result<()> {
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let prefix = format!(".{name}.tmp");
+    remove_stale_temps(dir, &prefix);
+    let tmp = dir.join(format!("{prefix}{}", std::process::id()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;

@@ -210,7 +210,7 @@ pub fn polygon_contains(poly: &[[f32; 2]], pixel: glam::Vec2, size: glam::Vec2) 
 pub struct Ivs(pub Vec<(f32, f32)>);
 
 /// The prelude's `MAX_INTERVALS`.
-pub const MAX_INTERVALS: usize = 4;
+pub const MAX_INTERVALS: usize = crate::limits::MAX_INTERVALS;
 
 impl Ivs {
     pub fn one(a: f32, b: f32) -> Ivs {

@@ -272,6 +272,15 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
                 continue;
             }
         };
+        if matches!(ty, ParamType::I32 | ParamType::U32) && rp.range.is_none() {
+            // Bodies may loop over an integer parameter: its bound is the range.
+            diags.push(Diagnostic::new(
+                Code::BadParamDecl,
+                path,
+                format!("parameter `{name}`: integer parameters declare a `range` (a body may loop over them)"),
+            ));
+            continue;
+        }
         let spec = ParamSpec { name: name.clone(), ty, default, range: rp.range.map(|[a, b]| (a, b)), unit: rp.unit, doc: rp.doc };
         if let Some(d) = &spec.default
             && let Err((_, e)) = spec.check(d)
@@ -529,9 +538,10 @@ pub fn parse_manifest(path: &Path, text: &str, bodies: &BTreeMap<&Path, &str>) -
     }
     let arity = match (raw.arity, stage) {
         (None, _) => None,
-        (Some([lo, hi]), Stage::Combine) if lo >= 1 && lo <= hi => Some((lo, hi)),
+        (Some([lo, hi]), Stage::Combine) if lo >= 1 && lo <= hi && hi <= crate::limits::MAX_COMBINE_INPUTS => Some((lo, hi)),
         (Some(_), Stage::Combine) => {
-            diags.push(Diagnostic::new(Code::BadArityDecl, path, "arity must be [min, max] with 1 <= min <= max"));
+            let max = crate::limits::MAX_COMBINE_INPUTS;
+            diags.push(Diagnostic::new(Code::BadArityDecl, path, format!("arity must be [min, max] with 1 <= min <= max <= {max}")));
             None
         }
         (Some(_), _) => {

@@ -68,12 +68,23 @@ impl Registry {
             )]));
         }
         let mut files = Vec::new();
-        collect_files(dir, &mut files)
+        collect_files(dir, &mut files, 0)
             .map_err(|e| Diagnostics(vec![Diagnostic::new(Code::NodeFileUnreadable, dir, format!("cannot read node directory: {e}"))]))?;
         files.sort();
         let mut texts = Vec::new();
         let mut diags = Diagnostics::default();
+        let max = crate::limits::MAX_NODE_FILE_BYTES;
         for f in files {
+            if let Ok(meta) = std::fs::metadata(&f)
+                && meta.len() > max
+            {
+                diags.push(Diagnostic::new(
+                    Code::NodeFileUnreadable,
+                    &f,
+                    format!("file is {} bytes; node files are at most {max} bytes (4 MiB)", meta.len()),
+                ));
+                continue;
+            }
             match std::fs::read(&f) {
                 Ok(bytes) => match String::from_utf8(bytes) {
                     Ok(t) => texts.push((f, t)),
@@ -90,7 +101,7 @@ impl Registry {
 
     /// Adds manifests, presets and colour maps from (path, text) pairs; `.wgsl`
     /// files are looked up by the manifests that name them.
-    fn add_files(&mut self, files: &[(PathBuf, String)]) -> Result<(), Diagnostics> {
+    pub fn add_files(&mut self, files: &[(PathBuf, String)]) -> Result<(), Diagnostics> {
         let mut diags = Diagnostics::default();
         let bodies: BTreeMap<&Path, &str> =
             files.iter().filter(|(p, _)| has_ext(p, "wgsl")).map(|(p, t)| (p.as_path(), t.as_str())).collect();
@@ -181,11 +192,21 @@ fn has_ext(p: &Path, ext: &str) -> bool {
     p.extension().and_then(|e| e.to_str()) == Some(ext)
 }
 
-fn collect_files(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+/// The `.toml` and `.wgsl` files under `dir`, at most
+/// [`crate::limits::MAX_NODE_DIR_DEPTH`] folders deep (a link that loops
+/// back would otherwise recurse without end).
+fn collect_files(dir: &Path, out: &mut Vec<PathBuf>, depth: usize) -> std::io::Result<()> {
+    if depth > crate::limits::MAX_NODE_DIR_DEPTH {
+        return Err(std::io::Error::other(format!(
+            "{} is nested more than {} folders deep (a link that loops back?)",
+            dir.display(),
+            crate::limits::MAX_NODE_DIR_DEPTH
+        )));
+    }
     for entry in std::fs::read_dir(dir)? {
         let path = entry?.path();
         if path.is_dir() {
-            collect_files(&path, out)?;
+            collect_files(&path, out, depth + 1)?;
         } else if has_ext(&path, "toml") || has_ext(&path, "wgsl") {
             out.push(path);
         }

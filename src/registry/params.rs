@@ -6,7 +6,7 @@ use super::presets::TfSource;
 use crate::value::{Typed, Value, tf_points};
 
 /// The most vertices a `polygon` parameter holds (the uniform's fixed capacity).
-pub const POLYGON_MAX: usize = 32;
+pub const POLYGON_MAX: usize = crate::limits::MAX_POLYGON_VERTICES;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParamSpec {

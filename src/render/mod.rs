@@ -25,7 +25,7 @@ mod skip;
 mod volume_pass;
 
 pub use against::HandWritten;
-pub use device::Gpu;
+pub use device::{FAULT_ENV, Fault, Gpu};
 pub use resources::VolumeCache;
 pub use skip::SampleCounts;
 
@@ -68,6 +68,16 @@ pub enum RenderError {
     /// The case needs more GPU memory than the renderer's budget (nothing was allocated).
     #[error("{0}")]
     OverBudget(String),
+    /// The GPU could not allocate `what`; what was drawn before stays valid.
+    #[error(
+        "the GPU ran out of memory allocating {what} ({}); close other GPU programs, render fewer or smaller volumes, or set --gpu-memory to what this GPU can hold",
+        budget::mb(*bytes)
+    )]
+    OutOfMemory { what: String, bytes: u64 },
+    /// The GPU device was lost (a driver reset, a removed GPU): nothing drawn
+    /// on it can be read back; a new [`Renderer`] opens a new device.
+    #[error("the GPU device was lost ({0}); nothing more can be drawn on it")]
+    DeviceLost(String),
 }
 
 /// One diagnostic (a node's parameters, a pass's mask file) is a graph error.
@@ -342,7 +352,7 @@ impl Renderer {
         let lut_view = lut.create_view(&wgpu::TextureViewDescriptor::default());
         let masks = volume_pass::mask_states(device, &compiled.plan, encoding::frame_size(volumes.len()));
         let skip = compiled.plan.skip.then(|| skip::SkipState::new(device, &compiled.plan, &volumes));
-        let stand_in = resources::stand_in_gradient(&self.gpu).create_view(&wgpu::TextureViewDescriptor::default());
+        let stand_in = resources::stand_in_gradient(&self.gpu)?.create_view(&wgpu::TextureViewDescriptor::default());
         let slots = slot_textures
             .into_iter()
             .zip(derived_keys)

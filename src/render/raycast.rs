@@ -118,6 +118,16 @@ pub(super) fn build_pipeline(device: &wgpu::Device, c: &Compiled) -> Result<Cach
             count: None,
         });
     }
+    // Said before wgpu refuses the layout, in the user's terms.
+    let textures = groups.values().flatten().filter(|e| matches!(e.ty, wgpu::BindingType::Texture { .. })).count() as u32;
+    let limit = device.limits().max_sampled_textures_per_shader_stage;
+    if textures > limit {
+        return Err(RenderError::Limits(format!(
+            "the graph's ray-casting shader reads {textures} textures (each volume one, each shaded volume with precomputed \
+             gradients a second, the tables and masks the rest); this GPU binds at most {limit} per shader stage: \
+             render fewer volumes at once or shade some without precomputed gradients"
+        )));
+    }
     let max_group = groups.keys().next_back().copied().unwrap_or(0);
     let layouts: Vec<wgpu::BindGroupLayout> = (0..=max_group)
         .map(|gi| {
@@ -245,21 +255,31 @@ impl Renderer {
                 size[0], size[1]
             )));
         }
+        if self.gpu.take_fault(super::Fault::LoseDevice) {
+            // A real loss, as a driver reset would cause: wgpu reports the device lost.
+            device.destroy();
+        }
         let extent = wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 };
-        let target = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("target"),
-            size: extent,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: TARGET_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
+        // The target and its readback copy: 4 bytes a pixel each.
+        let what = format!("the {}×{} render target", size[0], size[1]);
+        let target = self.gpu.allocate(&what, 8 * size[0] as u64 * size[1] as u64, super::Fault::OutOfMemoryOnRender, || {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("target"),
+                size: extent,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: TARGET_FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            })
+        })?;
         let view = target.create_view(&wgpu::TextureViewDescriptor::default());
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         self.draw_with(pipeline, p, g, &mut encoder, &view, size);
-        let pixels = resources::read_texture(&self.gpu, encoder, &target, 4 * size[0], size[1], "readback")?;
-        image::RgbaImage::from_raw(size[0], size[1], pixels).ok_or_else(|| RenderError::Gpu("readback size mismatch".into()))
+        let pixels = resources::read_texture(&self.gpu, encoder, &target, 4 * size[0], size[1], "readback");
+        // A loss shows as failed mapping or polling first: say what happened.
+        self.gpu.check_lost()?;
+        image::RgbaImage::from_raw(size[0], size[1], pixels?).ok_or_else(|| RenderError::Gpu("readback size mismatch".into()))
     }
 }

@@ -6,7 +6,7 @@
 //! chains' `gradient` parameters — always by rewriting or rebinding
 //! textures, never by building a pipeline.
 
-use super::{Gpu, Prepared, RenderError, Renderer};
+use super::{Fault, Gpu, Prepared, RenderError, Renderer};
 use crate::encoding;
 use crate::encoding::texels::{REAL_VALUES, TexelFormat};
 use crate::graph::SceneGraph;
@@ -98,16 +98,16 @@ impl TextureCache {
         }
         check_3d_limit(gpu, v)?;
         let texels = encoding::texels::encode(v, frame, gpu.has_r16_unorm());
-        let tex = Arc::new(texture_3d(gpu, "volume", v.dims, wgpu_format(texels.format), &texels.bytes));
+        let tex = Arc::new(texture_3d(gpu, &format!("volume {}", v.source.display()), v.dims, wgpu_format(texels.format), &texels.bytes)?);
         self.textures.insert(key, (tex.clone(), texels.decode));
         Ok((tex, texels.decode))
     }
 
     /// The precomputed gradient texture of `v`'s first frame.
-    fn gradients(&mut self, gpu: &Gpu, v: &Volume) -> Arc<wgpu::Texture> {
+    fn gradients(&mut self, gpu: &Gpu, v: &Volume) -> Result<Arc<wgpu::Texture>, RenderError> {
         let key = (v.source.clone(), GRADIENTS);
         if let Some((t, _)) = self.textures.get(&key) {
-            return t.clone();
+            return Ok(t.clone());
         }
         // Large volumes take a while: show progress on a terminal, stay quiet otherwise.
         let bar = (v.voxel_count() > 4_000_000 && std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
@@ -127,9 +127,10 @@ impl TextureCache {
         if let Some(pb) = bar {
             pb.finish_and_clear();
         }
-        let tex = Arc::new(texture_3d(gpu, "gradients", v.dims, GRADIENT_FORMAT, &gradient_texels(&grads)));
+        let tex =
+            Arc::new(texture_3d(gpu, &format!("gradients of {}", v.source.display()), v.dims, GRADIENT_FORMAT, &gradient_texels(&grads))?);
         self.textures.insert(key, (tex.clone(), REAL_VALUES));
-        tex
+        Ok(tex)
     }
 }
 
@@ -189,17 +190,23 @@ impl Renderer {
             check_3d_limit(gpu, v)?;
             let tex = texture_3d_with(
                 gpu,
-                "mask volume",
+                &format!("mask volume of {}", v.source.display()),
                 v.dims,
                 wgpu::TextureFormat::R32Float,
                 wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::COPY_SRC,
                 bytemuck::cast_slice(&v.frame_f32(0)),
-            );
+            )?;
             Ok(SlotTexture { texture: Arc::new(tex), time: None, decode: REAL_VALUES })
         } else if is_derived {
             // A derived volume: this slot's own texture, rewritten when its key changes.
             check_3d_limit(gpu, v)?;
-            let tex = texture_3d(gpu, "derived volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&v.frame_f32(0)));
+            let tex = texture_3d(
+                gpu,
+                &format!("derived volume of {}", v.source.display()),
+                v.dims,
+                wgpu::TextureFormat::R32Float,
+                bytemuck::cast_slice(&v.frame_f32(0)),
+            )?;
             Ok(SlotTexture { texture: Arc::new(tex), time: None, decode: REAL_VALUES })
         } else if v.frames > 1 {
             // A 4D volume: this slot's own texture, holding the frame at
@@ -207,7 +214,13 @@ impl Renderer {
             check_3d_limit(gpu, v)?;
             let t = v.clamp_time(time);
             let voxels = v.time_f32(t);
-            let texture = Arc::new(texture_3d(gpu, "volume", v.dims, wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&voxels)));
+            let texture = Arc::new(texture_3d(
+                gpu,
+                &format!("volume {}", v.source.display()),
+                v.dims,
+                wgpu::TextureFormat::R32Float,
+                bytemuck::cast_slice(&voxels),
+            )?);
             Ok(SlotTexture { texture, time: Some(t), decode: REAL_VALUES })
         } else {
             // A 3D volume: shared with every graph that draws its file, in its native width.
@@ -272,17 +285,23 @@ impl Renderer {
             let v = p.volumes[k].clone();
             let gradients = &mut p.slots[k].gradients;
             gradients.view = if *on && v.frames > 1 {
-                let own = gradients.own.get_or_insert_with(|| {
-                    let t = v.clamp_time(times[k]);
-                    let grads = encoding::central_gradients_at(&v, t, |_| {});
-                    (texture_3d(&self.gpu, "gradients", v.dims, GRADIENT_FORMAT, &gradient_texels(&grads)), t)
-                });
-                own.0.create_view(&wgpu::TextureViewDescriptor::default())
+                let own = match gradients.own.take() {
+                    Some(own) => own,
+                    None => {
+                        let t = v.clamp_time(times[k]);
+                        let grads = encoding::central_gradients_at(&v, t, |_| {});
+                        let label = format!("gradients of {}", v.source.display());
+                        (texture_3d(&self.gpu, &label, v.dims, GRADIENT_FORMAT, &gradient_texels(&grads))?, t)
+                    }
+                };
+                let view = own.0.create_view(&wgpu::TextureViewDescriptor::default());
+                gradients.own = Some(own);
+                view
             } else if *on {
-                self.textures.gradients(&self.gpu, &v).create_view(&wgpu::TextureViewDescriptor::default())
+                self.textures.gradients(&self.gpu, &v)?.create_view(&wgpu::TextureViewDescriptor::default())
             } else {
                 gradients.own = None;
-                stand_in_gradient(&self.gpu).create_view(&wgpu::TextureViewDescriptor::default())
+                stand_in_gradient(&self.gpu)?.create_view(&wgpu::TextureViewDescriptor::default())
             };
             gradients.on = *on;
         }
@@ -292,12 +311,12 @@ impl Renderer {
 }
 
 /// A 1×1×1 zero gradient, bound where no node asks for precomputed gradients.
-pub(super) fn stand_in_gradient(gpu: &Gpu) -> wgpu::Texture {
+pub(super) fn stand_in_gradient(gpu: &Gpu) -> Result<wgpu::Texture, RenderError> {
     texture_3d(gpu, "gradient stand-in", [1, 1, 1], GRADIENT_FORMAT, &[0u8; 8])
 }
 
 /// A 3D texture of `dims` texels holding `bytes` (tightly packed, x fastest).
-fn texture_3d(gpu: &Gpu, label: &str, dims: [usize; 3], format: wgpu::TextureFormat, bytes: &[u8]) -> wgpu::Texture {
+fn texture_3d(gpu: &Gpu, label: &str, dims: [usize; 3], format: wgpu::TextureFormat, bytes: &[u8]) -> Result<wgpu::Texture, RenderError> {
     texture_3d_with(gpu, label, dims, format, wgpu::TextureUsages::empty(), bytes)
 }
 
@@ -309,20 +328,23 @@ fn texture_3d_with(
     format: wgpu::TextureFormat,
     extra: wgpu::TextureUsages,
     bytes: &[u8],
-) -> wgpu::Texture {
+) -> Result<wgpu::Texture, RenderError> {
     let size = wgpu::Extent3d { width: dims[0] as u32, height: dims[1] as u32, depth_or_array_layers: dims[2] as u32 };
-    let tex = gpu.device.create_texture(&wgpu::TextureDescriptor {
-        label: Some(label),
-        size,
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D3,
-        format,
-        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST | extra,
-        view_formats: &[],
-    });
-    write_3d(gpu, &tex, bytes);
-    tex
+    // The label names the file: an out-of-memory error says which volume.
+    gpu.allocate(label, bytes.len() as u64, Fault::OutOfMemoryOnUpload, || {
+        let tex = gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some(label),
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST | extra,
+            view_formats: &[],
+        });
+        write_3d(gpu, &tex, bytes);
+        tex
+    })
 }
 
 /// Overwrites all of the 3D texture `tex` with `bytes` (tightly packed, x fastest).

@@ -33,16 +33,16 @@ use super::{TfBox, TfSource, Value, tf_points, tf2d_boxes};
 use std::collections::BTreeMap;
 
 /// Objects per table, the background (object 0) included.
-pub const MAX_OBJECTS: usize = 16;
+pub const MAX_OBJECTS: usize = crate::limits::MAX_OBJECTS;
 /// Components (volume + transfer function) over all objects: one per plain
 /// object, one per `blend` entry of a blending object.
-pub const MAX_COMPONENTS: usize = 32;
+pub const MAX_COMPONENTS: usize = crate::limits::MAX_COMPONENTS;
 /// Components one blending object may blend.
-pub const MAX_BLEND: usize = 4;
+pub const MAX_BLEND: usize = crate::limits::MAX_BLEND;
 /// Data volumes an object may name (`volume0` … `volume3`).
-pub const MAX_VOLUMES: u32 = 4;
+pub const MAX_VOLUMES: u32 = crate::limits::MAX_OBJECT_VOLUMES;
 /// Labels the lookup table maps (u16 label maps: AAL-style atlases).
-pub const LABELS: usize = 65536;
+pub const LABELS: usize = crate::limits::LABELS;
 /// Atlas rows of the label table (`LABELS / LUT_WIDTH`).
 pub const LABEL_ROWS: usize = LABELS / LUT_WIDTH;
 /// Atlas rows for 1D transfer functions: one per component.

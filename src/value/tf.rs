@@ -44,6 +44,9 @@ pub fn tf2d_boxes(v: &Value) -> Result<Vec<TfBox>, String> {
     if items.is_empty() {
         return Err("a 2D transfer function needs at least one box".into());
     }
+    if items.len() > crate::limits::MAX_TF2D_BOXES {
+        return Err(format!("a 2D transfer function holds at most {} boxes, found {}", crate::limits::MAX_TF2D_BOXES, items.len()));
+    }
     items
         .iter()
         .enumerate()
@@ -71,6 +74,9 @@ pub fn tf_points(v: &Value) -> Result<Vec<TfPoint>, String> {
     };
     if items.len() < 2 {
         return Err("a transfer function needs at least two points".into());
+    }
+    if items.len() > crate::limits::MAX_TF_POINTS {
+        return Err(format!("a transfer function holds at most {} points, found {}", crate::limits::MAX_TF_POINTS, items.len()));
     }
     let mut points = Vec::with_capacity(items.len());
     for (i, item) in items.iter().enumerate() {

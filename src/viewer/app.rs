@@ -64,11 +64,17 @@ pub struct ViewerOptions {
     /// Write the window's image here after `frames` frames and exit.
     pub screenshot: Option<PathBuf>,
     pub frames: u32,
+    /// Draw the 3D view on a GPU device of its own, shown through a CPU copy
+    /// of each frame, instead of on egui's device. The viewer switches to
+    /// this by itself after a device loss (the lost device cannot come
+    /// back); tests start with it so that a forced loss spares the device
+    /// the test harness paints with.
+    pub own_device: bool,
 }
 
 impl Default for ViewerOptions {
     fn default() -> Self {
-        ViewerOptions { max_res: 256, interactive_scale: 0.4, screenshot: None, frames: 3 }
+        ViewerOptions { max_res: 256, interactive_scale: 0.4, screenshot: None, frames: 3, own_device: false }
     }
 }
 
@@ -174,15 +180,23 @@ pub struct Viewer {
     pub(super) polygon_tool: super::widgets::PolygonTool,
     /// Its vertices so far: they reach the graph once there are three.
     pub(super) polygon_draft: Option<PolygonDraft>,
+    /// The 3D view's image when the core draws on a device of its own.
+    pub(super) own_tex: Option<egui::TextureHandle>,
+    /// Device losses recovered from.
+    pub(super) recoveries: u32,
 }
 
 impl Viewer {
     /// A viewer on eframe's (or a harness's) device; loading starts at once
     /// in the background.
     pub fn new(rs: egui_wgpu::RenderState, reg: Registry, source: Source, opts: ViewerOptions) -> Viewer {
-        let gpu = Gpu::from_device(rs.device.clone(), rs.queue.clone(), rs.adapter.get_info());
+        let own = if opts.own_device { Gpu::new().ok() } else { None };
+        let own_device = own.is_some();
+        let gpu = own.unwrap_or_else(|| Gpu::from_device(rs.device.clone(), rs.queue.clone(), rs.adapter.get_info()));
         let reg = Arc::new(reg);
-        let core = Arc::new(Mutex::new(Core::new(Renderer::with_gpu(gpu), reg.clone())));
+        let mut core = Core::new(Renderer::with_gpu(gpu), reg.clone());
+        core.own_device = own_device;
+        let core = Arc::new(Mutex::new(core));
         let mut v = Viewer {
             rs,
             reg,
@@ -223,6 +237,8 @@ impl Viewer {
             edited: false,
             polygon_tool: None,
             polygon_draft: None,
+            own_tex: None,
+            recoveries: 0,
         };
         v.open(source);
         v
@@ -275,7 +291,23 @@ impl Viewer {
     }
     /// Pixels of the 3D view's last target (reduced while interacting).
     pub fn render_size(&self) -> [u32; 2] {
-        self.core.lock().ok().and_then(|c| c.target.as_ref().map(|t| t.size)).unwrap_or([0, 0])
+        self.core
+            .lock()
+            .ok()
+            .and_then(|c| if c.own_device { Some(c.own_size) } else { c.target.as_ref().map(|t| t.size) })
+            .unwrap_or([0, 0])
+    }
+    /// Forces a GPU fault in the 3D view's renderer (tests: see
+    /// [`crate::render::Fault`]) and asks for a new frame, where it happens.
+    pub fn inject_fault(&self, fault: crate::render::Fault) {
+        if let Ok(mut c) = self.core.lock() {
+            c.renderer.gpu.inject(fault);
+            c.dirty = true;
+        }
+    }
+    /// Device losses the viewer recovered from (each opened a new device).
+    pub fn device_recoveries(&self) -> u32 {
+        self.recoveries
     }
     pub fn frames_drawn(&self) -> u64 {
         self.core.lock().map(|c| c.drawn).unwrap_or(0)
@@ -411,6 +443,12 @@ impl Viewer {
         if c.prepared.is_some() && c.renderer.sync(&mut c.prepared, &g, &reg).is_ok() {
             c.graph = Some(g);
             c.dirty = true;
+            drop(guard);
+            // The model is drawn now: an error an earlier sync of it left
+            // (say, memory that ran out and has since been freed) is stale.
+            self.error = None;
+            self.node_errors.clear();
+            self.refresh_volumes();
         }
     }
 
@@ -427,6 +465,40 @@ impl Viewer {
         for v in vols {
             self.volumes.entry(v.source.clone()).or_insert(v);
         }
+    }
+
+    /// After a device loss: opens a new device, moves the loaded volumes to
+    /// a renderer on it, and brings it to the last good graph; the 3D view
+    /// then shows CPU copies of its frames (the lost device, egui's or not,
+    /// draws nothing more).
+    fn recover_device(&mut self, why: &str) {
+        let gpu = match Gpu::new() {
+            Ok(g) => g,
+            Err(e) => {
+                self.error = Some(format!("the GPU device was lost ({why}) and no new one opens: {e}"));
+                return;
+            }
+        };
+        let described = gpu.describe();
+        let last_good = {
+            let Ok(mut c) = self.core.lock() else { return };
+            let mut renderer = Renderer::with_gpu(gpu);
+            renderer.volumes = std::mem::take(&mut c.renderer.volumes);
+            renderer.budget = c.renderer.budget;
+            c.renderer = renderer;
+            c.prepared = None;
+            c.target = None;
+            c.own_device = true;
+            c.dirty = true;
+            c.graph.take()
+        };
+        self.tex_id = None;
+        self.recoveries += 1;
+        self.error = None;
+        if let Some(g) = last_good.or_else(|| self.graph.clone()) {
+            self.sync_now(g);
+        }
+        self.status = format!("the GPU device was lost ({why}); the 3D view draws on a new device ({described})");
     }
 
     fn report(&mut self, e: crate::render::RenderError) {
@@ -561,6 +633,9 @@ impl Viewer {
         // GPU errors the renderer's sink caught while drawing (instead of a panic).
         if let Some(Err(e)) = self.core.lock().ok().map(|c| c.renderer.gpu.take_errors()) {
             self.error = Some(e.to_string());
+        }
+        if let Some(why) = self.core.lock().ok().and_then(|c| c.renderer.gpu.lost()) {
+            self.recover_device(&why);
         }
         self.handle_screenshot_events(ui.ctx());
         let now = ui.ctx().input(|i| i.time);

@@ -30,11 +30,31 @@ pub struct Core {
     pub dirty: bool,
     /// Frames drawn so far.
     pub drawn: u64,
+    /// The renderer has a device of its own (not egui's): frames are read
+    /// back and shown as an egui image instead of drawn into `target`.
+    pub own_device: bool,
+    /// The size of the last frame drawn that way.
+    pub own_size: [u32; 2],
 }
 
 impl Core {
     pub fn new(renderer: Renderer, reg: Arc<Registry>) -> Core {
-        Core { renderer, prepared: None, graph: None, reg, target: None, dirty: true, drawn: 0 }
+        Core { renderer, prepared: None, graph: None, reg, target: None, dirty: true, drawn: 0, own_device: false, own_size: [0, 0] }
+    }
+
+    /// On a device of its own: draws the frame if it is due and returns it.
+    pub fn draw_own(&mut self, size: [u32; 2]) -> Option<Result<image::RgbaImage, crate::render::RenderError>> {
+        if self.own_size != size {
+            self.own_size = size;
+            self.dirty = true;
+        }
+        let (true, Some(p), Some(g)) = (self.dirty, &self.prepared, &self.graph) else { return None };
+        let frame = self.renderer.render_image(p, g, size);
+        if frame.is_ok() {
+            self.drawn += 1;
+            self.dirty = false;
+        }
+        Some(frame)
     }
 
     /// Makes sure the target has `size`; returns whether it was (re)created.

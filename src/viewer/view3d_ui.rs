@@ -80,7 +80,21 @@ impl Viewer {
         }
         let size = [((w * scale).round() as u32).max(8), ((h * scale).round() as u32).max(8)];
         let mut need_callback = false;
-        if let Ok(mut c) = self.core.lock() {
+        let own = self.core.lock().is_ok_and(|c| c.own_device);
+        if own {
+            let frame = self.core.lock().ok().and_then(|mut c| c.draw_own(size));
+            match frame {
+                Some(Ok(img)) => {
+                    let color = egui::ColorImage::from_rgba_unmultiplied([img.width() as usize, img.height() as usize], img.as_raw());
+                    match &mut self.own_tex {
+                        Some(t) => t.set(color, egui::TextureOptions::LINEAR),
+                        None => self.own_tex = Some(ui.ctx().load_texture("volgraph view", color, egui::TextureOptions::LINEAR)),
+                    }
+                }
+                Some(Err(e)) => self.error = Some(e.to_string()),
+                None => {}
+            }
+        } else if let Ok(mut c) = self.core.lock() {
             if c.ensure_target(size)
                 && let Some(t) = &c.target
             {
@@ -107,7 +121,8 @@ impl Viewer {
             ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, msg, egui::FontId::proportional(14.0), egui::Color32::LIGHT_GRAY);
             return;
         }
-        if let Some(id) = self.tex_id {
+        let shown = if own { self.own_tex.as_ref().map(|t| t.id()) } else { self.tex_id };
+        if let Some(id) = shown {
             ui.painter().image(id, rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
         }
         self.polygon_outlines(ui, rect);

@@ -61,7 +61,7 @@ use std::path::{Path, PathBuf};
 use glam::DMat4;
 
 /// Largest number of samples (voxels × frames) a single volume may have.
-pub const MAX_SAMPLES: u64 = 1 << 31;
+pub const MAX_SAMPLES: u64 = crate::limits::MAX_VOLUME_SAMPLES;
 
 /// An integer volume with at most this many distinct values (and no scaling)
 /// is hinted as [`ModalityHint::Label`].

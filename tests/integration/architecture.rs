@@ -32,7 +32,8 @@ fn diagnostic_codes_equal_their_documentation() {
 /// lower layers (and itself). `render` and `reference` share a layer and
 /// must not use each other: the oracle sees the encoding, never the GPU code.
 const LAYERS: &[&[&str]] = &[
-    &["diag", "volume", "phantom"],
+    &["diag", "limits"],
+    &["volume", "phantom"],
     &["value"],
     &["registry"],
     &["graph"],
@@ -41,7 +42,7 @@ const LAYERS: &[&[&str]] = &[
     &["encoding"],
     &["crop", "mask"],
     &["reference", "render"],
-    &["bench", "batch"],
+    &["bench", "batch", "fuzzing"],
     &["viewer"],
     &["cli"],
 ];

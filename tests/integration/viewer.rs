@@ -22,12 +22,15 @@ fn harness_on(source: Source) -> Option<Harness<'static, Viewer>> {
 }
 
 fn harness_with(source: Source, reg: volgraph::registry::Registry) -> Option<Harness<'static, Viewer>> {
+    harness_opts(source, reg, ViewerOptions { max_res: 96, ..Default::default() })
+}
+
+fn harness_opts(source: Source, reg: volgraph::registry::Registry, opts: ViewerOptions) -> Option<Harness<'static, Viewer>> {
     if std::env::var_os("VOLGRAPH_SKIP_GPU").is_some() {
         eprintln!("skipping viewer test (VOLGRAPH_SKIP_GPU is set)");
         return None;
     }
     let rs = egui_kittest::wgpu::create_render_state(egui_kittest::wgpu::default_wgpu_setup(), egui_wgpu::RendererOptions::PREDICTABLE);
-    let opts = ViewerOptions { max_res: 96, ..Default::default() };
     let viewer = Viewer::new(rs.clone(), reg, source, opts);
     let mut h = Harness::builder()
         .with_size(egui::vec2(800.0, 600.0))
@@ -779,4 +782,72 @@ fn smooth_boundaries_switch_off_while_the_view_is_dragged() {
     let still = h.state().render_image([48, 48]).expect("render");
     assert_eq!(common::max_diff(&still, &smooth), 0, "still again, smooth boundaries are back on");
     assert_eq!(h.state().pipeline_builds(), builds, "switching smooth boundaries built a pipeline");
+}
+
+/// The blob phantom case (`common::blob_and_tube`) in `dir`, as the viewer opens it.
+fn blob_source(dir: &std::path::Path) -> Source {
+    common::blob_and_tube(dir);
+    let text = common::G::new(48, "perspective", common::PERSP, common::UPZ, "")
+        .node(1, "volume", "", "file = \"blob.nii\"")
+        .node(2, "classify.lut1d", "in = 1", "tf = \"hot\", window_center = 0.5, window_width = 1.0, opacity = 0.5")
+        .node(3, "combine.linear", "in = [2]", "")
+        .node(4, "composite.front_to_back", "in = 3", "")
+        .text;
+    std::fs::write(dir.join("blob.toml"), text).unwrap();
+    Source::Graph(dir.join("blob.toml"))
+}
+
+#[test]
+fn a_lost_device_is_replaced_and_the_view_comes_back() {
+    let dir = tempfile::tempdir().unwrap();
+    // On a device of its own from the start, so that the forced loss (a
+    // real `destroy`) spares the device the harness paints with.
+    let opts = ViewerOptions { max_res: 96, own_device: true, ..Default::default() };
+    let Some(mut h) = harness_opts(blob_source(dir.path()), common::registry(), opts) else { return };
+    let before = view3d(&mut h);
+    assert!(distinct(&before) > 8, "the blob is not on screen");
+    let drawn = h.state().frames_drawn();
+
+    h.state().inject_fault(volgraph::render::Fault::LoseDevice);
+    settle(&mut h);
+    assert_eq!(h.state().device_recoveries(), 1, "status: {}; error: {:?}", h.state().status(), h.state().error());
+    assert!(h.state().status().contains("device was lost"), "{}", h.state().status());
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    assert!(h.state().frames_drawn() > drawn, "nothing was drawn on the new device");
+    let after = view3d(&mut h);
+    assert_eq!(common::max_diff(&before, &after), 0, "the view differs after the recovery");
+    // Edits keep working on the new device.
+    h.state_mut().edit(|g, _| {
+        volgraph::viewer::scene::set_param(g, 2, "opacity", volgraph::value::Value::Float(1.0));
+    });
+    settle(&mut h);
+    assert!(differing(&after, &view3d(&mut h)) > 0, "an edit after the recovery changed nothing");
+}
+
+#[test]
+fn running_out_of_gpu_memory_keeps_the_last_image_and_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(mut h) = harness_opts(blob_source(dir.path()), common::registry(), ViewerOptions { max_res: 96, ..Default::default() }) else {
+        return;
+    };
+    let before = h.state().render_image([48, 48]).unwrap();
+    h.state().inject_fault(volgraph::render::Fault::OutOfMemoryOnUpload);
+    // A new volume file needs an upload, which fails: the error names the
+    // file and the core still draws the last good case.
+    h.state_mut().edit(|g, _| {
+        volgraph::viewer::scene::set_param(g, 1, "file", volgraph::value::Value::Str("tube.nii".into()));
+    });
+    let e = h.state().error().unwrap_or_default().to_string();
+    assert!(e.contains("ran out of memory") && e.contains("tube.nii"), "{e}");
+    assert_eq!(common::max_diff(&before, &h.state().render_image([48, 48]).unwrap()), 0, "the last good case is gone");
+    h.step();
+    let _ = h.render();
+    assert!(distinct(&view3d(&mut h)) > 8, "the 3D view went blank");
+    // When the interaction ends the viewer brings the core to the model
+    // again; memory is there now, so the tube is drawn and the error goes.
+    settle(&mut h);
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let after = h.state().render_image([48, 48]).unwrap();
+    common::keep(&after, "viewer_after_oom.png");
+    assert!(differing(&before, &after) > 20, "the tube case did not replace the blob");
 }
