@@ -73,15 +73,18 @@ pub fn gpu_error(py: Python<'_>, message: String) -> PyErr {
 }
 
 /// A renderer failure as its exception: `GraphError` for diagnostics,
-/// `VolumeError` for a volume file, `GpuError` for the adapter, device and
-/// GPU limits.
+/// `VolumeError` for a volume file, `GpuError` for the adapter, the device
+/// (lost, out of memory) and GPU limits.
 pub fn render_error(py: Python<'_>, e: RenderError, sources: &[(PathBuf, String)]) -> PyErr {
     match e {
         RenderError::Graph(d) => graph_error(py, &d, sources),
         RenderError::Volume(v) => exception(py, "VolumeError", (v.to_string(), v.path().display().to_string())),
-        e @ (RenderError::NoAdapter(_) | RenderError::Device(_) | RenderError::Gpu(_) | RenderError::Limits(_)) => {
-            gpu_error(py, e.to_string())
-        }
+        e @ (RenderError::NoAdapter(_)
+        | RenderError::Device(_)
+        | RenderError::Gpu(_)
+        | RenderError::Limits(_)
+        | RenderError::OutOfMemory { .. }
+        | RenderError::DeviceLost(_)) => gpu_error(py, e.to_string()),
         other => exception(py, "VolgraphError", (other.to_string(),)),
     }
 }

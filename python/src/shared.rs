@@ -59,6 +59,10 @@ fn fresh(old: &Renderer) -> Renderer {
 }
 
 fn renderer(state: &mut State) -> Result<&mut Renderer, RenderError> {
+    // A lost device draws nothing more: the next call opens a new one.
+    if state.renderer.as_ref().is_some_and(|r| r.gpu.lost().is_some()) {
+        state.renderer = None;
+    }
     if state.renderer.is_none() {
         state.renderer = Some(Renderer::new()?);
     }

@@ -154,3 +154,27 @@ def test_gpu_error_without_an_adapter_says_what_to_install(tmp_path: Path) -> No
     assert "apt-get install -y mesa-vulkan-drivers libvulkan1" in message
     cli = run_cli("render", DEMO, "-o", str(tmp_path / "x.png"), "--size", "8x8", env=env)
     assert cli.returncode != 0 and message in cli.stderr
+
+
+def test_a_lost_device_is_a_gpu_error_and_the_next_render_opens_a_new_one(tmp_path: Path) -> None:
+    # VOLGRAPH_FAULT=device-lost destroys the first device before its first
+    # frame (the renderer's fault hook); a device opened after that is whole.
+    env = dict(os.environ, VOLGRAPH_FAULT="device-lost")
+    code = (
+        "import volgraph\n"
+        "try:\n"
+        "    volgraph.render('graphs/demo.toml', size=(16, 16))\n"
+        "except volgraph.GpuError as e:\n"
+        "    print('lost:', e)\n"
+        "else:\n"
+        "    print('rendered the first time')\n"
+        "import os\n"
+        "del os.environ['VOLGRAPH_FAULT']\n"
+        "img = volgraph.render('graphs/demo.toml', size=(16, 16))\n"
+        "print('second:', img.shape, int(img.max()))\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.strip().splitlines()
+    assert lines[0].startswith("lost: the GPU device was lost"), p.stdout
+    assert lines[1].startswith("second: (16, 16, 4)") and int(lines[1].split()[-1]) > 0, p.stdout
