@@ -30,6 +30,7 @@ pub mod compile;
 pub mod crop;
 pub mod diag;
 pub mod encoding;
+pub mod fuzzing;
 pub mod graph;
 pub mod limits;
 pub mod mask;

@@ -1281,3 +1281,27 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn dicom_elements_claiming_more_than_the_file_allocate_nothing_near_the_claim() {
+    // Inputs the `dicom` fuzz target found (fuzz/regressions/dicom/): slices
+    // of a few kB whose elements claim gigabytes, which dicom-parser would
+    // reserve before reading. Each is written as the fuzz target writes it.
+    let mut seen = 0;
+    for entry in fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/fuzz/regressions/dicom")).unwrap() {
+        let input = fs::read(entry.unwrap().path()).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        for (i, part) in volgraph::fuzzing::split_files(&input).into_iter().enumerate() {
+            fs::write(dir.path().join(format!("s{i:02}.dcm")), part).unwrap();
+        }
+        // The lying slice is skipped (or the folder refused); either way
+        // nothing near the claim is allocated.
+        let (r, big) = largest_alloc(|| volume::load(dir.path()));
+        if let Err(e) = &r {
+            assert!(e.to_string().starts_with(&dir.path().display().to_string()), "{e}");
+        }
+        assert!(big < 16 * MIB, "allocated {big} bytes for a {}-byte input: {:?}", input.len(), r.err());
+        seen += 1;
+    }
+    assert!(seen > 0);
+}

@@ -406,7 +406,21 @@ fn key(k: &str) -> String {
 
 /// Saves atomically: writes a temporary file beside `path`, syncs it, then
 /// renames it over `path`, so a failed save never leaves a half-written case.
+///
+/// A graph loaded with problems its model cannot hold (an input naming a
+/// node that does not exist, a duplicate or bad node id, a value that is no
+/// parameter value, a bad setting: the G/E diagnostics `parse` records) is
+/// refused with them listed: [`to_string`] would drop what they concern,
+/// and the saved case would mean something else (a combine's inputs
+/// renumbered, say) without a word.
 pub fn save(g: &SceneGraph, path: &Path) -> std::io::Result<()> {
+    if !g.build_problems.is_empty() {
+        let problems: Vec<String> = g.build_problems.iter().map(|d| format!("{}: {}", d.code.as_str(), d.message)).collect();
+        return Err(std::io::Error::other(format!(
+            "the case was loaded with problems a save would lose; fix them in the file first: {}",
+            problems.join("; ")
+        )));
+    }
     write_atomic(path, to_string(g).as_bytes())
 }
 

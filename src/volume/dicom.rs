@@ -227,6 +227,7 @@ fn read_slice(path: &Path) -> Result<Slice, String> {
         return Err("no DICM marker".into());
     }
     let file_len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
+    lengths_fit(path)?;
     let obj = OpenFileOptions::new().read_until(tags::PIXEL_DATA).open_file(path).map_err(|e| format!("{e}"))?;
     let ts = obj.meta().transfer_syntax().trim_matches(|c: char| c.is_whitespace() || c == '\0').to_string();
     let rows = get_u64(&obj, tags::ROWS).ok_or("no Rows (not an image)")?;
@@ -969,8 +970,103 @@ fn sample(v: &Voxels, i: usize) -> f64 {
     }
 }
 
+/// Refuses a file whose data elements claim more bytes than the file holds.
+/// dicom-parser reserves an element's declared length before reading it,
+/// so a 5 kB file claiming a 2.4 GB element (found by the `dicom` fuzz
+/// target) would reserve 2.4 GB; here the headers are walked first and the
+/// walk stops at the first length the file cannot hold, before its value is
+/// read. Files whose preamble or meta table do not read are left to
+/// dicom-object, which says what is wrong with them.
+fn lengths_fit(path: &Path) -> Result<(), String> {
+    use dicom_parser::dataset::DataToken;
+    use dicom_transfer_syntax_registry::TransferSyntaxIndex;
+    use std::io::Read;
+    let file_len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
+    let mut f = std::io::BufReader::new(std::fs::File::open(path).map_err(|e| e.to_string())?);
+    // The file meta group (explicit VR little endian, group 0002) first: its
+    // reader in dicom-object also allocates declared lengths (found next).
+    meta_lengths_fit(path, file_len)?;
+    // The preamble; the meta table's reader checks the `DICM` that follows.
+    let mut preamble = [0u8; 128];
+    if f.read_exact(&mut preamble).is_err() {
+        return Ok(());
+    }
+    let Ok(meta) = dicom_object::meta::FileMetaTable::from_reader(&mut f) else { return Ok(()) };
+    let uid = meta.transfer_syntax().trim_end_matches('\0').trim();
+    let Some(ts) = dicom_transfer_syntax_registry::TransferSyntaxRegistry.get(uid) else { return Ok(()) };
+    let tokens = dicom_parser::DataSetReader::new_with_ts(f, ts).map_err(|e| format!("{e}"))?;
+    for token in tokens {
+        let (what, len) = match token {
+            Ok(DataToken::ElementHeader(h)) => (format!("element {}", h.tag), h.len),
+            Ok(DataToken::SequenceStart { tag, len }) => (format!("sequence {tag}"), len),
+            Ok(DataToken::ItemStart { len }) => ("a sequence item".to_string(), len),
+            Ok(_) => continue,
+            // Malformed data: dicom-object says what is wrong when it reads.
+            Err(_) => return Ok(()),
+        };
+        if let Some(n) = len.get()
+            && u64::from(n) > file_len
+        {
+            return Err(format!("{what} claims {} but the file holds {}", raw::human_bytes(n.into()), raw::human_bytes(file_len)));
+        }
+    }
+    Ok(())
+}
+
+/// The file meta group's element lengths against the file's size. The group
+/// is always explicit VR little endian (PS3.10 §7.1): tag, VR, then a 2-byte
+/// length, or 2 reserved bytes and a 4-byte length for the VRs PS3.5 §7.1.2
+/// lists. Only the headers are read; the walk ends at the first element of
+/// another group.
+fn meta_lengths_fit(path: &Path, file_len: u64) -> Result<(), String> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::io::BufReader::new(std::fs::File::open(path).map_err(|e| e.to_string())?);
+    let mut magic = [0u8; 4];
+    if f.seek(SeekFrom::Start(128)).is_err() || f.read_exact(&mut magic).is_err() || &magic != b"DICM" {
+        return Ok(());
+    }
+    let mut at = 132u64;
+    loop {
+        let mut head = [0u8; 8];
+        if f.read_exact(&mut head).is_err() {
+            return Ok(());
+        }
+        let group = u16::from_le_bytes([head[0], head[1]]);
+        if group != 0x0002 {
+            return Ok(());
+        }
+        let element = u16::from_le_bytes([head[2], head[3]]);
+        let vr = [head[4], head[5]];
+        let (len, header) =
+            if matches!(&vr, b"OB" | b"OD" | b"OF" | b"OL" | b"OV" | b"OW" | b"SQ" | b"SV" | b"UC" | b"UN" | b"UR" | b"UT" | b"UV") {
+                let mut l = [0u8; 4];
+                if f.read_exact(&mut l).is_err() {
+                    return Ok(());
+                }
+                (u64::from(u32::from_le_bytes(l)), 12)
+            } else {
+                (u64::from(u16::from_le_bytes([head[6], head[7]])), 8)
+            };
+        if len == u64::from(u32::MAX) {
+            return Ok(()); // undefined length: dicom-object refuses it in the meta group
+        }
+        if at + header + len > file_len {
+            return Err(format!(
+                "file meta element (0002,{element:04X}) claims {} but the file holds {}",
+                raw::human_bytes(len),
+                raw::human_bytes(file_len)
+            ));
+        }
+        at += header + len;
+        if f.seek(SeekFrom::Start(at)).is_err() {
+            return Ok(());
+        }
+    }
+}
+
 /// Read one slice's pixels as `dtype` (already masked / sign-extended).
 fn read_pixels(s: &Slice, dtype: DType, count: usize) -> Result<Voxels, VolumeError> {
+    lengths_fit(&s.path).map_err(|e| dicom_err(&s.path, e))?;
     let obj = OpenFileOptions::new().open_file(&s.path).map_err(|e| dicom_err(&s.path, format!("cannot read: {e}")))?;
     let elem = obj.element_opt(tags::PIXEL_DATA).ok().flatten().ok_or_else(|| dicom_err(&s.path, "no PixelData element"))?;
     let need = count as u64 * dtype.size();

@@ -324,3 +324,14 @@ pub fn changed_by_cut(name: &str, cut: &image::RgbaImage, uncut: &image::RgbaIma
     }
     changed
 }
+
+/// A case drawing `blob.nii` (see [`blob_and_tube`]) with the hot table at
+/// half opacity, 48² from [`PERSP`].
+pub fn blob_case_text() -> String {
+    G::new(48, "perspective", PERSP, UPZ, "")
+        .node(1, "volume", "", "file = \"blob.nii\"")
+        .node(2, "classify.lut1d", "in = 1", "tf = \"hot\", window_center = 0.5, window_width = 1.0, opacity = 0.5")
+        .node(3, "combine.linear", "in = [2]", "")
+        .node(4, "composite.front_to_back", "in = 3", "")
+        .text
+}

@@ -4,20 +4,14 @@
 //! fault hook (`volgraph::render::Fault`, or `VOLGRAPH_FAULT` for a whole
 //! process); a forced device loss is real (`wgpu::Device::destroy`).
 
-use crate::common::{self, G, PERSP, UPZ, blob_and_tube, graph_in, max_diff, registry};
+use crate::common::{self, blob_and_tube, graph_in, max_diff, registry};
 use std::process::Command;
 use volgraph::graph::file as graph_file;
 use volgraph::render::{Fault, RenderError, Renderer};
 
 fn blob_case(dir: &std::path::Path) -> volgraph::graph::SceneGraph {
     blob_and_tube(dir);
-    let text = G::new(48, "perspective", PERSP, UPZ, "")
-        .node(1, "volume", "", "file = \"blob.nii\"")
-        .node(2, "classify.lut1d", "in = 1", "tf = \"hot\", window_center = 0.5, window_width = 1.0, opacity = 0.5")
-        .node(3, "combine.linear", "in = [2]", "")
-        .node(4, "composite.front_to_back", "in = 3", "")
-        .text;
-    graph_in(dir, "blob.toml", &text)
+    graph_in(dir, "blob.toml", &common::blob_case_text())
 }
 
 #[test]

@@ -20,6 +20,7 @@ mod crop;
 mod cutting;
 mod faults;
 mod fuzz;
+mod fuzz_regressions;
 mod graphs_render;
 mod ground_truth;
 mod limits;

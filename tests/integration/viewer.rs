@@ -787,13 +787,7 @@ fn smooth_boundaries_switch_off_while_the_view_is_dragged() {
 /// The blob phantom case (`common::blob_and_tube`) in `dir`, as the viewer opens it.
 fn blob_source(dir: &std::path::Path) -> Source {
     common::blob_and_tube(dir);
-    let text = common::G::new(48, "perspective", common::PERSP, common::UPZ, "")
-        .node(1, "volume", "", "file = \"blob.nii\"")
-        .node(2, "classify.lut1d", "in = 1", "tf = \"hot\", window_center = 0.5, window_width = 1.0, opacity = 0.5")
-        .node(3, "combine.linear", "in = [2]", "")
-        .node(4, "composite.front_to_back", "in = 3", "")
-        .text;
-    std::fs::write(dir.join("blob.toml"), text).unwrap();
+    std::fs::write(dir.join("blob.toml"), common::blob_case_text()).unwrap();
     Source::Graph(dir.join("blob.toml"))
 }
 

@@ -1,0 +1,5 @@
+//! `volgraph::fuzzing::case_roundtrip` under libFuzzer.
+#![no_main]
+libfuzzer_sys::fuzz_target!(init: volgraph::fuzzing::init(), |data: &[u8]| {
+    volgraph::fuzzing::case_roundtrip(data);
+});
