@@ -6,8 +6,8 @@
 #   fuzz/run.sh run TARGET [RUNS] [SECS]  fuzz one target until RUNS executions or SECS
 #                                         seconds (defaults 1000000 and 1800), then print
 #                                         one summary line: executions, seconds, edges
-#   fuzz/run.sh smoke [SECS]              build and run every target for SECS seconds in
-#                                         all (default 56); exits 0 with a message when
+#   fuzz/run.sh smoke [SECS]              build and run every target for about SECS seconds in
+#                                         all (default 56; fixed seed and input counts); exits 0 with a message when
 #                                         the nightly toolchain or cargo-fuzz is missing
 #
 # Every run: a crash, a hang (-timeout=1: more than 1 s on one input) or one
@@ -46,6 +46,22 @@ have_fuzz() {
 
 build() { cargo +nightly fuzz build -a; }
 
+# Inputs a target runs in about SECS seconds on the CI machine (measured
+# rates, seed corpus included).
+smoke_runs() {
+    local rate
+    case $1 in
+        case_roundtrip) rate=1500 ;;
+        graph) rate=800 ;;
+        nrrd) rate=500 ;;
+        nifti) rate=180 ;;
+        param_value) rate=150 ;;
+        dicom) rate=120 ;;
+        *) rate=100 ;;
+    esac
+    echo $((rate * $2))
+}
+
 # run TARGET RUNS SECS: fuzz, then one line from libFuzzer's final statistics.
 run() {
     local t=$1 runs=${2:-1000000} secs=${3:-1800}
@@ -58,7 +74,7 @@ run() {
     local bin="fuzz/target/x86_64-unknown-linux-gnu/release/$t"
     [ -x "$bin" ] || build
     # shellcheck disable=SC2046
-    if ! "$bin" -artifact_prefix="fuzz/artifacts/$t/" $(options "$t") -runs="$runs" -max_total_time="$secs" "fuzz/corpus/$t" >"$log" 2>&1; then
+    if ! "$bin" -artifact_prefix="fuzz/artifacts/$t/" $(options "$t") ${SEED:+-seed=$SEED} -runs="$runs" -max_total_time="$secs" "fuzz/corpus/$t" >"$log" 2>&1; then
         tail -n 60 "$log"
         echo "fuzz $t: FAILED after $((SECONDS - start)) s (log: $log, input: fuzz/artifacts/$t/)"
         return 1
@@ -84,7 +100,13 @@ case ${1:-} in
         build
         python3 fuzz/seed.py
         failed=0
-        for t in "${TARGETS[@]}"; do run "$t" 100000000 "$each" || failed=1; done
+        # A fixed seed and a fixed number of inputs per target (about the
+        # seconds asked for on the 2-core CI machine), so that a smoke run's
+        # outcome depends on the code, not on the machine's speed; the time
+        # is a cap on top.
+        for t in "${TARGETS[@]}"; do
+            SEED=1 run "$t" "$(smoke_runs "$t" "$each")" "$((each * 4))" || failed=1
+        done
         exit $failed
         ;;
     *)

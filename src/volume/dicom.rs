@@ -1015,8 +1015,8 @@ fn lengths_fit(path: &Path) -> Result<(), String> {
 
 /// The file meta group's element lengths against the file's size. The group
 /// is always explicit VR little endian (PS3.10 §7.1): tag, VR, then a 2-byte
-/// length, or 2 reserved bytes and a 4-byte length for the VRs PS3.5 §7.1.2
-/// lists. Only the headers are read; the walk ends at the first element of
+/// length for the VRs PS3.5 Table 7.1-2 lists, or 2 reserved bytes and a
+/// 4-byte length for all others. Only the headers are read; the walk ends at the first element of
 /// another group.
 fn meta_lengths_fit(path: &Path, file_len: u64) -> Result<(), String> {
     use std::io::{Read, Seek, SeekFrom};
@@ -1037,16 +1037,21 @@ fn meta_lengths_fit(path: &Path, file_len: u64) -> Result<(), String> {
         }
         let element = u16::from_le_bytes([head[2], head[3]]);
         let vr = [head[4], head[5]];
-        let (len, header) =
-            if matches!(&vr, b"OB" | b"OD" | b"OF" | b"OL" | b"OV" | b"OW" | b"SQ" | b"SV" | b"UC" | b"UN" | b"UR" | b"UT" | b"UV") {
-                let mut l = [0u8; 4];
-                if f.read_exact(&mut l).is_err() {
-                    return Ok(());
-                }
-                (u64::from(u32::from_le_bytes(l)), 12)
-            } else {
-                (u64::from(u16::from_le_bytes([head[6], head[7]])), 8)
-            };
+        // As dicom-encoding decodes it: the VRs of PS3.5 Table 7.1-2 have a
+        // 2-byte length; every other VR, unknown ones included, a 4-byte one.
+        const SHORT_LENGTH_VRS: [&[u8; 2]; 21] = [
+            b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FL", b"FD", b"IS", b"LO", b"LT", b"PN", b"SH", b"SL", b"SS", b"ST", b"TM",
+            b"UI", b"UL", b"US",
+        ];
+        let (len, header) = if SHORT_LENGTH_VRS.contains(&&vr) {
+            (u64::from(u16::from_le_bytes([head[6], head[7]])), 8)
+        } else {
+            let mut l = [0u8; 4];
+            if f.read_exact(&mut l).is_err() {
+                return Ok(());
+            }
+            (u64::from(u32::from_le_bytes(l)), 12)
+        };
         if len == u64::from(u32::MAX) {
             return Ok(()); // undefined length: dicom-object refuses it in the meta group
         }
