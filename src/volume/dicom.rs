@@ -1013,60 +1013,70 @@ fn lengths_fit(path: &Path) -> Result<(), String> {
     Ok(())
 }
 
-/// The file meta group's element lengths against the file's size. The group
-/// is always explicit VR little endian (PS3.10 §7.1): tag, VR, then a 2-byte
-/// length for the VRs PS3.5 Table 7.1-2 lists, or 2 reserved bytes and a
-/// 4-byte length for all others. Only the headers are read; the walk ends at the first element of
-/// another group.
+/// The file meta group's element lengths against the file's size, read as
+/// dicom-object reads the group: explicit VR little endian (PS3.10 §7.1), a
+/// group length element (0002,0000) first, then elements of any tag until
+/// that many bytes are read. A header is a tag, then (except for item tags,
+/// group FFFE, which have none) a VR, then a 2-byte length for the VRs of
+/// PS3.5 Table 7.1-2 or 2 reserved bytes and a 4-byte length for every other
+/// VR, unknown ones included. Only headers are read.
 fn meta_lengths_fit(path: &Path, file_len: u64) -> Result<(), String> {
     use std::io::{Read, Seek, SeekFrom};
+    const SHORT_LENGTH_VRS: [&[u8; 2]; 21] = [
+        b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FL", b"FD", b"IS", b"LO", b"LT", b"PN", b"SH", b"SL", b"SS", b"ST", b"TM",
+        b"UI", b"UL", b"US",
+    ];
     let mut f = std::io::BufReader::new(std::fs::File::open(path).map_err(|e| e.to_string())?);
+    // (group, element, value length, header length), or None where the file
+    // ends or cannot be read: dicom-object then says what is wrong.
+    let header = |f: &mut std::io::BufReader<std::fs::File>| -> Option<(u16, u16, u64, u64)> {
+        let mut tag = [0u8; 4];
+        f.read_exact(&mut tag).ok()?;
+        let group = u16::from_le_bytes([tag[0], tag[1]]);
+        let element = u16::from_le_bytes([tag[2], tag[3]]);
+        let mut b = [0u8; 4];
+        if group == 0xFFFE {
+            f.read_exact(&mut b).ok()?;
+            return Some((group, element, u64::from(u32::from_le_bytes(b)), 8));
+        }
+        f.read_exact(&mut b).ok()?;
+        if SHORT_LENGTH_VRS.contains(&&[b[0], b[1]]) {
+            return Some((group, element, u64::from(u16::from_le_bytes([b[2], b[3]])), 8));
+        }
+        f.read_exact(&mut b).ok()?;
+        Some((group, element, u64::from(u32::from_le_bytes(b)), 12))
+    };
     let mut magic = [0u8; 4];
     if f.seek(SeekFrom::Start(128)).is_err() || f.read_exact(&mut magic).is_err() || &magic != b"DICM" {
         return Ok(());
     }
-    let mut at = 132u64;
-    loop {
-        let mut head = [0u8; 8];
-        if f.read_exact(&mut head).is_err() {
-            return Ok(());
-        }
-        let group = u16::from_le_bytes([head[0], head[1]]);
-        if group != 0x0002 {
-            return Ok(());
-        }
-        let element = u16::from_le_bytes([head[2], head[3]]);
-        let vr = [head[4], head[5]];
-        // As dicom-encoding decodes it: the VRs of PS3.5 Table 7.1-2 have a
-        // 2-byte length; every other VR, unknown ones included, a 4-byte one.
-        const SHORT_LENGTH_VRS: [&[u8; 2]; 21] = [
-            b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FL", b"FD", b"IS", b"LO", b"LT", b"PN", b"SH", b"SL", b"SS", b"ST", b"TM",
-            b"UI", b"UL", b"US",
-        ];
-        let (len, header) = if SHORT_LENGTH_VRS.contains(&&vr) {
-            (u64::from(u16::from_le_bytes([head[6], head[7]])), 8)
-        } else {
-            let mut l = [0u8; 4];
-            if f.read_exact(&mut l).is_err() {
-                return Ok(());
-            }
-            (u64::from(u32::from_le_bytes(l)), 12)
-        };
+    let Some((0x0002, 0x0000, 4, first)) = header(&mut f) else { return Ok(()) };
+    let mut value = [0u8; 4];
+    if f.read_exact(&mut value).is_err() {
+        return Ok(());
+    }
+    let group_length = u64::from(u32::from_le_bytes(value));
+    let mut at = 132 + first + 4;
+    let mut read = 0u64;
+    while read < group_length {
+        let Some((group, element, len, head)) = header(&mut f) else { return Ok(()) };
         if len == u64::from(u32::MAX) {
-            return Ok(()); // undefined length: dicom-object refuses it in the meta group
+            return Ok(()); // undefined length: dicom-object refuses it here
         }
-        if at + header + len > file_len {
+        if at + head + len > file_len {
             return Err(format!(
-                "file meta element (0002,{element:04X}) claims {} but the file holds {}",
+                "file meta element ({group:04X},{element:04X}) claims {} but the file holds {}",
                 raw::human_bytes(len),
                 raw::human_bytes(file_len)
             ));
         }
-        at += header + len;
+        at += head + len;
+        read += head + len;
         if f.seek(SeekFrom::Start(at)).is_err() {
             return Ok(());
         }
     }
+    Ok(())
 }
 
 /// Read one slice's pixels as `dtype` (already masked / sign-extended).
