@@ -299,25 +299,14 @@ pub fn write_stored(g: &SceneGraph, id: u32, path: &Path, mask: &Volume, key: &s
     }
     h[344..348].copy_from_slice(b"n+1\0");
     h.extend(mask.frame_f32(0).iter().map(|v| if *v > 0.5 { 1u8 } else { 0u8 }));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "mask.nii".into());
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-    let write = || -> std::io::Result<()> {
-        let file = std::fs::File::create(&tmp)?;
-        if path.extension().is_some_and(|e| e == "gz") {
-            let mut enc = flate2::write::GzEncoder::new(file, flate2::Compression::default());
-            enc.write_all(&h)?;
-            enc.finish()?.sync_all()?;
-        } else {
-            let mut file = file;
-            file.write_all(&h)?;
-            file.sync_all()?;
-        }
-        std::fs::rename(&tmp, path)
+    let bytes = if path.extension().is_some_and(|e| e == "gz") {
+        let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+        enc.write_all(&h).map_err(fail)?;
+        enc.finish().map_err(fail)?
+    } else {
+        h
     };
-    write().map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        fail(e)
-    })
+    crate::graph::file::write_atomic(path, &bytes).map_err(fail)
 }
 
 /// Where [`resolve`] took a mask from.

@@ -421,15 +421,24 @@ pub fn save(g: &SceneGraph, path: &Path) -> std::io::Result<()> {
             problems.join("; ")
         )));
     }
+    // Case folders are small; a batch's output folder is not, so only case
+    // saves look for temporary files of killed saves.
+    let (dir, prefix) = temp_location(path);
+    remove_stale_temps(dir, &prefix);
     write_atomic(path, to_string(g).as_bytes())
+}
+
+/// Where [`write_atomic`] puts its temporary file for `path`: the folder,
+/// and the file name less the process id that ends it.
+fn temp_location(path: &Path) -> (&Path, String) {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    (dir, format!(".{name}.tmp"))
 }
 
 /// Writes `bytes` to `path` through a temporary file and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
-    let prefix = format!(".{name}.tmp");
-    remove_stale_temps(dir, &prefix);
+    let (dir, prefix) = temp_location(path);
     let tmp = dir.join(format!("{prefix}{}", std::process::id()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
