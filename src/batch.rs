@@ -308,7 +308,7 @@ fn render_row(spec: &BatchSpec, reg: &Registry, template: &SceneGraph, row: &Row
         let result = r.prepare(&g, reg).and_then(|p| {
             ms.insert("prepare".into(), t.elapsed().as_secs_f64() * 1e3);
             let t = Instant::now();
-            let img = r.render_image(&p, &g, g.scene.size)?;
+            let img = r.render_view(&p, &g, g.scene.size)?;
             crate::render::save_png(&img, &output)?;
             ms.insert("render".into(), t.elapsed().as_secs_f64() * 1e3);
             Ok(())

@@ -306,6 +306,9 @@ pub fn check_with(g: &SceneGraph, reg: &Registry, opts: &Options) -> Result<(), 
         }
     }
     check_limits(g, &mut d);
+    if let Some(p) = stereo_problem(g) {
+        d.push(p);
+    }
     // Diagnostics in file order, then by code, so output never flaps.
     d.0.sort_by(|a, b| {
         (a.span.as_ref().map(|s| s.start), a.code.as_str(), &a.message).cmp(&(
@@ -347,6 +350,34 @@ fn check_limits(g: &SceneGraph, d: &mut Diagnostics) {
             .note("finer steps do not change the image; they only multiply each ray's samples"),
         );
     }
+}
+
+/// What keeps the graph's stereo setting from drawing: parallel axes give
+/// no parallax under an orthographic camera, and side-by-side halves need
+/// an even width. `None` when stereo is off or can be drawn.
+pub fn stereo_problem(g: &SceneGraph) -> Option<Diagnostic> {
+    use crate::graph::{Projection, StereoMode};
+    let mode = g.scene.stereo.mode;
+    let span = |k: &str| g.setting_spans.0.get(k).cloned();
+    if mode != StereoMode::Off && g.camera.projection == Projection::Orthographic {
+        return Some(
+            Diagnostic::new(Code::BadSetting, &g.path, format!("`scene.stereo` = \"{}\" needs a perspective camera", mode.name()))
+                .at(span("scene.stereo"), "stereo with an orthographic camera")
+                .note("parallel eyes see the same orthographic image; set camera.projection = \"perspective\""),
+        );
+    }
+    if mode == StereoMode::SideBySide && g.scene.size[0] % 2 == 1 {
+        return Some(
+            Diagnostic::new(
+                Code::BadSetting,
+                &g.path,
+                format!("side-by-side stereo needs an even image width; `scene.size` is {}×{}", g.scene.size[0], g.scene.size[1]),
+            )
+            .at(span("scene.size").or(span("scene.stereo")), "odd width")
+            .note("each eye takes half the width"),
+        );
+    }
+    None
 }
 
 /// An `objects` parameter: its entries (typed errors on the entry's line),

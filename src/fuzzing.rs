@@ -198,6 +198,9 @@ const SETTINGS: &[&str] = &[
     "scene.light",
     "scene.jitter",
     "scene.skip",
+    "scene.stereo",
+    "scene.eye_separation",
+    "scene.convergence",
     "camera.projection",
     "camera.eye",
     "camera.target",
@@ -205,6 +208,10 @@ const SETTINGS: &[&str] = &[
     "camera.fov_y",
     "camera.ortho_height",
     "camera.ortho_width",
+    "camera.near",
+    "camera.shift",
+    "camera.navigation",
+    "camera.fly_speed",
 ];
 
 /// A node folder given in memory: the input's first byte picks what the

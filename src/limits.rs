@@ -61,3 +61,16 @@ pub const LABELS: usize = 65536;
 /// Samples of one volume file, every time frame together (the loaders
 /// refuse a larger header before allocating).
 pub const MAX_VOLUME_SAMPLES: u64 = 1 << 31;
+/// Distance between stereo eyes (`scene.eye_separation`, E017): a metre is
+/// past any hyperstereo a head-sized scene can use.
+pub const MAX_EYE_SEPARATION_MM: f32 = 1000.0;
+/// The camera's near distance (`camera.near`, E017): rays start there, so a
+/// larger value would hide the scene rather than clip it.
+pub const MAX_NEAR_MM: f32 = 1000.0;
+/// A lens shift component (`camera.shift`, E017), in half images: 4 moves
+/// the window two image widths off the axis.
+pub const MAX_LENS_SHIFT: f32 = 4.0;
+/// Frames of one camera path (`--camera-path`, E017): ten minutes at 30 fps.
+pub const MAX_PATH_FRAMES: u32 = 18_000;
+/// Key cameras of one camera path (E017).
+pub const MAX_PATH_KEYS: usize = 1024;

@@ -89,6 +89,7 @@ pub fn capture(p: &Params) -> (Camera, [u32; 2]) {
         fov_y: scalar(p, "fov_y", 30.0),
         ortho_height: scalar(p, "ortho_height", 250.0),
         ortho_width: None,
+        ..Camera::default()
     };
     (cam, [uint(p, "width").max(1), uint(p, "height").max(1)])
 }

@@ -71,9 +71,12 @@ pub struct RenderArgs {
     /// A graph file (.toml), or one or more volume files / DICOM folders.
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
-    /// Output PNG.
+    /// Output PNG; with --camera-path, a folder for the frames (frame_0000.png, …).
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Render a fly-through: one PNG per frame of this camera path (key cameras, see docs/camera-paths.md).
+    #[arg(long, value_name = "PATH.toml")]
+    pub camera_path: Option<PathBuf>,
     /// Image size, e.g. 512x512 (default: the graph's, or 512x512 for quick look).
     #[arg(long, value_parser = parse_size)]
     pub size: Option<[u32; 2]>,
@@ -318,9 +321,40 @@ fn render_cmd(dirs: &[PathBuf], args: RenderArgs) -> Result<(), String> {
         g.scene.size = s;
     }
     let prepared = renderer.prepare(&g, &reg).map_err(|e| render_error(e, &g))?;
-    let img = renderer.render_image(&prepared, &g, g.scene.size).map_err(|e| render_error(e, &g))?;
+    if let Some(path_file) = &args.camera_path {
+        return render_camera_path(&renderer, &prepared, &g, path_file, &args.output);
+    }
+    let img = renderer.render_view(&prepared, &g, g.scene.size).map_err(|e| render_error(e, &g))?;
     crate::render::save_png(&img, &args.output).map_err(|e| e.to_string())?;
     eprintln!("{}: {}×{} ({})", args.output.display(), img.width(), img.height(), renderer.gpu.describe());
+    Ok(())
+}
+
+/// A fly-through: every frame of the camera path drawn by the one prepared
+/// pipeline (only the `Frame` uniform changes), written as numbered PNGs.
+fn render_camera_path(
+    renderer: &crate::render::Renderer,
+    prepared: &crate::render::Prepared,
+    g: &SceneGraph,
+    path_file: &Path,
+    out: &Path,
+) -> Result<(), String> {
+    let path = crate::graph::camera_path::load(path_file).map_err(|d| {
+        let sources: Vec<(PathBuf, String)> =
+            std::fs::read_to_string(path_file).map(|t| vec![(path_file.to_path_buf(), t)]).unwrap_or_default();
+        d.render(&sources)
+    })?;
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create the frames folder: {e}", out.display()))?;
+    let cameras = path.cameras(&g.camera);
+    let digits = cameras.len().saturating_sub(1).to_string().len().max(4);
+    let mut frame = g.clone();
+    for (i, cam) in cameras.into_iter().enumerate() {
+        frame.camera = cam;
+        let img = renderer.render_view(prepared, &frame, frame.scene.size).map_err(|e| render_error(e, &frame))?;
+        let file = out.join(format!("frame_{i:0digits$}.png"));
+        crate::render::save_png(&img, &file).map_err(|e| e.to_string())?;
+    }
+    eprintln!("{}: {} frames of {}×{} ({})", out.display(), path.frames, g.scene.size[0], g.scene.size[1], renderer.gpu.describe());
     Ok(())
 }
 

@@ -3,7 +3,7 @@
 
 use super::FrameData;
 use crate::graph::{Camera, Projection};
-use glam::{Mat4, Vec2, Vec3};
+use glam::{Mat4, Vec2, Vec3, Vec4};
 
 /// A camera's matrices for an image of a given size.
 pub struct CameraMatrices {
@@ -33,12 +33,19 @@ pub fn camera_matrices(cam: &Camera, size: [u32; 2]) -> CameraMatrices {
     let view = Mat4::look_to_rh(eye, forward, up);
     let aspect = size[0] as f32 / size[1].max(1) as f32;
     let proj = match cam.projection {
-        Projection::Perspective => Mat4::perspective_rh(cam.fov_y.to_radians(), aspect, 1.0, 10_000.0),
+        Projection::Perspective => Mat4::perspective_rh(cam.fov_y.to_radians(), aspect, cam.near, 10_000.0),
         Projection::Orthographic => {
             let hh = cam.ortho_height * 0.5;
             let hw = cam.ortho_width.map_or(hh * aspect, |w| w * 0.5);
             Mat4::orthographic_rh(-hw, hw, -hh, hh, -1000.0, 10_000.0)
         }
+    };
+    // A lens shift moves the image window, not the eye: clip x' = x + s·w,
+    // so every depth shifts by the same s in NDC (an off-axis frustum).
+    let proj = if cam.shift == [0.0; 2] {
+        proj
+    } else {
+        Mat4::from_cols(Vec4::X, Vec4::Y, Vec4::Z, Vec4::new(cam.shift[0], cam.shift[1], 0.0, 1.0)) * proj
     };
     let clip_from_world = proj * view;
     // Rays are unprojected as offsets from the eye (see `camera_ray`): the

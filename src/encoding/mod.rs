@@ -3,7 +3,7 @@
 //! rays ([`camera`]), the `Frame` uniform ([`frame`]), every node's checked
 //! parameters packed by the plan's layout ([`params`]), the
 //! transfer-function atlas ([`tables`]) and precomputed gradients
-//! ([`gradients`]) and the empty-space skipping grids ([`skip`]). The GPU renderer uploads it and the CPU reference reads
+//! ([`gradients`]), the empty-space skipping grids ([`skip`]) and stereo eyes ([`stereo`]). The GPU renderer uploads it and the CPU reference reads
 //! it, so both see exactly the same numbers — which is why these functions
 //! have ground-truth tests of their own. Sits below `render` and
 //! `reference`; never touches wgpu.
@@ -13,6 +13,7 @@ pub mod frame;
 pub mod gradients;
 pub mod params;
 pub mod skip;
+pub mod stereo;
 pub mod tables;
 pub mod texels;
 

@@ -11,6 +11,9 @@
 //! light = [0.3, -1.0, 0.6]          # fixed light direction (world)
 //! jitter = true                     # per-pixel sample offset (no wood-grain rings); false: a + (k + ½)·step
 //! skip = true                       # empty-space skipping (the same image, faster)
+//! stereo = "off"                    # or "side-by-side", "anaglyph" (red left, cyan right)
+//! eye_separation = 64.0             # mm between the stereo eyes
+//! convergence = 600.0               # mm to the zero-parallax plane (optional, else the eye–target distance)
 //!
 //! [camera]
 //! projection = "perspective"        # or "orthographic"
@@ -20,6 +23,10 @@
 //! fov_y = 30.0                      # degrees (perspective)
 //! ortho_height = 250.0              # mm (orthographic)
 //! ortho_width = 197.0               # mm (orthographic; optional, else from the aspect ratio)
+//! near = 1.0                        # mm from the eye to where rays start
+//! shift = [0.0, 0.0]                # lens shift, fractions of the half image (optional)
+//! navigation = "orbit"              # or "fly": the viewer's W/A/S/D and mouse-look
+//! fly_speed = 25.0                  # mm/s (optional, else a tenth of the scene per second)
 //!
 //! [[node]]
 //! id = 1
@@ -38,7 +45,7 @@
 //! saving is deterministic and load → save → load gives an equal graph.
 //! Saves go to a temporary file that is then renamed over the target.
 
-use super::{Camera, Node, NodeSpans, Projection, SceneGraph, SettingSpans, StepUnit};
+use super::{Camera, Navigation, Node, NodeSpans, Projection, SceneGraph, SettingSpans, StepUnit, Stereo, StereoMode};
 use crate::diag::{Code, Diagnostic, Diagnostics};
 use crate::value::Value;
 use serde::Deserialize;
@@ -73,24 +80,8 @@ struct RawNode {
 /// Reads and parses a graph file. Syntax errors fail here; everything else
 /// (unknown kinds, bad values, missing inputs…) is found by `check`.
 pub fn load(path: &Path) -> Result<SceneGraph, Diagnostics> {
-    let max = crate::limits::MAX_GRAPH_FILE_BYTES;
-    if let Ok(meta) = std::fs::metadata(path)
-        && meta.is_file()
-        && meta.len() > max
-    {
-        return Err(one(
-            Code::GraphUnreadable,
-            path,
-            format!("graph file is {} bytes; graph files are at most {max} bytes (16 MiB)", meta.len()),
-        ));
-    }
-    let bytes = std::fs::read(path).map_err(|e| one(Code::GraphUnreadable, path, format!("cannot read graph file: {e}")))?;
-    let text = String::from_utf8(bytes).map_err(|_| one(Code::GraphUnreadable, path, "graph file is not UTF-8 text".into()))?;
+    let text = read_limited(path).map_err(|d| Diagnostics(vec![d]))?;
     parse(path, &text)
-}
-
-fn one(code: Code, path: &Path, msg: String) -> Diagnostics {
-    Diagnostics(vec![Diagnostic::new(code, path, msg)])
 }
 
 /// Parses graph-file text; `path` names it in diagnostics and anchors relative paths.
@@ -254,6 +245,22 @@ fn positive(v: &Value) -> Result<f32, String> {
     }
 }
 
+/// The text of a graph or camera-path file: refused (G001) past
+/// [`crate::limits::MAX_GRAPH_FILE_BYTES`] before it is read, or when it
+/// cannot be read or is not UTF-8.
+pub fn read_limited(path: &Path) -> Result<String, Diagnostic> {
+    let max = crate::limits::MAX_GRAPH_FILE_BYTES;
+    let fail = |m: String| Diagnostic::new(Code::GraphUnreadable, path, m);
+    if let Ok(meta) = std::fs::metadata(path)
+        && meta.is_file()
+        && meta.len() > max
+    {
+        return Err(fail(format!("file is {} bytes; graph files are at most {max} bytes (16 MiB)", meta.len())));
+    }
+    let bytes = std::fs::read(path).map_err(|e| fail(format!("cannot read file: {e}")))?;
+    String::from_utf8(bytes).map_err(|_| fail("file is not UTF-8 text".into()))
+}
+
 /// Sets a scene or camera value by its dotted name (`scene.step`, `camera.eye`).
 pub fn set_setting(g: &mut SceneGraph, name: &str, v: &Value) -> Result<(), String> {
     match name {
@@ -284,6 +291,21 @@ pub fn set_setting(g: &mut SceneGraph, name: &str, v: &Value) -> Result<(), Stri
         "scene.light" => g.scene.light = nonzero(floats::<3>(v)?)?,
         "scene.jitter" => g.scene.jitter = boolean(v)?,
         "scene.skip" => g.scene.skip = boolean(v)?,
+        "scene.stereo" => {
+            g.scene.stereo.mode = match v {
+                Value::Str(s) => StereoMode::ALL.into_iter().find(|m| m.name() == s),
+                _ => None,
+            }
+            .ok_or_else(|| format!("expected \"off\", \"side-by-side\" or \"anaglyph\", found {v}"))?
+        }
+        "scene.eye_separation" => {
+            let s = positive(v)?;
+            if s > crate::limits::MAX_EYE_SEPARATION_MM {
+                return Err(format!("eye_separation must be at most {} mm", crate::limits::MAX_EYE_SEPARATION_MM));
+            }
+            g.scene.stereo.eye_separation = s;
+        }
+        "scene.convergence" => g.scene.stereo.convergence = Some(positive(v)?),
         "camera.projection" => {
             g.camera.projection = match v {
                 Value::Str(s) if s == "perspective" => Projection::Perspective,
@@ -303,6 +325,28 @@ pub fn set_setting(g: &mut SceneGraph, name: &str, v: &Value) -> Result<(), Stri
         }
         "camera.ortho_height" => g.camera.ortho_height = positive(v)?,
         "camera.ortho_width" => g.camera.ortho_width = Some(positive(v)?),
+        "camera.near" => {
+            let n = positive(v)?;
+            if n > crate::limits::MAX_NEAR_MM {
+                return Err(format!("near must be at most {} mm", crate::limits::MAX_NEAR_MM));
+            }
+            g.camera.near = n;
+        }
+        "camera.shift" => {
+            let s = floats::<2>(v)?;
+            if s.iter().any(|x| x.abs() > crate::limits::MAX_LENS_SHIFT) {
+                return Err(format!("shift components must lie in [-{0}, {0}]", crate::limits::MAX_LENS_SHIFT));
+            }
+            g.camera.shift = s;
+        }
+        "camera.navigation" => {
+            g.camera.navigation = match v {
+                Value::Str(s) if s == "orbit" => Navigation::Orbit,
+                Value::Str(s) if s == "fly" => Navigation::Fly,
+                _ => return Err(format!("expected \"orbit\" or \"fly\", found {v}")),
+            }
+        }
+        "camera.fly_speed" => g.camera.fly_speed = Some(positive(v)?),
         _ => return Err(format!("unknown setting `{name}`")),
     }
     Ok(())
@@ -333,6 +377,17 @@ pub fn to_string(g: &SceneGraph) -> String {
     s.push_str(&format!("opacity_unit = {}\n", Value::Float(sc.opacity_unit as f64)));
     s.push_str(&format!("light = {}\n", f3(sc.light)));
     s.push_str(&format!("jitter = {}\nskip = {}\n", sc.jitter, sc.skip));
+    // Stereo keys only where they say something, so mono cases keep their text.
+    if sc.stereo != Stereo::default() {
+        s.push_str(&format!(
+            "stereo = \"{}\"\neye_separation = {}\n",
+            sc.stereo.mode.name(),
+            Value::Float(sc.stereo.eye_separation as f64)
+        ));
+        if let Some(c) = sc.stereo.convergence {
+            s.push_str(&format!("convergence = {}\n", Value::Float(c as f64)));
+        }
+    }
     let c: &Camera = &g.camera;
     s.push_str("\n[camera]\n");
     s.push_str(&format!(
@@ -346,6 +401,18 @@ pub fn to_string(g: &SceneGraph) -> String {
     s.push_str(&format!("fov_y = {}\northo_height = {}\n", Value::Float(c.fov_y as f64), Value::Float(c.ortho_height as f64)));
     if let Some(w) = c.ortho_width {
         s.push_str(&format!("ortho_width = {}\n", Value::Float(w as f64)));
+    }
+    if c.near != 1.0 {
+        s.push_str(&format!("near = {}\n", Value::Float(c.near as f64)));
+    }
+    if c.shift != [0.0; 2] {
+        s.push_str(&format!("shift = {}\n", Value::List(c.shift.iter().map(|x| Value::Float(*x as f64)).collect())));
+    }
+    if c.navigation == Navigation::Fly {
+        s.push_str("navigation = \"fly\"\n");
+    }
+    if let Some(v) = c.fly_speed {
+        s.push_str(&format!("fly_speed = {}\n", Value::Float(v as f64)));
     }
     for n in g.nodes() {
         s.push_str(&format!("\n[[node]]\nid = {}\nkind = {}\n", n.id, Value::Str(n.kind.clone())));

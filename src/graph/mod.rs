@@ -3,6 +3,7 @@
 //! survive edits. Node ids are the ones written in the graph file; new nodes
 //! get the next free id. See [`file`] for the graph file format.
 
+pub mod camera_path;
 pub mod file;
 mod set;
 pub mod template;
@@ -60,6 +61,61 @@ pub enum Projection {
     Orthographic,
 }
 
+/// How `render` and the viewer show the two eyes of a stereo pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StereoMode {
+    /// One image from the camera.
+    #[default]
+    Off,
+    /// The left eye in the left half of the image, the right eye in the
+    /// right half, each half the width (cross-free viewing, 3D displays).
+    SideBySide,
+    /// Red from the left eye, green and blue from the right (red–cyan glasses).
+    Anaglyph,
+}
+
+impl StereoMode {
+    pub const ALL: [StereoMode; 3] = [StereoMode::Off, StereoMode::SideBySide, StereoMode::Anaglyph];
+
+    /// The name the case file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            StereoMode::Off => "off",
+            StereoMode::SideBySide => "side-by-side",
+            StereoMode::Anaglyph => "anaglyph",
+        }
+    }
+}
+
+/// Stereo output: two eyes from parallel-axis asymmetric frusta, drawn by
+/// one compiled pipeline (only the `Frame` uniform differs per eye).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stereo {
+    pub mode: StereoMode,
+    /// Distance between the eyes (mm).
+    pub eye_separation: f32,
+    /// Distance from the eyes to the plane of zero parallax (mm); `None`:
+    /// the camera's eye–target distance, so the target sits on the screen.
+    pub convergence: Option<f32>,
+}
+
+impl Default for Stereo {
+    fn default() -> Self {
+        Stereo { mode: StereoMode::Off, eye_separation: 64.0, convergence: None }
+    }
+}
+
+/// How the viewer's mouse and keys move the camera.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Navigation {
+    /// Drag orbits the eye around the target; the wheel dollies.
+    #[default]
+    Orbit,
+    /// The eye moves (W/A/S/D, arrow keys, Q/E down/up) and drag turns the
+    /// view about the eye (mouse-look): a fly-through, or an endoscope.
+    Fly,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StepUnit {
     Mm,
@@ -89,6 +145,7 @@ pub struct Scene {
     /// skipping, where every stage of the graph allows it). The image is the
     /// same either way; off is for tests that compare the two.
     pub skip: bool,
+    pub stereo: Stereo,
 }
 
 impl Default for Scene {
@@ -102,6 +159,7 @@ impl Default for Scene {
             light: [0.3, -1.0, 0.6],
             jitter: true,
             skip: true,
+            stereo: Stereo::default(),
         }
     }
 }
@@ -120,7 +178,35 @@ pub struct Camera {
     /// Visible width (mm), orthographic only; `None` follows the image's
     /// aspect ratio (set it for voxels that are not square in the view plane).
     pub ortho_width: Option<f32>,
+    /// Distance (mm) from the eye to the near plane, where rays start: an
+    /// eye inside a volume sees what lies beyond it.
+    pub near: f32,
+    /// Lens shift (off-axis projection): the image window moved by this
+    /// fraction of its half width and half height. Stereo eyes use it; 0 is
+    /// a centred view.
+    pub shift: [f32; 2],
+    pub navigation: Navigation,
+    /// Fly-through speed (mm/s); `None`: a tenth of the scene's size per second.
+    pub fly_speed: Option<f32>,
 }
+
+impl Camera {
+    /// The endoscopic preset: a wide view (100°) from an eye that moves
+    /// (fly navigation), rays from 1 mm in front of it.
+    pub fn endoscopic(&self) -> Camera {
+        Camera {
+            projection: Projection::Perspective,
+            fov_y: ENDOSCOPIC_FOV_Y,
+            near: 1.0,
+            shift: [0.0; 2],
+            navigation: Navigation::Fly,
+            ..self.clone()
+        }
+    }
+}
+
+/// The endoscopic preset's vertical field of view (degrees).
+pub const ENDOSCOPIC_FOV_Y: f32 = 100.0;
 
 impl Default for Camera {
     fn default() -> Self {
@@ -132,6 +218,10 @@ impl Default for Camera {
             fov_y: 30.0,
             ortho_height: 250.0,
             ortho_width: None,
+            near: 1.0,
+            shift: [0.0; 2],
+            navigation: Navigation::Orbit,
+            fly_speed: None,
         }
     }
 }

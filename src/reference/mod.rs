@@ -80,6 +80,13 @@ pub fn pick(
     Ok(trace.pick())
 }
 
+/// The registration of a volume through `transforms` (from the volume
+/// outwards): world ← the file's world, the matrix the ray caster samples
+/// the volume through. The viewer's slices resample with it.
+pub fn registration(g: &SceneGraph, reg: &Registry, transforms: &[u32]) -> Result<glam::Mat4, ReferenceError> {
+    scene::registration(g, reg, transforms)
+}
+
 /// The 8-bit image the GPU's unorm target would hold for these colours.
 pub fn to_image(pixels: &[Vec4], size: [u32; 2]) -> image::RgbaImage {
     let mut img = image::RgbaImage::new(size[0], size[1]);

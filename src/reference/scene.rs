@@ -127,12 +127,7 @@ impl Resolver<'_> {
 
     /// Registration: world ← file world, the transforms from the volume outwards.
     fn registration(&self, transforms: &[u32]) -> Result<Mat4> {
-        let mut m = Mat4::IDENTITY;
-        for t in transforms {
-            let (Model::Transform(build), ctx) = self.model(*t)? else { return Err(self.wrong_stage(*t, "transform")) };
-            m = build(&ctx)? * m;
-        }
-        Ok(m)
+        registration(self.g, self.reg, transforms)
     }
 
     fn nearest(&self, volume: u32) -> Result<bool> {
@@ -237,6 +232,26 @@ impl Resolver<'_> {
             input,
         })
     }
+}
+
+/// Registration of `transforms` (from the volume outwards): world ← file
+/// world. Transform nodes read no tables, so no plan is needed.
+pub(super) fn registration(g: &SceneGraph, reg: &Registry, transforms: &[u32]) -> Result<Mat4> {
+    let mut m = Mat4::IDENTITY;
+    for &t in transforms {
+        let kind = g.node(t).map(|n| n.kind.clone()).unwrap_or_default();
+        let build = match modelled(&kind) {
+            Modelled::Present(Model::Transform(build)) => build,
+            Modelled::Present(_) => {
+                return Err(ReferenceError::Inputs { node: t, kind, message: "the plan uses it as a transform node".into() });
+            }
+            Modelled::Missing => return Err(ReferenceError::Unmodelled { node: t, kind }),
+        };
+        let values = encoding::node_params(g, reg, t)?;
+        let ctx = NodeCtx { params: NodeParams { node: t, kind, values }, luts: BTreeMap::new() };
+        m = build(&ctx)? * m;
+    }
+    Ok(m)
 }
 
 impl<'p> Scene<'p> {

@@ -234,6 +234,21 @@ impl Renderer {
         pass.draw(0..3, 0..1);
     }
 
+    /// Renders the graph's view at `size` (`scene.size` for `render`) and
+    /// reads it back: one frame, or with `scene.stereo` both eyes (each drawn
+    /// by the same pipeline with its own `Frame`) composed side by side or as
+    /// an anaglyph.
+    pub fn render_view(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) -> Result<image::RgbaImage, RenderError> {
+        match encoding::stereo::eye_graphs(g, size)? {
+            None => self.render_image(p, g, size),
+            Some([left, right]) => {
+                let l = self.render_image(p, &left, left.scene.size)?;
+                let r = self.render_image(p, &right, right.scene.size)?;
+                Ok(encoding::stereo::compose(g.scene.stereo.mode, &l, &r))
+            }
+        }
+    }
+
     /// Renders one frame of `size` pixels and reads it back.
     pub fn render_image(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) -> Result<image::RgbaImage, RenderError> {
         self.render_image_with(&self.pipelines[p.structure_hash()].pipeline, p, g, size)

@@ -294,7 +294,7 @@ impl Viewer {
         self.core
             .lock()
             .ok()
-            .and_then(|c| if c.own_device { Some(c.own_size) } else { c.target.as_ref().map(|t| t.size) })
+            .and_then(|c| if c.reads_back() { Some(c.own_size) } else { c.target.as_ref().map(|t| t.size) })
             .unwrap_or([0, 0])
     }
     /// Forces a GPU fault in the 3D view's renderer (tests: see
@@ -326,6 +326,10 @@ impl Viewer {
     pub fn slice_rect(&self, axis: Axis) -> egui::Rect {
         self.slice_rects[axis as usize]
     }
+    /// The last resampled slice of `axis` (its image and world mapping).
+    pub fn slice(&self, axis: Axis) -> Option<&Slice> {
+        self.slices[axis as usize].as_ref().map(|(s, _)| s)
+    }
     pub fn error(&self) -> Option<&str> {
         self.error.as_deref()
     }
@@ -343,7 +347,7 @@ impl Viewer {
     pub fn render_image(&self, size: [u32; 2]) -> Result<image::RgbaImage, String> {
         let c = self.core.lock().map_err(|e| e.to_string())?;
         match (&c.prepared, &c.graph) {
-            (Some(p), Some(g)) => c.renderer.render_image(p, g, size).map_err(|e| e.to_string()),
+            (Some(p), Some(g)) => c.renderer.render_view(p, g, size).map_err(|e| e.to_string()),
             _ => Err("nothing loaded".into()),
         }
     }

@@ -45,6 +45,51 @@ pub fn orbit(cam: &mut Camera, dx: f32, dy: f32) {
     cam.up = (rot * up).to_array();
 }
 
+/// Fly-through mouse-look: turns the view about the eye (the target moves,
+/// keeping its distance), horizontal drags about the camera's up axis,
+/// vertical ones about its right axis, as [`orbit`] does about the target.
+pub fn look(cam: &mut Camera, dx: f32, dy: f32) {
+    let (eye, target) = (v3(cam.eye), v3(cam.target));
+    let offset = target - eye;
+    let forward = offset.normalize_or(Vec3::Y);
+    let up = v3(cam.up).normalize_or(Vec3::Z);
+    let right = forward.cross(up).normalize_or(Vec3::X);
+    let up = right.cross(forward);
+    let rot = Quat::from_axis_angle(up, -dx * 0.005) * Quat::from_axis_angle(right, -dy * 0.005);
+    cam.target = (eye + rot * offset).to_array();
+    cam.up = (rot * up).to_array();
+}
+
+/// Fly-through motion: moves eye and target together by `amount` (mm)
+/// along the camera's (right, up, forward) axes.
+pub fn fly(cam: &mut Camera, amount: Vec3) {
+    let (eye, target) = (v3(cam.eye), v3(cam.target));
+    let forward = (target - eye).normalize_or(Vec3::Y);
+    let right = forward.cross(v3(cam.up)).normalize_or(Vec3::X);
+    let up = right.cross(forward);
+    let d = right * amount.x + up * amount.y + forward * amount.z;
+    cam.eye = (eye + d).to_array();
+    cam.target = (target + d).to_array();
+}
+
+/// The (right, up, forward) direction the held keys ask for: W/S or ↑/↓
+/// forward and back, A/D or ←/→ left and right, E/Q up and down.
+pub fn fly_keys(down: &std::collections::HashSet<egui::Key>) -> Vec3 {
+    use egui::Key;
+    let axis =
+        |plus: &[Key], minus: &[Key]| (plus.iter().any(|k| down.contains(k)) as i32 - minus.iter().any(|k| down.contains(k)) as i32) as f32;
+    Vec3::new(
+        axis(&[Key::D, Key::ArrowRight], &[Key::A, Key::ArrowLeft]),
+        axis(&[Key::E], &[Key::Q]),
+        axis(&[Key::W, Key::ArrowUp], &[Key::S, Key::ArrowDown]),
+    )
+}
+
+/// Fly speed (mm/s): the camera's, else a tenth of the scene's diagonal per second.
+pub fn fly_speed(cam: &Camera, scene_diagonal_mm: f32) -> f32 {
+    cam.fly_speed.unwrap_or(0.1 * scene_diagonal_mm.max(10.0))
+}
+
 /// Millimetres per pixel at the target's depth, for a view `height_px` tall.
 fn mm_per_px(cam: &Camera, height_px: f32) -> f32 {
     let h = match cam.projection {

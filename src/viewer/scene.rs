@@ -56,6 +56,15 @@ pub fn chains(g: &SceneGraph, reg: &Registry) -> Vec<Chain> {
     out
 }
 
+/// The chain's registration, world ← the volume file's world: its
+/// `transform` nodes from the volume outwards, as the oracle (and so the ray
+/// caster) composes them. Identity without transforms, and for parameters
+/// `check` refuses (the 3D view shows the error then).
+pub fn registration(g: &SceneGraph, reg: &Registry, ch: &Chain) -> glam::DMat4 {
+    let transforms: Vec<u32> = ch.nodes.iter().copied().filter(|id| stage_of(g, reg, *id) == Some(Stage::Transform)).collect();
+    crate::reference::registration(g, reg, &transforms).map_or(glam::DMat4::IDENTITY, |m| m.as_dmat4())
+}
+
 /// A parameter's value: the node's, else the kind's default.
 pub fn param(g: &SceneGraph, reg: &Registry, id: u32, name: &str) -> Option<Value> {
     let n = g.node(id)?;

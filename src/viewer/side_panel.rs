@@ -90,10 +90,13 @@ impl Viewer {
         }
         if g.camera.projection == crate::graph::Projection::Perspective {
             let mut fov = g.camera.fov_y;
-            if ui.add(egui::Slider::new(&mut fov, 5.0..=90.0).text("fov_y")).changed() {
+            if ui.add(egui::Slider::new(&mut fov, 5.0..=120.0).text("fov_y")).changed() {
                 g.camera.fov_y = fov;
                 self.edited = true;
             }
+        }
+        if camera_and_stereo(ui, &mut g) {
+            self.edited = true;
         }
         self.graph = Some(g);
     }
@@ -135,4 +138,65 @@ impl Viewer {
         }
         changed && scene::set_param(g, seg.node, &seg.param, Value::List(entries))
     }
+}
+
+/// Navigation (orbit / fly, the endoscopic preset) and stereo output; all of
+/// it camera and scene settings, so an edit writes a uniform and is saved
+/// with the case. Returns whether one changed.
+fn camera_and_stereo(ui: &mut egui::Ui, g: &mut SceneGraph) -> bool {
+    use crate::graph::{Navigation, Projection, StereoMode};
+    let mut changed = false;
+    ui.horizontal(|ui| {
+        ui.label("navigation");
+        for (nav, name, tip) in [
+            (Navigation::Orbit, "orbit", "drag orbits the target, the wheel dollies"),
+            (Navigation::Fly, "fly", "W/A/S/D or arrows move the eye, Q/E down/up, drag looks around"),
+        ] {
+            if ui.selectable_label(g.camera.navigation == nav, name).on_hover_text(tip).clicked() && g.camera.navigation != nav {
+                g.camera.navigation = nav;
+                changed = true;
+            }
+        }
+        if ui
+            .button("endoscopic")
+            .on_hover_text(format!("fly navigation, a {}° view, rays from 1 mm in front of the eye", crate::graph::ENDOSCOPIC_FOV_Y))
+            .clicked()
+        {
+            g.camera = g.camera.endoscopic();
+            changed = true;
+        }
+    });
+    if g.camera.navigation == Navigation::Fly {
+        let mut speed = g.camera.fly_speed.unwrap_or(0.0);
+        if ui.add(egui::Slider::new(&mut speed, 0.0..=500.0).text("fly speed (mm/s, 0: auto)")).changed() {
+            g.camera.fly_speed = (speed > 0.0).then_some(speed);
+            changed = true;
+        }
+    }
+    if g.camera.projection == Projection::Perspective {
+        let mut near = g.camera.near;
+        if ui.add(egui::Slider::new(&mut near, 0.1..=200.0).logarithmic(true).text("near (mm)")).changed() {
+            g.camera.near = near;
+            changed = true;
+        }
+        ui.horizontal(|ui| {
+            ui.label("stereo");
+            for mode in StereoMode::ALL {
+                if ui.selectable_label(g.scene.stereo.mode == mode, mode.name()).clicked() && g.scene.stereo.mode != mode {
+                    g.scene.stereo.mode = mode;
+                    changed = true;
+                }
+            }
+        });
+        if g.scene.stereo.mode != StereoMode::Off {
+            let st = &mut g.scene.stereo;
+            changed |= ui.add(egui::Slider::new(&mut st.eye_separation, 1.0..=200.0).text("eye separation (mm)")).changed();
+            let mut c = crate::encoding::stereo::convergence(&g.camera, st.convergence);
+            if ui.add(egui::Slider::new(&mut c, 10.0..=2000.0).logarithmic(true).text("convergence (mm)")).changed() {
+                st.convergence = Some(c);
+                changed = true;
+            }
+        }
+    }
+    changed
 }

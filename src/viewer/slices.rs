@@ -13,7 +13,7 @@
 
 use crate::registry::presets::TfPoint;
 use crate::volume::Volume;
-use glam::{DVec3, DVec4};
+use glam::{DMat4, DVec3, DVec4};
 use std::sync::Arc;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,6 +56,15 @@ pub struct Layer {
     /// A label map's colours instead of a window and table: the voxel's
     /// label, looked up here (labels not listed are not drawn).
     pub labels: Option<Vec<LabelColour>>,
+    /// Registration: world ← the file's world (identity without `transform` nodes).
+    pub registration: DMat4,
+}
+
+impl Layer {
+    /// voxel ← world through the registration.
+    pub fn voxel_from_world(&self) -> DMat4 {
+        self.volume.world_to_voxel() * self.registration.inverse()
+    }
 }
 
 /// The colour a range of labels is drawn in; `rgba[3]` is its opacity over
@@ -77,11 +86,21 @@ fn label_colour(colours: &[LabelColour], label: f32) -> Option<[f32; 4]> {
     colours.iter().find(|c| (c.lo..=c.hi).contains(&l)).map(|c| c.rgba)
 }
 
-/// The world box every volume fits in.
+/// The world box every volume fits in (as its file places it).
 pub fn bounds(vols: &[Arc<Volume>]) -> (DVec3, DVec3) {
+    registered_bounds(vols.iter().map(|v| (v.as_ref(), DMat4::IDENTITY)))
+}
+
+/// The world box every layer fits in, through its registration.
+pub fn layer_bounds(layers: &[Layer]) -> (DVec3, DVec3) {
+    registered_bounds(layers.iter().map(|l| (l.volume.as_ref(), l.registration)))
+}
+
+/// The world box the volumes fit in, each through its registration (world ← file world).
+pub fn registered_bounds<'a>(vols: impl Iterator<Item = (&'a Volume, DMat4)>) -> (DVec3, DVec3) {
     let mut lo = DVec3::splat(f64::INFINITY);
     let mut hi = DVec3::splat(f64::NEG_INFINITY);
-    for v in vols {
+    for (v, registration) in vols {
         for c in 0..8 {
             let ijk = DVec4::new(
                 if c & 1 == 0 { -0.5 } else { v.dims[0] as f64 - 0.5 },
@@ -89,7 +108,7 @@ pub fn bounds(vols: &[Arc<Volume>]) -> (DVec3, DVec3) {
                 if c & 4 == 0 { -0.5 } else { v.dims[2] as f64 - 0.5 },
                 1.0,
             );
-            let w = (v.affine * ijk).truncate();
+            let w = (registration * v.affine * ijk).truncate();
             lo = lo.min(w);
             hi = hi.max(w);
         }
@@ -126,7 +145,7 @@ impl Slice {
 }
 
 /// Volume `v`'s value at world point `p` (nearest voxel; none outside).
-pub(crate) fn sample(v: &Volume, w2v: &glam::DMat4, p: DVec3) -> Option<f32> {
+pub(crate) fn sample(v: &Volume, w2v: &DMat4, p: DVec3) -> Option<f32> {
     let ijk = w2v.transform_point3(p);
     let (i, j, k) = (ijk.x.round(), ijk.y.round(), ijk.z.round());
     if i < 0.0 || j < 0.0 || k < 0.0 || i >= v.dims[0] as f64 || j >= v.dims[1] as f64 || k >= v.dims[2] as f64 {
@@ -152,7 +171,7 @@ pub fn resample(layers: &[Layer], axis: Axis, center: DVec3, box_: (DVec3, DVec3
     let w = (((umax - umin) / mm_per_px).ceil() as usize).clamp(1, 1024);
     let h = (((vmax - vmin) / mm_per_px).ceil() as usize).clamp(1, 1024);
     let origin = u * umin + v * vmin + n * n.dot(center);
-    let w2v: Vec<glam::DMat4> = layers.iter().map(|l| l.volume.world_to_voxel()).collect();
+    let w2v: Vec<DMat4> = layers.iter().map(Layer::voxel_from_world).collect();
     let luts: Vec<Option<Vec<[f32; 4]>>> =
         layers.iter().map(|l| l.tf.as_ref().map(|p| crate::registry::presets::rasterize(p, 256))).collect();
     let mut pixels = vec![egui::Color32::BLACK; w * h];
@@ -235,7 +254,8 @@ mod tests {
             (Axis::Sagittal, Box::new(|p: DVec3| p.y as f32), "left", "right"),
         ] {
             let v = volume(f);
-            let layers = [Layer { volume: v.clone(), window: (0.0, 8.0), tf: None, visible: true, labels: None }];
+            let layers =
+                [Layer { volume: v.clone(), window: (0.0, 8.0), tf: None, visible: true, labels: None, registration: DMat4::IDENTITY }];
             let s = resample(&layers, axis, DVec3::ZERO, bounds(&[v]), 1.0);
             assert_eq!(s.image.size, [9, 9]);
             let at = |w: &str| match w {
@@ -271,8 +291,8 @@ mod tests {
         let colours =
             vec![LabelColour { lo: 2, hi: 2, rgba: [1.0, 0.0, 0.0, 0.5] }, LabelColour { lo: 5, hi: 8, rgba: [0.0, 0.0, 1.0, 1.0] }];
         let layers = [
-            Layer { volume: base.clone(), window: (4.0, 8.0), tf: None, visible: true, labels: None },
-            Layer { volume: labels, window: (0.0, 1.0), tf: None, visible: true, labels: Some(colours) },
+            Layer { volume: base.clone(), window: (4.0, 8.0), tf: None, visible: true, labels: None, registration: DMat4::IDENTITY },
+            Layer { volume: labels, window: (0.0, 1.0), tf: None, visible: true, labels: Some(colours), registration: DMat4::IDENTITY },
         ];
         let s = resample(&layers, Axis::Axial, DVec3::ZERO, bounds(&[base]), 1.0);
         let px = |x: usize| s.image.pixels[4 * s.image.size[0] + x];

@@ -9,9 +9,7 @@ use super::scene;
 use super::slices::{self, Axis};
 use super::widgets::wheel;
 use crate::value::Value;
-use crate::volume::Volume;
 use glam::DVec3;
-use std::sync::Arc;
 
 impl Viewer {
     fn slice_layers(&self) -> Vec<slices::Layer> {
@@ -19,6 +17,7 @@ impl Viewer {
         let mut out = Vec::new();
         for ch in scene::chains(g, &self.reg) {
             let Some(v) = self.loaded_volume(g, ch.volume) else { continue };
+            let registration = scene::registration(g, &self.reg, &ch);
             // A label map: its objects' anatomy below, its objects' colours over it.
             if let Some(seg) = scene::segmented(g, &self.reg, &ch) {
                 // In grey with the volume's own window (its modality's, else its
@@ -27,10 +26,10 @@ impl Viewer {
                     && let Some(volume) = self.loaded_volume(g, node)
                 {
                     let window = scene::volume_window(g, &self.reg, node, volume.value_range());
-                    out.push(slices::Layer { volume, window, tf: None, visible: true, labels: None });
+                    out.push(slices::Layer { volume, window, tf: None, visible: true, labels: None, registration });
                 }
                 let labels = Some(seg.label_colours(&self.reg));
-                out.push(slices::Layer { volume: v, window: (0.0, 1.0), tf: None, visible: true, labels });
+                out.push(slices::Layer { volume: v, window: (0.0, 1.0), tf: None, visible: true, labels, registration });
                 continue;
             }
             let visible = ch.lut1d.is_none_or(|l| !self.hidden_opacity.contains_key(&l));
@@ -40,6 +39,7 @@ impl Viewer {
                 volume: v,
                 visible,
                 labels: None,
+                registration,
             });
         }
         out
@@ -71,15 +71,14 @@ impl Viewer {
         let key = if ai == 0 {
             let parts: Vec<String> = layers
                 .iter()
-                .map(|l| format!("{}{:?}{:?}{}{:?}", l.volume.source.display(), l.window, l.tf, l.visible, l.labels))
+                .map(|l| format!("{}{:?}{:?}{}{:?}{:?}", l.volume.source.display(), l.window, l.tf, l.visible, l.labels, l.registration))
                 .collect();
             format!("{:?}{parts:?}", self.crosshair)
         } else {
             String::new()
         };
         if ai == 0 && key != self.slice_key {
-            let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.volume.clone()).collect();
-            let b = slices::bounds(&vols);
+            let b = slices::layer_bounds(&layers);
             for (k, a) in Axis::ALL.into_iter().enumerate() {
                 if layers.is_empty() {
                     self.slices[k] = None;

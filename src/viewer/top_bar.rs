@@ -68,8 +68,11 @@ impl Viewer {
                 })
                 .collect()
         });
+        // Flying, W/A/S/D move the eye (view3d_ui): the letters are not views then.
+        let flying = self.graph.as_ref().is_some_and(|g| g.camera.navigation == crate::graph::Navigation::Fly);
         for k in pressed {
             let v = match k {
+                _ if flying => None,
                 egui::Key::A => Some(StdView::Anterior),
                 egui::Key::P => Some(StdView::Posterior),
                 egui::Key::L => Some(StdView::Left),
@@ -85,6 +88,13 @@ impl Viewer {
                 self.reset_view();
             }
         }
+    }
+
+    /// The diagonal (mm) of the box every loaded volume fits in: the scale of fly speeds.
+    pub(super) fn scene_diagonal(&self) -> f32 {
+        let vols: Vec<Arc<Volume>> = self.volumes.values().cloned().collect();
+        let (lo, hi) = slices::bounds(&vols);
+        (hi - lo).length() as f32
     }
 
     pub(super) fn standard_view(&mut self, v: StdView) {

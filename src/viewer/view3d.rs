@@ -42,14 +42,21 @@ impl Core {
         Core { renderer, prepared: None, graph: None, reg, target: None, dirty: true, drawn: 0, own_device: false, own_size: [0, 0] }
     }
 
-    /// On a device of its own: draws the frame if it is due and returns it.
+    /// Whether frames are read back and shown as an egui image
+    /// ([`Core::draw_own`]) rather than drawn into `target`: on a device of
+    /// its own, and for stereo (two eyes composed into one image).
+    pub fn reads_back(&self) -> bool {
+        self.own_device || self.graph.as_ref().is_some_and(|g| g.scene.stereo.mode != crate::graph::StereoMode::Off)
+    }
+
+    /// Read back ([`Core::reads_back`]): draws the frame if it is due and returns it.
     pub fn draw_own(&mut self, size: [u32; 2]) -> Option<Result<image::RgbaImage, crate::render::RenderError>> {
         if self.own_size != size {
             self.own_size = size;
             self.dirty = true;
         }
         let (true, Some(p), Some(g)) = (self.dirty, &self.prepared, &self.graph) else { return None };
-        let frame = self.renderer.render_image(p, g, size);
+        let frame = self.renderer.render_view(p, g, size);
         if frame.is_ok() {
             self.drawn += 1;
             self.dirty = false;

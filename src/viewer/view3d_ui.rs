@@ -34,11 +34,25 @@ impl Viewer {
             return;
         }
         // Interaction on the graph's camera.
+        let diagonal = self.scene_diagonal();
         if let Some(g) = self.graph.as_mut() {
             let d = resp.drag_delta();
             let shift = ui.input(|i| i.modifiers.shift);
+            let fly = g.camera.navigation == crate::graph::Navigation::Fly;
+            let speed = camera::fly_speed(&g.camera, diagonal);
+            if fly && (resp.hovered() || resp.dragged()) && !ui.ctx().egui_wants_keyboard_input() {
+                let motion = ui.input(|i| camera::fly_keys(&i.keys_down) * i.stable_dt.min(0.1));
+                if motion != glam::Vec3::ZERO {
+                    camera::fly(&mut g.camera, motion * speed);
+                    self.edited = true;
+                    // Keep moving while the key is held.
+                    ui.ctx().request_repaint();
+                }
+            }
             if d != egui::Vec2::ZERO {
-                if resp.dragged_by(egui::PointerButton::Primary) && !shift {
+                if fly && resp.dragged_by(egui::PointerButton::Primary) && !shift {
+                    camera::look(&mut g.camera, d.x, d.y);
+                } else if resp.dragged_by(egui::PointerButton::Primary) && !shift {
                     camera::orbit(&mut g.camera, d.x, d.y);
                 } else {
                     camera::pan(&mut g.camera, d.x, d.y, rect.height());
@@ -47,7 +61,11 @@ impl Viewer {
             }
             if resp.hovered() {
                 let s = wheel(ui);
-                if s != 0.0 {
+                if s != 0.0 && fly {
+                    // The wheel moves along the view in fly mode (a dolly would move the target too).
+                    camera::fly(&mut g.camera, glam::Vec3::Z * s * 0.002 * speed);
+                    self.edited = true;
+                } else if s != 0.0 {
                     camera::zoom(&mut g.camera, (-s * 0.002).exp());
                     self.edited = true;
                 }
@@ -80,7 +98,7 @@ impl Viewer {
         }
         let size = [((w * scale).round() as u32).max(8), ((h * scale).round() as u32).max(8)];
         let mut need_callback = false;
-        let own = self.core.lock().is_ok_and(|c| c.own_device);
+        let own = self.core.lock().is_ok_and(|c| c.reads_back());
         if own {
             let frame = self.core.lock().ok().and_then(|mut c| c.draw_own(size));
             match frame {
@@ -249,13 +267,15 @@ impl Viewer {
             let Some(v) = self.loaded_volume(g, ch.volume) else { continue };
             let (Some(l), Some(tf)) = (ch.lut1d, scene::tf_points(g, &self.reg, ch)) else { continue };
             let op = scene::param_f64(g, &self.reg, l, "opacity").unwrap_or(1.0) as f32;
-            layers.push((v.clone(), v.world_to_voxel(), scene::window(g, &self.reg, ch, v.value_range()), tf, op));
+            let registration = scene::registration(g, &self.reg, ch);
+            let w2v = v.world_to_voxel() * registration.inverse();
+            layers.push((v.clone(), w2v, scene::window(g, &self.reg, ch, v.value_range()), tf, op, registration));
         }
         let vols: Vec<Arc<Volume>> = layers.iter().map(|l| l.0.clone()).collect();
         if vols.is_empty() {
             return None;
         }
-        let (lo, hi) = slices::bounds(&vols);
+        let (lo, hi) = slices::registered_bounds(layers.iter().map(|l| (l.0.as_ref(), l.5)));
         let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
         let f = {
             let core = self.core.lock().ok()?;
@@ -285,7 +305,7 @@ impl Viewer {
         let mut t = t0;
         while t < t1 {
             let pt = o + d * t;
-            for (v, w2v, (c, w), tf, op) in &layers {
+            for (v, w2v, (c, w), tf, op, _) in &layers {
                 let Some(val) = slices::sample(v, w2v, pt) else { continue };
                 let x = ((val as f64 - c) / w + 0.5).clamp(0.0, 1.0) as f32;
                 let alpha = crate::registry::presets::eval_tf(tf, x)[3] * op;

@@ -229,6 +229,37 @@ fn load_save_load_round_trips_every_graph() {
     }
 }
 
+/// Stereo, near plane, lens shift and fly navigation are saved with the
+/// case (and only where they differ from the defaults, so mono cases keep
+/// their text).
+#[test]
+fn stereo_and_fly_settings_round_trip() {
+    let base = graph_file::load(&rel(Path::new("graphs/demo.toml"))).unwrap();
+    assert!(!graph_file::to_string(&base).contains("stereo"), "a mono case writes no stereo keys");
+    let mut g = base.clone();
+    g.scene.stereo =
+        volgraph::graph::Stereo { mode: volgraph::graph::StereoMode::Anaglyph, eye_separation: 42.5, convergence: Some(310.0) };
+    g.camera = g.camera.endoscopic();
+    g.camera.shift = [0.25, -0.5];
+    g.camera.fly_speed = Some(12.0);
+    let text = graph_file::to_string(&g);
+    for key in [
+        "stereo = \"anaglyph\"",
+        "eye_separation = 42.5",
+        "convergence = 310.0",
+        "navigation = \"fly\"",
+        "fly_speed = 12.0",
+        "shift = [0.25, -0.5]",
+        "fov_y = 100.0",
+    ] {
+        assert!(text.contains(key), "`{key}` not saved:\n{text}");
+    }
+    let again = graph_file::parse(&g.path, &text).unwrap();
+    assert_eq!(again.scene, g.scene);
+    assert_eq!(again.camera, g.camera);
+    assert_eq!(graph_file::to_string(&again), text);
+}
+
 #[test]
 fn every_broken_graph_gives_its_expected_diagnostics() {
     let reg = registry();

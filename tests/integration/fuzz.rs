@@ -622,7 +622,8 @@ impl<'a> Builder<'a> {
         if self.t.chance(50) {
             s.push_str("[scene]\n");
             s.push_str(&format!("size = [{}, {}]\n", 1 + self.t.below(512), 1 + self.t.below(512)));
-            s.push_str(&format!("step = {}\n", num(self.t.range(0.01, 4.0))));
+            // At least the smallest step `check` accepts (1/64 voxel).
+            s.push_str(&format!("step = {}\n", num(self.t.range(0.02, 4.0))));
             s.push_str(&format!("step_unit = {}\n", quote(self.t.pick(&["mm", "voxel"]))));
             s.push_str(&format!("opacity_unit = {}\n", num(self.t.range(0.1, 10.0))));
         }
@@ -631,6 +632,9 @@ impl<'a> Builder<'a> {
             s.push_str(&format!("projection = {}\n", quote(self.t.pick(&["perspective", "orthographic"]))));
             s.push_str(&format!("eye = [{}, -400.0, {}]\n", num(self.t.range(-600.0, 600.0)), num(self.t.range(-600.0, 600.0))));
             s.push_str(&format!("fov_y = {}\n", num(self.t.range(1.0, 170.0))));
+            s.push_str(&format!("near = {}\n", num(self.t.range(0.1, 100.0))));
+            s.push_str(&format!("shift = [{}, {}]\n", num(self.t.range(-2.0, 2.0)), num(self.t.range(-2.0, 2.0))));
+            s.push_str(&format!("navigation = {}\n", quote(self.t.pick(&["orbit", "fly"]))));
         }
         s
     }

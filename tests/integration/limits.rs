@@ -343,3 +343,40 @@ fn batch_jobs() {
     let e = volgraph::cli::Cli::try_parse_from(args(MAX_BATCH_JOBS + 1)).expect_err("--jobs past the limit parsed");
     assert!(e.to_string().contains(&format!("1..={MAX_BATCH_JOBS}")), "{e}");
 }
+
+/// `case` with `camera` lines in a `[camera]` table.
+fn camera_case(camera: &str) -> String {
+    case("", "classify.lut1d", "").replacen("[[node]]", &format!("[camera]\n{camera}\n\n[[node]]"), 1)
+}
+
+#[test]
+fn stereo_separation_near_and_lens_shift() {
+    accepted(&case(&format!("stereo = \"side-by-side\"\neye_separation = {MAX_EYE_SEPARATION_MM}"), "classify.lut1d", ""));
+    refused(
+        &case(&format!("eye_separation = {}", MAX_EYE_SEPARATION_MM + 1.0), "classify.lut1d", ""),
+        Code::BadSetting,
+        &format!("at most {MAX_EYE_SEPARATION_MM} mm"),
+        None,
+    );
+    accepted(&camera_case(&format!("near = {MAX_NEAR_MM}")));
+    refused(&camera_case(&format!("near = {}", MAX_NEAR_MM + 1.0)), Code::BadSetting, &format!("at most {MAX_NEAR_MM} mm"), None);
+    accepted(&camera_case(&format!("shift = [{MAX_LENS_SHIFT}, -{MAX_LENS_SHIFT}]")));
+    refused(&camera_case(&format!("shift = [0.0, {}]", MAX_LENS_SHIFT + 0.5)), Code::BadSetting, "shift components must lie in", None);
+}
+
+#[test]
+fn camera_path_frames_and_keys() {
+    use volgraph::graph::camera_path;
+    let key = "[[key]]\neye = [0.0, -100.0, 0.0]\ntarget = [0.0, 0.0, 0.0]\n";
+    let file = root().join("graphs/path.toml");
+    let parse = |frames: u32, keys: usize| camera_path::parse(&file, &format!("frames = {frames}\n{}", key.repeat(keys)));
+    assert_eq!(parse(MAX_PATH_FRAMES, MAX_PATH_KEYS).expect("at both limits").keys.len(), MAX_PATH_KEYS);
+    for (d, says) in [
+        (parse(MAX_PATH_FRAMES + 1, 1).expect_err("frames past the limit"), format!("from 1 to {MAX_PATH_FRAMES}")),
+        (parse(1, MAX_PATH_KEYS + 1).expect_err("keys past the limit"), format!("at most {MAX_PATH_KEYS} keys")),
+    ] {
+        let hit = d.iter().find(|x| x.message.contains(&says)).unwrap_or_else(|| panic!("no `{says}` in\n{}", d.render(&[])));
+        assert_eq!((hit.code, &hit.file), (Code::BadSetting, &file));
+        assert!(hit.span.is_some());
+    }
+}

@@ -13,6 +13,7 @@ mod autotf;
 mod avm_nodes;
 mod batch;
 mod bench_against;
+mod camera;
 mod cli;
 mod clipped_peeling;
 mod compile;

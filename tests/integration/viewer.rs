@@ -845,3 +845,158 @@ fn running_out_of_gpu_memory_keeps_the_last_image_and_says_why() {
     common::keep(&after, "viewer_after_oom.png");
     assert!(differing(&before, &after) > 20, "the tube case did not replace the blob");
 }
+
+/// Fly navigation: held W moves eye and target forward together at the fly
+/// speed (mm/s × the frame's dt), the view direction kept; A does not jump
+/// to the anterior view; a drag turns the view about the eye (the eye stays).
+#[test]
+fn fly_navigation_moves_the_eye_and_looks_around() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(mut h) = harness_on(blob_source(dir.path())) else { return };
+    h.state_mut().edit(|g, _| {
+        g.camera.navigation = volgraph::graph::Navigation::Fly;
+        g.camera.fly_speed = Some(50.0);
+    });
+    settle(&mut h);
+    let cam0 = h.state().graph().unwrap().camera.clone();
+    let v = |a: [f32; 3]| glam::Vec3::from(a);
+    let forward = (v(cam0.target) - v(cam0.eye)).normalize();
+    let c = h.state().view3d_rect().center();
+    h.hover_at(c);
+    h.step();
+    h.key_down(egui::Key::W);
+    for _ in 0..5 {
+        h.step();
+    }
+    h.key_up(egui::Key::W);
+    h.step();
+    let cam1 = h.state().graph().unwrap().camera.clone();
+    let moved = v(cam1.eye) - v(cam0.eye);
+    // Each frame moves 50 mm/s × 0.1 s = 5 mm.
+    let along = moved.dot(forward);
+    assert!((10.0..=35.0).contains(&along) && (along / 5.0 - (along / 5.0).round()).abs() < 1e-3, "moved {along} mm forward");
+    assert!((moved - forward * along).length() < 1e-3, "moved off the view axis: {moved}");
+    assert!((v(cam1.target) - v(cam0.target) - moved).length() < 1e-3, "the target moved with the eye");
+    // A (strafe left) is not the anterior view while flying.
+    h.key_press(egui::Key::A);
+    h.step();
+    let cam2 = h.state().graph().unwrap().camera.clone();
+    let d = (v(cam2.target) - v(cam2.eye)).normalize();
+    assert!((d - forward).length() < 1e-5, "A changed the view direction");
+    assert!((v(cam2.eye) - v(cam1.eye)).dot(forward).abs() < 1e-3, "A moved along the view");
+    // Mouse-look: the eye stays, the view turns.
+    h.drag_at(c);
+    h.step();
+    for k in 1..=4 {
+        h.hover_at(c + egui::vec2(10.0 * k as f32, 0.0));
+        h.step();
+    }
+    h.drop_at(c + egui::vec2(40.0, 0.0));
+    h.step();
+    let cam3 = h.state().graph().unwrap().camera.clone();
+    assert!((v(cam3.eye) - v(cam2.eye)).length() < 1e-3, "mouse-look moved the eye");
+    let turned = (v(cam3.target) - v(cam3.eye)).normalize();
+    assert!(turned.dot(d) < 0.99, "the drag did not turn the view");
+    assert!(((v(cam3.target) - v(cam3.eye)).length() - (v(cam2.target) - v(cam2.eye)).length()).abs() < 1e-2);
+}
+
+/// Stereo in the viewer: the 3D view shows both eyes (read back through
+/// the same pipeline), exactly the image `render` draws of the case.
+#[test]
+fn the_viewer_shows_the_stereo_pair() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(mut h) = harness_on(blob_source(dir.path())) else { return };
+    let builds = h.state().pipeline_builds();
+    h.state_mut().edit(|g, _| g.scene.stereo.mode = volgraph::graph::StereoMode::SideBySide);
+    settle(&mut h);
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    assert_eq!(h.state().pipeline_builds(), builds, "stereo builds no pipeline");
+    let size = h.state().render_size();
+    let shown = h.state().render_image(size).unwrap();
+    let (w, hh) = shown.dimensions();
+    let left = image::imageops::crop_imm(&shown, 0, 0, w / 2, hh).to_image();
+    let right = image::imageops::crop_imm(&shown, w / 2, 0, w / 2, hh).to_image();
+    assert!(distinct(&left) > 8 && distinct(&right) > 8, "both eyes show the blob");
+    assert!(differing(&left, &right) > 0, "the eyes see the blob from two places");
+    let g = h.state().graph().unwrap().clone();
+    let mut r = common::renderer().unwrap();
+    let p = r.prepare(&g, h.state().registry()).unwrap();
+    assert_eq!(common::max_diff(&shown, &r.render_view(&p, &g, size).unwrap()), 0, "the viewer's pair is render's");
+    let on_screen = view3d(&mut h);
+    common::keep(&on_screen, "viewer_stereo.png");
+    assert!(distinct(&on_screen) > 8, "the pair is on screen");
+}
+
+/// Registered slices: a volume moved by a `transform` (rotated 30° about z
+/// and about x, translated) shows its bright cube at the same world point
+/// in the 3D pick and in all three slices through the crosshair; where the
+/// file alone would put it, the slices are dark.
+#[test]
+fn slices_resample_through_the_registration_as_the_3d_view_does() {
+    let dir = tempfile::tempdir().unwrap();
+    // A 5 mm bright cube at file-world (6, −5, 4) in a dark 40³ volume.
+    let spot = glam::DVec3::new(6.0, -5.0, 4.0);
+    let mut p = volgraph::phantom::Phantom::centred([40, 40, 40], [1.0; 3]);
+    p.fill(|w, _| if (w - spot).abs().max_element() <= 2.5 { 1.0 } else { 0.0 });
+    p.write_nifti(&dir.path().join("spot.nii")).unwrap();
+    let (rotate, translate) = ([20.0f32, 0.0, 30.0], [9.0f32, 4.0, -7.0]);
+    let text = common::G::new(64, "perspective", [0.0, -150.0, 0.0], [0.0, 0.0, 1.0], "")
+        .node(1, "volume", "", "file = \"spot.nii\"")
+        .node(2, "transform", "in = 1", &format!("rotate = {rotate:?}, translate = {translate:?}"))
+        .node(3, "classify.lut1d", "in = 2", "tf = \"gray\", window_center = 0.5, window_width = 0.2")
+        .node(4, "combine.linear", "in = [3]", "")
+        .node(5, "composite.front_to_back", "in = 4", "")
+        .text;
+    std::fs::write(dir.path().join("registered.toml"), text).unwrap();
+    let Some(mut h) = harness_on(Source::Graph(dir.path().join("registered.toml"))) else { return };
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    // Where the registration puts the cube: T · Rz · Ry · Rx · p (the transform node's definition).
+    let r = glam::Vec3::from(rotate).as_dvec3() * (std::f64::consts::PI / 180.0);
+    let registration = glam::DMat4::from_translation(glam::Vec3::from(translate).as_dvec3())
+        * glam::DMat4::from_rotation_z(r.z)
+        * glam::DMat4::from_rotation_y(r.y)
+        * glam::DMat4::from_rotation_x(r.x);
+    let world = registration.transform_point3(spot);
+    // Double-click the cube's projection in the 3D view: the pick lands on its surface.
+    let g = h.state().graph().unwrap().clone();
+    let rect = h.state().view3d_rect();
+    let m = volgraph::encoding::camera_matrices(&g.camera, [rect.width() as u32, rect.height() as u32]).clip_from_world;
+    let clip = m * world.as_vec3().extend(1.0);
+    let ndc = clip.truncate() / clip.w;
+    let pos = egui::pos2(rect.left() + (ndc.x * 0.5 + 0.5) * rect.width(), rect.top() + (0.5 - ndc.y * 0.5) * rect.height());
+    double_click(&mut h, pos);
+    settle(&mut h);
+    let picked = h.state().crosshair();
+    assert!(h.state().status().starts_with("picked"), "{}", h.state().status());
+    assert!(picked.distance(world) < 5.0, "picked {picked:?}, the registered cube is at {world:?}");
+    // Every slice through the crosshair shows the cube there: bright pixels
+    // near the pick, and each bright pixel is a point of the registered cube
+    // (mapped back through the registration, it lies in the file's cube).
+    let _ = h.render();
+    h.step();
+    let back = registration.inverse();
+    for axis in Axis::ALL {
+        let s = h.state().slice(axis).unwrap_or_else(|| panic!("no {axis:?} slice"));
+        let [w, hh] = s.image.size;
+        let (mut near_pick, mut bright, mut near_file_spot) = (0, 0, 0);
+        for y in 0..hh {
+            for x in 0..w {
+                if s.image.pixels[y * w + x].r() < 200 {
+                    continue;
+                }
+                bright += 1;
+                let p = s.world([x as f64 + 0.5, y as f64 + 0.5], picked);
+                let in_file = back.transform_point3(p);
+                assert!(
+                    (in_file - spot).abs().max_element() <= 2.5 + 1.0,
+                    "{axis:?}: bright at {p:?}, which is {in_file:?} in the file: not the cube"
+                );
+                near_pick += (p.distance(picked) < 3.0) as usize;
+                near_file_spot += (p.distance(spot) < 3.0) as usize;
+            }
+        }
+        eprintln!("{axis:?}: {bright} bright pixels, {near_pick} within 3 mm of the pick");
+        assert!(near_pick > 0, "{axis:?}: the slice is dark around the picked point");
+        assert_eq!(near_file_spot, 0, "{axis:?}: bright where the file alone puts the cube");
+    }
+}
