@@ -215,9 +215,32 @@ impl Prepared {
     }
 }
 
+/// A ray-casting pipeline built away from a renderer (on a worker thread:
+/// wgpu devices are shared across threads), for [`Renderer::adopt`].
+pub struct BuiltPipeline {
+    hash: String,
+    cached: CachedPipeline,
+}
+
+impl BuiltPipeline {
+    /// Builds the pipeline of `compiled` on `device`, touching no renderer:
+    /// the costly part of a structural edit (200–300 ms on lavapipe), which
+    /// the viewer runs on a worker so that the UI thread only adopts it.
+    pub fn build(device: &wgpu::Device, compiled: &Compiled) -> Result<BuiltPipeline, RenderError> {
+        Ok(BuiltPipeline { hash: compiled.plan.structure_hash.clone(), cached: raycast::build_pipeline(device, compiled)? })
+    }
+
+    /// The structure hash it draws.
+    pub fn structure_hash(&self) -> &str {
+        &self.hash
+    }
+}
+
 pub struct Renderer {
     pub gpu: Gpu,
     pipelines: BTreeMap<String, CachedPipeline>,
+    /// Of `builds`, those built elsewhere ([`BuiltPipeline`]) and adopted.
+    adopted: u64,
     textures: TextureCache,
     pub volumes: VolumeCache,
     brick_ranges: skip::RangeCache,
@@ -240,8 +263,36 @@ impl Renderer {
             volumes: VolumeCache::default(),
             brick_ranges: skip::RangeCache::default(),
             builds: 0,
+            adopted: 0,
             budget: None,
         }
+    }
+
+    /// Whether a pipeline for `structure_hash` is cached (a prepare of that
+    /// structure builds none).
+    pub fn has_pipeline(&self, structure_hash: &str) -> bool {
+        self.pipelines.contains_key(structure_hash)
+    }
+
+    /// Takes a pipeline built elsewhere into the cache, so that preparing
+    /// its structure builds nothing (counted in [`Renderer::pipeline_builds`]
+    /// and [`Renderer::adopted_builds`]). One for a cached structure is dropped.
+    pub fn adopt(&mut self, built: BuiltPipeline) {
+        if let std::collections::btree_map::Entry::Vacant(e) = self.pipelines.entry(built.hash) {
+            e.insert(built.cached);
+            self.builds += 1;
+            self.adopted += 1;
+        }
+    }
+
+    /// The structure hashes of the cached pipelines.
+    pub fn pipeline_hashes(&self) -> Vec<String> {
+        self.pipelines.keys().cloned().collect()
+    }
+
+    /// How many of [`Renderer::pipeline_builds`] were built elsewhere and adopted.
+    pub fn adopted_builds(&self) -> u64 {
+        self.adopted
     }
 
     /// How many image pipelines (the structure-keyed cache) have been built

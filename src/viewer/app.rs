@@ -14,7 +14,7 @@ use crate::diag::Diagnostics;
 use crate::graph::{Camera, SceneGraph, file as graph_file};
 use crate::quicklook::QuickLook;
 use crate::registry::{ParamType, Registry};
-use crate::render::{Gpu, Renderer};
+use crate::render::{BuiltPipeline, Gpu, Renderer};
 use crate::value::Value;
 use crate::volume::Volume;
 use glam::DVec3;
@@ -78,13 +78,38 @@ impl Default for ViewerOptions {
     }
 }
 
-/// A graph with its volumes, loaded off the UI thread.
+/// A graph with its volumes, loaded off the UI thread, and its pipeline
+/// built there (`None` where it does not compile: installing says why).
 pub(super) struct Loaded {
     graph: SceneGraph,
     volumes: Vec<(PathBuf, Arc<Volume>)>,
+    pipeline: Option<BuiltPipeline>,
 }
 
-fn load(source: &Source, reg: &Registry) -> Result<Loaded, String> {
+/// What a worker gives the UI thread for a structural edit: the volume files
+/// the new structure reads that were not loaded yet, and its pipeline unless
+/// one was cached. Installing them is a few map inserts; the prepare that
+/// follows on the UI thread only creates buffers and bind groups.
+pub(super) struct Ready {
+    volumes: Vec<(PathBuf, Arc<Volume>)>,
+    pipeline: Option<BuiltPipeline>,
+}
+
+/// Why a worker's job failed: the graph's problems, or a file or GPU error.
+pub(super) enum JobError {
+    Graph(Diagnostics),
+    Other(String),
+}
+
+/// The pipeline of a loaded case, built on `device` off the UI thread;
+/// `None` where `g` does not compile or the build fails (the UI thread's
+/// prepare then reports why).
+fn build_off_thread(g: &SceneGraph, reg: &Registry, device: &wgpu::Device) -> Option<BuiltPipeline> {
+    let compiled = crate::compile::compile(g, reg).ok()?;
+    BuiltPipeline::build(device, &compiled).ok()
+}
+
+fn load(source: &Source, reg: &Registry, device: &wgpu::Device) -> Result<Loaded, String> {
     let (graph, mut volumes) = match source {
         Source::Graph(p) => {
             let g = graph_file::load(p).map_err(|d| d.render(&[]))?;
@@ -111,11 +136,52 @@ fn load(source: &Source, reg: &Registry) -> Result<Loaded, String> {
             }
         }
     }
-    Ok(Loaded { graph, volumes })
+    // A new viewer caches nothing yet; one that opens a second case may
+    // have this structure, then adopting the build is a no-op.
+    let pipeline = build_off_thread(&graph, reg, device);
+    Ok(Loaded { graph, volumes, pipeline })
 }
 
-/// A structural edit being checked and compiled off the UI thread.
-type CompileJob = (SceneGraph, Receiver<Result<(), Diagnostics>>);
+/// A pick being cast off the UI thread: its number (only the latest one
+/// asked for is applied), where it was asked, and its result to come.
+pub(super) struct PickJob {
+    pub(super) seq: u64,
+    pub(super) pos: egui::Pos2,
+    pub(super) rect: egui::Rect,
+    pub(super) rx: Receiver<Result<Option<glam::Vec3>, String>>,
+}
+
+/// A structural edit being checked, compiled, given its new volume files
+/// and its pipeline off the UI thread.
+type CompileJob = (SceneGraph, Receiver<Result<Ready, JobError>>);
+
+/// A structural edit's work off the UI thread: check, compile, load the
+/// volume files the renderer does not hold (`loaded`), build the pipeline
+/// unless `hashes` has it.
+fn prepare_off_thread(
+    g: &SceneGraph,
+    reg: &Registry,
+    device: &wgpu::Device,
+    loaded: &std::collections::BTreeSet<PathBuf>,
+    hashes: &[String],
+) -> Result<Ready, JobError> {
+    crate::check::check(g, reg).map_err(JobError::Graph)?;
+    let compiled = crate::compile::compile(g, reg).map_err(JobError::Graph)?;
+    let mut volumes = Vec::new();
+    for slot in &compiled.plan.volumes {
+        let path = g.resolve_path(&slot.file);
+        if !loaded.contains(&path) && !volumes.iter().any(|(p, _)| *p == path) {
+            let v = crate::volume::load(&path).map_err(|e| JobError::Other(format!("node {}: {e}", slot.node)))?;
+            volumes.push((path, Arc::new(v)));
+        }
+    }
+    let pipeline = if hashes.contains(&compiled.plan.structure_hash) {
+        None
+    } else {
+        Some(BuiltPipeline::build(device, &compiled).map_err(|e| JobError::Other(e.to_string()))?)
+    };
+    Ok(Ready { volumes, pipeline })
+}
 
 pub(super) enum Shot {
     None,
@@ -184,6 +250,13 @@ pub struct Viewer {
     pub(super) own_tex: Option<egui::TextureHandle>,
     /// Device losses recovered from.
     pub(super) recoveries: u32,
+    /// The pick being cast, the one waiting for it (the latest asked for
+    /// meanwhile), the number of the latest asked for, and how many results
+    /// came too late to show.
+    pub(super) pick_job: Option<PickJob>,
+    pub(super) pick_wanted: Option<(egui::Pos2, egui::Rect, u64)>,
+    pub(super) pick_seq: u64,
+    pub(super) picks_dropped: u64,
 }
 
 impl Viewer {
@@ -239,6 +312,10 @@ impl Viewer {
             polygon_draft: None,
             own_tex: None,
             recoveries: 0,
+            pick_job: None,
+            pick_wanted: None,
+            pick_seq: 0,
+            picks_dropped: 0,
         };
         v.open(source);
         v
@@ -248,12 +325,13 @@ impl Viewer {
     pub fn open(&mut self, source: Source) {
         let (tx, rx) = channel();
         let reg = self.reg.clone();
+        let Ok(device) = self.core.lock().map(|c| c.renderer.gpu.device.clone()) else { return };
         let what = match &source {
             Source::Graph(p) => p.display().to_string(),
             Source::Files(f, _) => f.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
         };
         std::thread::spawn(move || {
-            let _ = tx.send(load(&source, &reg));
+            let _ = tx.send(load(&source, &reg, &device));
         });
         self.loading = Some((what, rx));
     }
@@ -265,7 +343,23 @@ impl Viewer {
     }
     /// Loading, compiling, or a 3D frame still to draw.
     pub fn is_busy(&self) -> bool {
-        self.loading.is_some() || self.compile.is_some() || self.core.lock().is_ok_and(|c| c.dirty && c.prepared.is_some())
+        self.loading.is_some()
+            || self.compile.is_some()
+            || self.is_picking()
+            || self.core.lock().is_ok_and(|c| c.dirty && c.prepared.is_some())
+    }
+    /// A pick is being cast (or waits for the one being cast).
+    pub fn is_picking(&self) -> bool {
+        self.pick_job.is_some() || self.pick_wanted.is_some()
+    }
+    /// Pick results dropped because a newer pick was asked for meanwhile.
+    pub fn picks_dropped(&self) -> u64 {
+        self.picks_dropped
+    }
+    /// Of [`Viewer::pipeline_builds`], those built on a worker thread and
+    /// adopted (all of them, unless a build failed there and was retried here).
+    pub fn adopted_builds(&self) -> u64 {
+        self.core.lock().map(|c| c.renderer.adopted_builds()).unwrap_or(0)
     }
     pub fn graph(&self) -> Option<&SceneGraph> {
         self.graph.as_ref()
@@ -380,6 +474,9 @@ impl Viewer {
         if let Ok(mut c) = self.core.lock() {
             for (p, v) in &l.volumes {
                 c.renderer.volumes.insert(p.clone(), v.clone());
+            }
+            if let Some(built) = l.pipeline {
+                c.renderer.adopt(built);
             }
         }
         self.volumes = l.volumes.into_iter().collect();
@@ -588,9 +685,15 @@ impl Viewer {
             let (tx, rx) = channel();
             let reg = self.reg.clone();
             let gc = g.clone();
+            // What the renderer has, so the worker loads and builds only what is new.
+            let Ok((device, loaded, hashes)) = self.core.lock().map(|c| {
+                let hashes: Vec<String> = c.renderer.pipeline_hashes();
+                (c.renderer.gpu.device.clone(), c.renderer.volumes.paths(), hashes)
+            }) else {
+                return;
+            };
             std::thread::spawn(move || {
-                let r = crate::check::check(&gc, &reg).and_then(|_| crate::compile::compile(&gc, &reg).map(|_| ()));
-                let _ = tx.send(r);
+                let _ = tx.send(prepare_off_thread(&gc, &reg, &device, &loaded, &hashes));
             });
             self.compile = Some((g, rx));
             self.pending_key = Some(key);
@@ -614,14 +717,25 @@ impl Viewer {
             self.compile = None;
             self.pending_key = None;
             match r {
-                Ok(()) => {
-                    // Compiled: the pipeline build is all that is left (the
-                    // latest model, which may have new parameter values).
+                Ok(ready) => {
+                    // Compiled, its volumes loaded and its pipeline built:
+                    // adopting them is all that is left on this thread, then
+                    // a prepare of the latest model (which may have new
+                    // parameter values) that builds nothing.
+                    if let Ok(mut c) = self.core.lock() {
+                        for (p, v) in ready.volumes {
+                            c.renderer.volumes.insert(p, v);
+                        }
+                        if let Some(built) = ready.pipeline {
+                            c.renderer.adopt(built);
+                        }
+                    }
                     let latest = self.graph.clone().unwrap_or(g);
                     self.sync_now(latest);
                     self.edited = true;
                 }
-                Err(d) => self.report_diags(&d),
+                Err(JobError::Graph(d)) => self.report_diags(&d),
+                Err(JobError::Other(e)) => self.error = Some(e),
             }
         }
     }
@@ -634,6 +748,7 @@ impl Viewer {
         let dt = ui.ctx().input(|i| i.unstable_dt) * 1000.0;
         self.frame_ms = if self.frame_ms == 0.0 { dt } else { self.frame_ms * 0.8 + dt * 0.2 };
         self.poll_background();
+        self.poll_pick();
         // GPU errors the renderer's sink caught while drawing (instead of a panic).
         if let Some(Err(e)) = self.core.lock().ok().map(|c| c.renderer.gpu.take_errors()) {
             self.error = Some(e.to_string());
@@ -663,7 +778,7 @@ impl Viewer {
         self.apply_edits(now);
 
         let interacting = now - self.last_interaction < 0.3;
-        if interacting || self.loading.is_some() || self.compile.is_some() {
+        if interacting || self.loading.is_some() || self.compile.is_some() || self.is_picking() {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(50));
         }
         if self.opts.screenshot.is_some() && !self.shot_done {

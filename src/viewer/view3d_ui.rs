@@ -227,8 +227,22 @@ impl Viewer {
     /// peeling, segmented objects, lenses), at the view's full size in
     /// points. The crosshair, the focus point (`control.point`) and the
     /// probe's and lens's centres move there.
-    fn pick(&mut self, pos: egui::Pos2, rect: egui::Rect) {
-        let Some(g) = self.graph.as_ref() else { return };
+    pub(super) fn pick(&mut self, pos: egui::Pos2, rect: egui::Rect) {
+        self.pick_seq += 1;
+        if self.pick_job.is_some() {
+            // One pick at a time: this one starts when the running one ends
+            // (whose result is then dropped: the pointer moved on). A newer
+            // request replaces this one; none queue up.
+            self.pick_wanted = Some((pos, rect, self.pick_seq));
+            return;
+        }
+        self.start_pick(pos, rect, self.pick_seq);
+    }
+
+    /// Casts the pick's ray on a worker (the CPU reference, 50–90 ms on the
+    /// shipped cases): the UI thread keeps drawing meanwhile.
+    fn start_pick(&mut self, pos: egui::Pos2, rect: egui::Rect, seq: u64) {
+        let Some(g) = self.graph.clone() else { return };
         let size = [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32];
         let pixel = [(pos.x - rect.left()).max(0.0) as u32, (pos.y - rect.top()).max(0.0) as u32];
         let (plan, vols) = {
@@ -236,8 +250,38 @@ impl Viewer {
             let Some(p) = core.prepared.as_ref() else { return };
             (p.plan().clone(), p.volumes.clone())
         };
-        let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
-        match crate::reference::pick(g, &self.reg, &plan, &refs, size, pixel) {
+        let reg = self.reg.clone();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
+            let r = crate::reference::pick(&g, &reg, &plan, &refs, size, pixel).map_err(|e| e.to_string());
+            let _ = tx.send(r);
+        });
+        self.pick_job = Some(super::app::PickJob { seq, pos, rect, rx });
+    }
+
+    /// Applies a finished pick if it is still the latest one asked for, and
+    /// starts the one waiting, if any.
+    pub(super) fn poll_pick(&mut self) {
+        let Some(job) = self.pick_job.as_ref() else { return };
+        let r = match job.rx.try_recv() {
+            Ok(r) => r,
+            Err(std::sync::mpsc::TryRecvError::Empty) => return,
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => Err("the pick's worker stopped".into()),
+        };
+        let Some(job) = self.pick_job.take() else { return };
+        if job.seq == self.pick_seq {
+            self.apply_pick(r, job.pos, job.rect);
+        } else {
+            self.picks_dropped += 1;
+        }
+        if let Some((pos, rect, seq)) = self.pick_wanted.take() {
+            self.start_pick(pos, rect, seq);
+        }
+    }
+
+    fn apply_pick(&mut self, r: Result<Option<glam::Vec3>, String>, pos: egui::Pos2, rect: egui::Rect) {
+        match r {
             Ok(Some(p)) => {
                 let p = p.as_dvec3();
                 self.set_focus(p);

@@ -173,6 +173,7 @@ fn viewer_drag_slider_and_node_editor() {
         press(&mut h, c, egui::PointerButton::Primary, false);
         h.step();
     }
+    wait_for_picks(&mut h);
     let picked = h.state().crosshair();
     assert!(picked.distance(before_pick) > 5.0, "double-click picked a surface point: {picked:?} ({})", h.state().status());
     h.get_by_label("A").click();
@@ -323,6 +324,7 @@ fn viewer_probe_follows_the_pointer_with_shift() {
         last_pos = c + egui::vec2(4.0 * k as f32, 2.0 * k as f32);
         h.event(egui::Event::PointerMoved(last_pos));
         h.step();
+        wait_for_picks(&mut h);
         let now = centre(&h);
         assert_ne!(trail.last().unwrap(), &now, "move {k}: the probe did not follow the pointer ({})", h.state().status());
         trail.push(now);
@@ -590,7 +592,8 @@ fn the_object_list_hides_an_object_without_a_pipeline() {
     );
 }
 
-/// Two clicks a step apart at `pos`: a double-click.
+/// Two clicks a step apart at `pos`: a double-click, and the pick it asks
+/// for (cast on a worker) applied.
 fn double_click(h: &mut Harness<'static, Viewer>, pos: egui::Pos2) {
     h.hover_at(pos);
     h.step();
@@ -599,6 +602,18 @@ fn double_click(h: &mut Harness<'static, Viewer>, pos: egui::Pos2) {
             h.event(egui::Event::PointerButton { pos, button: egui::PointerButton::Primary, pressed, modifiers: egui::Modifiers::NONE });
         }
         h.step();
+    }
+    wait_for_picks(h);
+}
+
+/// Steps until no pick is being cast (each result is applied at the start
+/// of a frame after it arrives).
+fn wait_for_picks(h: &mut Harness<'static, Viewer>) {
+    let start = std::time::Instant::now();
+    while h.state().is_picking() {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        h.step();
+        assert!(start.elapsed().as_secs() < 60, "a pick did not finish");
     }
 }
 
@@ -999,4 +1014,67 @@ fn slices_resample_through_the_registration_as_the_3d_view_does() {
         assert!(near_pick > 0, "{axis:?}: the slice is dark around the picked point");
         assert_eq!(near_file_spot, 0, "{axis:?}: bright where the file alone puts the cube");
     }
+}
+
+/// Nothing heavy on the UI thread. A structural edit returns at once and
+/// the last good pipeline keeps drawing (its image unchanged) while a
+/// worker checks, compiles and builds; the pipeline the UI thread then
+/// uses was built there (adopted, none built here). A pick is cast on a
+/// worker: the frame that asks for it returns before it is applied, and
+/// of picks asked for faster than they finish only the latest is shown.
+#[test]
+fn structural_edits_and_picks_run_off_the_ui_thread() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(mut h) = harness_on(blob_source(dir.path())) else { return };
+    assert_eq!(h.state().adopted_builds(), h.state().pipeline_builds(), "the loaded case's pipeline was built on the loading thread");
+    let (builds, hash) = (h.state().pipeline_builds(), h.state().structure_hash());
+    let before = h.state().render_image([48, 48]).unwrap();
+    h.state_mut().edit(|g, _| g.node_mut(4).unwrap().kind = "composite.mip".into());
+    // Adoption happens only at the start of a later frame: right after the
+    // edit the old pipeline is the one drawing, whatever the worker's speed.
+    assert!(h.state().is_busy(), "the structural edit is being built");
+    assert_eq!(h.state().structure_hash(), hash, "the edit waited for its build");
+    assert_eq!(common::max_diff(&before, &h.state().render_image([48, 48]).unwrap()), 0, "the last good image stays on screen");
+    let mut frames_during_build = 0;
+    let start = std::time::Instant::now();
+    while h.state().is_busy() {
+        h.step();
+        let _ = h.render();
+        frames_during_build += 1;
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        assert!(start.elapsed().as_secs() < 120, "the edit did not finish: {:?}", h.state().error());
+    }
+    assert!(frames_during_build >= 1, "no UI frame came while the edit was built");
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    assert_ne!(h.state().structure_hash(), hash, "the new structure draws");
+    assert_eq!(h.state().pipeline_builds(), builds + 1);
+    assert_eq!(h.state().adopted_builds(), h.state().pipeline_builds(), "a pipeline was built on the UI thread");
+    eprintln!("{frames_during_build} UI frames while the edit was checked, compiled and built");
+
+    // Picks: two asked for in successive frames (Shift + move), without waiting.
+    let rect = h.state().view3d_rect();
+    let (a, b) = (rect.center(), rect.center() + egui::vec2(6.0, -4.0));
+    h.hover_at(a - egui::vec2(4.0, 0.0));
+    h.step();
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::SHIFT));
+    h.event(egui::Event::PointerMoved(a));
+    h.step();
+    assert!(h.state().is_picking(), "the pick runs after the frame that asked for it");
+    assert!(!h.state().status().starts_with("picked"), "the frame waited for its pick");
+    h.event(egui::Event::PointerMoved(b));
+    h.step();
+    wait_for_picks(&mut h);
+    h.event(egui::Event::ModifiersChanged(egui::Modifiers::NONE));
+    h.step();
+    // What shows is the pick at b, the latest asked for.
+    let g = h.state().graph().unwrap().clone();
+    let reg = common::registry();
+    let mut r = common::renderer().unwrap();
+    let p = r.prepare(&g, &reg).unwrap();
+    let vols: Vec<&volgraph::volume::Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
+    let size = [rect.width() as u32, rect.height() as u32];
+    let pixel = [(b.x - rect.left()) as u32, (b.y - rect.top()) as u32];
+    let at_b = volgraph::reference::pick(&g, &reg, p.plan(), &vols, size, pixel).unwrap().expect("the blob under b");
+    assert!(h.state().crosshair().as_vec3().distance(at_b) < 1e-3, "the crosshair {:?} is not b's pick {at_b:?}", h.state().crosshair());
+    eprintln!("picks dropped as stale: {}", h.state().picks_dropped());
 }
