@@ -6,11 +6,14 @@
 #   fuzz/run.sh run TARGET [RUNS] [SECS]  fuzz one target until RUNS executions or SECS
 #                                         seconds (defaults 1000000 and 1800), then print
 #                                         one summary line: executions, seconds, edges
+#                                         (TIMEOUT=N: the per-input hang limit, default 1 s;
+#                                         raise it on a machine that is busy with other work,
+#                                         where a starved process misses 1 s of wall time)
 #   fuzz/run.sh smoke [SECS]              build and run every target for about SECS seconds in
 #                                         all (default 56; fixed seed and input counts); exits 0 with a message when
 #                                         the nightly toolchain or cargo-fuzz is missing
 #
-# Every run: a crash, a hang (-timeout=1: more than 1 s on one input) or one
+# Every run: a crash, a hang (-timeout=1: more than 1 s on one input; see TIMEOUT) or one
 # allocation over 1 GiB (-malloc_limit_mb=1024) stops it with the input in
 # fuzz/artifacts/TARGET/. Replay one with
 #   cargo test --test integration fuzz_regressions
@@ -22,7 +25,7 @@ TARGETS=(graph case_roundtrip param_value node_folder nifti nrrd dicom)
 
 options() {
     local t=$1
-    local common=(-timeout=1 -rss_limit_mb=2048 -malloc_limit_mb=1024 -print_final_stats=1)
+    local common=(-timeout="${TIMEOUT:-1}" -rss_limit_mb=2048 -malloc_limit_mb=1024 -print_final_stats=1)
     case $t in
         graph | case_roundtrip | param_value) echo "${common[*]} -max_len=65536 -dict=fuzz/dict/graph.dict" ;;
         node_folder) echo "${common[*]} -max_len=65536 -dict=fuzz/dict/node.dict" ;;
@@ -79,10 +82,11 @@ run() {
         echo "fuzz $t: FAILED after $((SECONDS - start)) s (log: $log, input: fuzz/artifacts/$t/)"
         return 1
     fi
-    local execs edges
+    local execs edges slowest
+    slowest=$(grep -a -o 'stat::slowest_unit_time_sec: *[0-9]*' "$log" | grep -o '[0-9]*$' | tail -n1 || true)
     execs=$(grep -a -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' | tail -n1 || true)
     edges=$(grep -a -o 'cov: [0-9]*' "$log" | tail -n1 | grep -o '[0-9]*' || true)
-    echo "fuzz $t: ${execs:-?} executions in $((SECONDS - start)) s, ${edges:-?} edges, corpus $(ls "fuzz/corpus/$t" | wc -l) inputs, no crash, hang or allocation over 1 GiB"
+    echo "fuzz $t: ${execs:-?} executions in $((SECONDS - start)) s, ${edges:-?} edges, corpus $(ls "fuzz/corpus/$t" | wc -l) inputs, slowest input ${slowest:-?} s, no crash, hang or allocation over 1 GiB"
 }
 
 case ${1:-} in
@@ -110,7 +114,7 @@ case ${1:-} in
         exit $failed
         ;;
     *)
-        sed -n '2,18p' "$0"
+        sed -n '2,21p' "$0"
         exit 2
         ;;
 esac

@@ -1198,6 +1198,14 @@ fn nrrd_broken_files() {
         ("vec.nrrd", with(&["sizes: 1 1 1", "space: RAS", "space directions: (1,0) (0,1,0) (0,0,1)"], &[0; 2]), "3 components"),
         ("flat.nrrd", with(&["sizes: 1 1 1", "space: RAS", "space directions: (1,0,0) (1,0,0) (0,0,1)"], &[0; 2]), "degenerate"),
         ("space.nrrd", with(&["sizes: 1 1 1", "space: right-up-forward"], &[0; 2]), "right-up-forward"),
+        // Found by the nrrd fuzz target: a vector field whose text is not
+        // ASCII where "none" would be (it sliced a character in half).
+        ("nonascii.nrrd", with(&["sizes: 1 1 1", "space: RAS", "space origin: iF0Ш)"], &[0; 2]), "expected \"(x,y,z)\" or \"none\""),
+        (
+            "nonascii2.nrrd",
+            with(&["sizes: 1 1 1", "space: RAS", "space directions: (1,0,0) (0,1,0) nonШ"], &[0; 2]),
+            "expected \"(x,y,z)\" or \"none\"",
+        ),
         (
             "gz_corrupt.nrrd",
             {

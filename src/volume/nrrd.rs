@@ -122,7 +122,8 @@ fn parse_vectors(s: &str) -> Result<Vec<Option<Vec<f64>>>, String> {
                 .collect();
             out.push(Some(v?));
             rest = after[end + 1..].trim_start();
-        } else if rest.len() >= 4 && rest[..4].eq_ignore_ascii_case("none") {
+        } else if rest.as_bytes().get(..4).is_some_and(|w| w.eq_ignore_ascii_case(b"none")) {
+            // Compared as bytes: text that is not ASCII must not be sliced mid-character.
             out.push(None);
             rest = rest[4..].trim_start();
         } else {
