@@ -20,6 +20,15 @@ pub struct ViewArgs {
     /// Longest side (pixels) of a still 3D frame; lower is faster on software Vulkan.
     #[arg(long, default_value_t = 256)]
     pub max_res: u32,
+    /// With --screenshot: once loaded, play this interaction and print the UI-thread time per frame (p50, p95)
+    #[arg(long, value_enum, requires = "screenshot")]
+    pub script: Option<crate::viewer::script::Interaction>,
+    /// Frames the --script interaction is played for.
+    #[arg(long, default_value_t = 60)]
+    pub script_frames: u32,
+    /// Pixels the 3D view may draw per UI frame, fixed (default: learned from frame times, about 33 ms a frame); a huge value draws every frame whole
+    #[arg(long, value_name = "PIXELS")]
+    pub frame_budget: Option<u32>,
     #[command(flatten)]
     pub quick: QuickArgs,
 }
@@ -59,6 +68,8 @@ pub fn run(dirs: &[PathBuf], args: ViewArgs) -> Result<(), String> {
         max_res: args.max_res.clamp(8, 4096),
         screenshot: args.screenshot.clone(),
         frames: args.frames,
+        script: args.script.map(|i| (i, args.script_frames.clamp(2, 100_000))),
+        frame_budget_px: args.frame_budget,
         ..Default::default()
     };
     crate::viewer::run(reg, source, opts, [args.window_size[0] as f32, args.window_size[1] as f32])

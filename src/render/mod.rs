@@ -87,6 +87,14 @@ impl From<Diagnostic> for RenderError {
     }
 }
 
+/// Reads a [`TARGET_FORMAT`] texture back (the viewer's shown frame, for tests).
+pub fn read_rgba(gpu: &Gpu, texture: &wgpu::Texture) -> Result<image::RgbaImage, RenderError> {
+    let size = texture.size();
+    let encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read rgba") });
+    let bytes = resources::read_texture(gpu, encoder, texture, 4 * size.width, size.height, "read rgba")?;
+    image::RgbaImage::from_raw(size.width, size.height, bytes).ok_or_else(|| RenderError::Gpu("readback size mismatch".into()))
+}
+
 /// Encodes `img` as PNG and writes it atomically (temporary file, then rename).
 pub fn save_png(img: &image::RgbaImage, path: &std::path::Path) -> Result<(), RenderError> {
     let fail = |message: String| RenderError::Write { path: path.to_path_buf(), message };

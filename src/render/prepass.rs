@@ -78,6 +78,26 @@ impl Renderer {
         targets.as_ref().and_then(|t| t.bind_group.clone())
     }
 
+    /// For a later band of a frame ([`Renderer::draw_rows`]): the bind group
+    /// of the pre-pass textures its first band drew at `size`, or, where
+    /// there are none at that size, the pre-passes recorded now.
+    pub(super) fn prepass_bind_group(
+        &self,
+        cached: &CachedPipeline,
+        p: &Prepared,
+        encoder: &mut wgpu::CommandEncoder,
+        size: [u32; 2],
+    ) -> Option<wgpu::BindGroup> {
+        let drawn = {
+            let targets = p.pass_targets.lock().unwrap_or_else(|e| e.into_inner());
+            targets.as_ref().filter(|t| t.size == size).map(|t| t.bind_group.clone())
+        };
+        match drawn {
+            Some(bind_group) => bind_group,
+            None => self.record_prepasses(cached, p, encoder, size),
+        }
+    }
+
     /// Pre-pass textures of `size` pixels and the bind group showing them.
     fn pass_targets(&self, cached: &CachedPipeline, size: [u32; 2]) -> PassTargets {
         let device = &self.gpu.device;

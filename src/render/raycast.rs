@@ -194,11 +194,30 @@ impl Renderer {
 
     /// Records the ray-casting pass into `view` (a TARGET_FORMAT texture of `size`).
     pub fn draw(&self, p: &Prepared, g: &SceneGraph, encoder: &mut wgpu::CommandEncoder, view: &wgpu::TextureView, size: [u32; 2]) {
-        self.draw_with(&self.pipelines[p.structure_hash()].pipeline, p, g, encoder, view, size);
+        self.draw_with(&self.pipelines[p.structure_hash()].pipeline, p, g, encoder, view, size, None);
+    }
+
+    /// Records the ray-casting pass for rows `rows` of the frame only (a
+    /// scissor): the rest of `view` keeps what it holds. The pixels drawn are
+    /// exactly those a whole frame has there — each pixel's ray depends on
+    /// its own position only — so a frame drawn band by band over several
+    /// submissions equals one drawn at once. Pre-passes (which fill their
+    /// textures for the whole frame) run with the first band, `rows.start == 0`.
+    pub fn draw_rows(
+        &self,
+        p: &Prepared,
+        g: &SceneGraph,
+        encoder: &mut wgpu::CommandEncoder,
+        view: &wgpu::TextureView,
+        size: [u32; 2],
+        rows: std::ops::Range<u32>,
+    ) {
+        self.draw_with(&self.pipelines[p.structure_hash()].pipeline, p, g, encoder, view, size, Some(rows));
     }
 
     /// The ray-casting pass with any pipeline compatible with `p`'s bind
-    /// groups, after the pre-passes it reads.
+    /// groups, after the pre-passes it reads; `rows`: only those rows.
+    #[allow(clippy::too_many_arguments)]
     fn draw_with(
         &self,
         pipeline: &wgpu::RenderPipeline,
@@ -207,17 +226,22 @@ impl Renderer {
         encoder: &mut wgpu::CommandEncoder,
         view: &wgpu::TextureView,
         size: [u32; 2],
+        rows: Option<std::ops::Range<u32>>,
     ) {
         self.write_frame(p, g, size);
         let cached = &self.pipelines[p.structure_hash()];
-        let pass_textures = self.record_prepasses(cached, p, encoder, size);
+        let first_band = rows.as_ref().is_none_or(|r| r.start == 0);
+        let pass_textures =
+            if first_band { self.record_prepasses(cached, p, encoder, size) } else { self.prepass_bind_group(cached, p, encoder, size) };
+        // A band keeps the rows other bands drew.
+        let load = if rows.is_some() { wgpu::LoadOp::Load } else { wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT) };
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("raycast"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
                 view,
                 depth_slice: None,
                 resolve_target: None,
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+                ops: wgpu::Operations { load, store: wgpu::StoreOp::Store },
             })],
             depth_stencil_attachment: None,
             timestamp_writes: None,
@@ -225,6 +249,10 @@ impl Renderer {
             multiview_mask: None,
         });
         pass.set_pipeline(pipeline);
+        if let Some(r) = rows {
+            let (y0, y1) = (r.start.min(size[1]), r.end.min(size[1]));
+            pass.set_scissor_rect(0, y0, size[0], y1.saturating_sub(y0));
+        }
         for (i, bg) in p.bind_groups.iter().enumerate() {
             pass.set_bind_group(i as u32, bg, &[]);
         }
@@ -252,6 +280,42 @@ impl Renderer {
     /// Renders one frame of `size` pixels and reads it back.
     pub fn render_image(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) -> Result<image::RgbaImage, RenderError> {
         self.render_image_with(&self.pipelines[p.structure_hash()].pipeline, p, g, size)
+    }
+
+    /// One frame drawn as the viewer refines a still frame: in bands of
+    /// `band_rows` rows ([`Renderer::draw_rows`]), each its own submission,
+    /// then read back. It equals [`Renderer::render_image`] (tested).
+    pub fn render_image_in_bands(
+        &self,
+        p: &Prepared,
+        g: &SceneGraph,
+        size: [u32; 2],
+        band_rows: u32,
+    ) -> Result<image::RgbaImage, RenderError> {
+        let device = &self.gpu.device;
+        let target = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("banded target"),
+            size: wgpu::Extent3d { width: size[0].max(1), height: size[1].max(1), depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: TARGET_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let view = target.create_view(&wgpu::TextureViewDescriptor::default());
+        let mut y = 0;
+        while y < size[1] {
+            let end = (y + band_rows.max(1)).min(size[1]);
+            let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("band") });
+            self.draw_rows(p, g, &mut encoder, &view, size, y..end);
+            self.gpu.queue.submit([encoder.finish()]);
+            y = end;
+        }
+        let encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        let pixels = resources::read_texture(&self.gpu, encoder, &target, 4 * size[0], size[1], "readback");
+        self.gpu.check_lost()?;
+        image::RgbaImage::from_raw(size[0], size[1], pixels?).ok_or_else(|| RenderError::Gpu("readback size mismatch".into()))
     }
 
     /// Renders and reads back one frame drawn by `pipeline`.
@@ -291,7 +355,7 @@ impl Renderer {
         })?;
         let view = target.create_view(&wgpu::TextureViewDescriptor::default());
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
-        self.draw_with(pipeline, p, g, &mut encoder, &view, size);
+        self.draw_with(pipeline, p, g, &mut encoder, &view, size, None);
         let pixels = resources::read_texture(&self.gpu, encoder, &target, 4 * size[0], size[1], "readback");
         // A loss shows as failed mapping or polling first: say what happened.
         self.gpu.check_lost()?;

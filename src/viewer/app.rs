@@ -70,11 +70,25 @@ pub struct ViewerOptions {
     /// back); tests start with it so that a forced loss spares the device
     /// the test harness paints with.
     pub own_device: bool,
+    /// Once loaded and settled, play this interaction for this many frames
+    /// and print its UI-thread time per frame ([`super::script`]).
+    pub script: Option<(super::script::Interaction, u32)>,
+    /// Pixels one UI frame may draw, fixed (tests); `None`: learned from
+    /// the frames' times (about 33 ms a frame).
+    pub frame_budget_px: Option<u32>,
 }
 
 impl Default for ViewerOptions {
     fn default() -> Self {
-        ViewerOptions { max_res: 256, interactive_scale: 0.4, screenshot: None, frames: 3, own_device: false }
+        ViewerOptions {
+            max_res: 256,
+            interactive_scale: 0.4,
+            screenshot: None,
+            frames: 3,
+            own_device: false,
+            script: None,
+            frame_budget_px: None,
+        }
     }
 }
 
@@ -257,6 +271,12 @@ pub struct Viewer {
     pub(super) pick_wanted: Option<(egui::Pos2, egui::Rect, u64)>,
     pub(super) pick_seq: u64,
     pub(super) picks_dropped: u64,
+    /// The script being played (`ViewerOptions::script`), once started, and
+    /// the input events it has for the next frame.
+    pub(super) script: Option<super::script::Script>,
+    pub(super) script_events: Vec<egui::Event>,
+    /// The last UI frame drew 3D work (its time then teaches the budget).
+    pub(super) drew_last_frame: bool,
 }
 
 impl Viewer {
@@ -316,6 +336,9 @@ impl Viewer {
             pick_wanted: None,
             pick_seq: 0,
             picks_dropped: 0,
+            script: None,
+            script_events: Vec::new(),
+            drew_last_frame: false,
         };
         v.open(source);
         v
@@ -351,6 +374,33 @@ impl Viewer {
     /// A pick is being cast (or waits for the one being cast).
     pub fn is_picking(&self) -> bool {
         self.pick_job.is_some() || self.pick_wanted.is_some()
+    }
+    /// The input events a script has for the next frame (the window's input
+    /// hook, or a test harness, feeds them to egui).
+    pub fn take_script_events(&mut self) -> Vec<egui::Event> {
+        std::mem::take(&mut self.script_events)
+    }
+    /// The 3D view's shown frame, read back from its texture (tests).
+    pub fn shown_frame(&self) -> Option<image::RgbaImage> {
+        self.core.lock().ok()?.read_target()
+    }
+    /// A still frame is being refined band by band (the shown one is older).
+    pub fn is_refining(&self) -> bool {
+        self.core.lock().is_ok_and(|c| c.refine && c.dirty)
+    }
+    /// The most pixels one UI frame's 3D work drew so far.
+    pub fn max_pixels_per_frame(&self) -> u64 {
+        self.core.lock().map(|c| c.max_pixels_per_frame).unwrap_or(0)
+    }
+    /// Plays `interaction` for `frames` frames from the next frame on (as
+    /// `ViewerOptions::script` does once loaded).
+    pub fn play_script_now(&mut self, interaction: super::script::Interaction, frames: u32) {
+        self.opts.script = Some((interaction, frames));
+        self.script = None;
+    }
+    /// The script played or being played, with what it measured.
+    pub fn script(&self) -> Option<&super::script::Script> {
+        self.script.as_ref()
     }
     /// Pick results dropped because a newer pick was asked for meanwhile.
     pub fn picks_dropped(&self) -> u64 {
@@ -396,7 +446,7 @@ impl Viewer {
     pub fn inject_fault(&self, fault: crate::render::Fault) {
         if let Ok(mut c) = self.core.lock() {
             c.renderer.gpu.inject(fault);
-            c.dirty = true;
+            c.invalidate();
         }
     }
     /// Device losses the viewer recovered from (each opened a new device).
@@ -511,7 +561,7 @@ impl Viewer {
         match c.renderer.sync(&mut c.prepared, &g, &reg) {
             Ok(()) => {
                 c.graph = Some(g);
-                c.dirty = true;
+                c.invalidate();
                 drop(guard);
                 self.drawn_key = Some(key);
                 self.node_errors.clear();
@@ -543,7 +593,7 @@ impl Viewer {
         let reg = c.reg.clone();
         if c.prepared.is_some() && c.renderer.sync(&mut c.prepared, &g, &reg).is_ok() {
             c.graph = Some(g);
-            c.dirty = true;
+            c.invalidate();
             drop(guard);
             // The model is drawn now: an error an earlier sync of it left
             // (say, memory that ran out and has since been freed) is stale.
@@ -590,7 +640,7 @@ impl Viewer {
             c.prepared = None;
             c.target = None;
             c.own_device = true;
-            c.dirty = true;
+            c.invalidate();
             c.graph.take()
         };
         self.tex_id = None;
@@ -661,7 +711,7 @@ impl Viewer {
                     }
                 }
             }
-            c.dirty = true;
+            c.invalidate();
             drop(guard);
             match res {
                 Ok(()) => {
@@ -679,7 +729,7 @@ impl Viewer {
                 old.camera = g.camera.clone();
                 old.scene = g.scene.clone();
             }
-            c.dirty = true;
+            c.invalidate();
         }
         if Some(&key) != self.pending_key.as_ref() {
             let (tx, rx) = channel();
@@ -740,6 +790,54 @@ impl Viewer {
         }
     }
 
+    /// Plays `ViewerOptions::script` once the case has loaded and settled:
+    /// this frame's edits or next frame's events, and the frame's time.
+    fn play_script(&mut self, ctx: &egui::Context) {
+        use super::script::{Interaction, Script};
+        let Some((interaction, frames)) = self.opts.script else { return };
+        if self.script.is_none() {
+            let settled = self.graph.is_some() && !self.is_busy() && self.frames >= self.opts.frames as u64;
+            if !settled {
+                return;
+            }
+            self.script = Some(Script::new(interaction, frames));
+        }
+        let Some(script) = self.script.as_mut() else { return };
+        if script.done() {
+            return;
+        }
+        let k = script.frame_started();
+        let done = script.done();
+        self.script_events = script.events(k, self.view3d_rect);
+        if let Some(g) = self.graph.as_mut() {
+            match interaction {
+                Interaction::Slider => {
+                    if let Some(l) = scene::first_of_kind(g, "classify.lut1d") {
+                        let v = 0.2 + 0.6 * (k as f64 * 0.3).sin().abs();
+                        scene::set_param(g, l, "opacity", Value::Float(v));
+                        self.edited = true;
+                    }
+                }
+                Interaction::Structural if k % 4 == 0 => {
+                    let kinds = ["composite.mip", "composite.minip", "composite.average", "composite.front_to_back"];
+                    let composite = g.nodes().find(|n| n.kind.starts_with("composite.")).map(|n| n.id);
+                    if let Some(n) = composite.and_then(|id| g.node_mut(id)) {
+                        n.kind = kinds[(k / 4) as usize % kinds.len()].to_string();
+                        self.edited = true;
+                    }
+                }
+                _ => {}
+            }
+        }
+        if done {
+            if let Some(s) = &self.script {
+                eprintln!("{}", s.summary());
+            }
+        } else {
+            ctx.request_repaint();
+        }
+    }
+
     // --- UI ---
 
     /// Draws the whole viewer into `ui`.
@@ -758,6 +856,7 @@ impl Viewer {
         }
         self.handle_screenshot_events(ui.ctx());
         let now = ui.ctx().input(|i| i.time);
+        self.play_script(ui.ctx());
 
         egui::Panel::top("volgraph top").show(ui, |ui| self.top_bar(ui));
         if self.show_nodes {
@@ -783,7 +882,8 @@ impl Viewer {
         }
         if self.opts.screenshot.is_some() && !self.shot_done {
             ui.ctx().request_repaint();
-            let ready = self.graph.is_some() && !self.is_busy() && !interacting;
+            let script_done = self.opts.script.is_none() || self.script.as_ref().is_some_and(|s| s.done());
+            let ready = self.graph.is_some() && !self.is_busy() && !interacting && script_done;
             if (ready || self.error.is_some() && self.loading.is_none())
                 && self.frames >= self.opts.frames as u64
                 && matches!(self.shot, Shot::None)

@@ -18,6 +18,7 @@ mod app;
 pub mod camera;
 pub mod node_editor;
 pub mod scene;
+pub mod script;
 mod side_panel;
 pub mod slices;
 mod slices_ui;
@@ -53,5 +54,10 @@ struct App(Viewer);
 impl eframe::App for App {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.0.show(ui);
+    }
+
+    /// A `--script` plays its input events through egui, as a user's would arrive.
+    fn raw_input_hook(&mut self, _ctx: &egui::Context, raw_input: &mut egui::RawInput) {
+        raw_input.events.extend(self.0.take_script_events());
     }
 }

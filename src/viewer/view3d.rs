@@ -5,6 +5,14 @@
 //! shown as an image, so a low-resolution frame scales up while interacting.
 //! The graph the core holds is the last one that compiled: a broken edit
 //! never reaches it, and the last good pipeline keeps drawing.
+//!
+//! Progressive refinement in time: a still frame larger than the pixel
+//! budget of one UI frame is drawn band by band ([`Renderer::draw_rows`])
+//! into a second texture over the next UI frames, while the last whole
+//! image stays on screen; when its last band is drawn the two textures
+//! swap. A change restarts it. The budget is learned from the UI frames'
+//! times (about 33 ms a frame), and while the view is dragged or edited
+//! whole frames are drawn at the resolution that budget allows.
 
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
@@ -13,7 +21,7 @@ use std::sync::{Arc, Mutex};
 
 pub struct Target {
     /// Owned here so the texture lives as long as the view egui samples.
-    _texture: wgpu::Texture,
+    texture: wgpu::Texture,
     pub view: wgpu::TextureView,
     pub size: [u32; 2],
 }
@@ -35,11 +43,65 @@ pub struct Core {
     pub own_device: bool,
     /// The size of the last frame drawn that way.
     pub own_size: [u32; 2],
+    /// The still frame being refined band by band (shown once whole).
+    pub back: Option<Target>,
+    /// Rows of `back` drawn so far for the frame due (`None`: none yet).
+    pub refined_rows: Option<u32>,
+    /// The frame due is refined in bands into `back` (a still frame larger
+    /// than the budget), not drawn whole into `target`.
+    pub refine: bool,
+    /// Pixels one UI frame may draw.
+    pub budget_px: u32,
+    /// `back` became `target`: egui's texture must be pointed at it.
+    pub swapped: bool,
+    /// The most pixels one UI frame drew so far (tests hold it to the budget).
+    pub max_pixels_per_frame: u64,
+}
+
+/// The pixel budget of a UI frame before any frame time is measured.
+pub const INITIAL_BUDGET_PX: u32 = 16_384;
+
+/// The next pixel budget after a UI frame that drew 3D work took `ms`:
+/// scaled towards 33 ms when it took over 40 ms (by at most half), grown by
+/// a quarter when it took under 25 ms, kept in between; 1024 px to 16 Mpx.
+pub fn next_budget(budget_px: u32, ms: f32) -> u32 {
+    let b = budget_px as f32;
+    let next = if ms > 40.0 {
+        b * (33.0 / ms).max(0.5)
+    } else if ms < 25.0 {
+        b * 1.25
+    } else {
+        b
+    };
+    next.clamp(1024.0, (1u32 << 24) as f32) as u32
 }
 
 impl Core {
     pub fn new(renderer: Renderer, reg: Arc<Registry>) -> Core {
-        Core { renderer, prepared: None, graph: None, reg, target: None, dirty: true, drawn: 0, own_device: false, own_size: [0, 0] }
+        Core {
+            renderer,
+            prepared: None,
+            graph: None,
+            reg,
+            target: None,
+            dirty: true,
+            drawn: 0,
+            own_device: false,
+            own_size: [0, 0],
+            back: None,
+            refined_rows: None,
+            refine: false,
+            budget_px: INITIAL_BUDGET_PX,
+            swapped: false,
+            max_pixels_per_frame: 0,
+        }
+    }
+
+    /// Something the frame shows changed: draw it again (a refinement
+    /// under way starts over).
+    pub fn invalidate(&mut self) {
+        self.dirty = true;
+        self.refined_rows = None;
     }
 
     /// Whether frames are read back and shown as an egui image
@@ -69,6 +131,27 @@ impl Core {
         if self.target.as_ref().is_some_and(|t| t.size == size) {
             return false;
         }
+        self.target = Some(self.new_target(size));
+        self.invalidate();
+        true
+    }
+
+    /// Makes sure the refinement texture has `size` (a new one restarts the
+    /// refinement).
+    pub fn ensure_back(&mut self, size: [u32; 2]) {
+        if self.back.as_ref().is_some_and(|t| t.size == size) {
+            return;
+        }
+        self.back = Some(self.new_target(size));
+        self.refined_rows = None;
+    }
+
+    /// The rows a band of a frame `width` pixels wide may have.
+    pub fn band_rows(&self, width: u32) -> u32 {
+        (self.budget_px / width.max(1)).max(1)
+    }
+
+    fn new_target(&self, size: [u32; 2]) -> Target {
         let texture = self.renderer.gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("volgraph view"),
             size: wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 },
@@ -80,9 +163,12 @@ impl Core {
             view_formats: &[],
         });
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        self.target = Some(Target { _texture: texture, view, size });
-        self.dirty = true;
-        true
+        Target { texture, view, size }
+    }
+
+    /// The shown target's pixels, read back (tests).
+    pub fn read_target(&self) -> Option<image::RgbaImage> {
+        crate::render::read_rgba(&self.renderer.gpu, &self.target.as_ref()?.texture).ok()
     }
 }
 
@@ -100,10 +186,29 @@ impl egui_wgpu::CallbackTrait for RayCast {
     ) -> Vec<wgpu::CommandBuffer> {
         let Ok(mut guard) = self.0.lock() else { return Vec::new() };
         let c = &mut *guard;
-        if c.dirty
-            && let (Some(p), Some(g), Some(t)) = (&c.prepared, &c.graph, &c.target)
-        {
+        if !c.dirty {
+            return Vec::new();
+        }
+        if c.refine {
+            // One band of the still frame into `back`; the shown target keeps the last whole image.
+            if let (Some(p), Some(g), Some(b)) = (&c.prepared, &c.graph, &c.back) {
+                let start = c.refined_rows.unwrap_or(0);
+                let end = (start + c.band_rows(b.size[0])).min(b.size[1]);
+                c.renderer.draw_rows(p, g, encoder, &b.view, b.size, start..end);
+                c.max_pixels_per_frame = c.max_pixels_per_frame.max((end - start) as u64 * b.size[0] as u64);
+                if end >= b.size[1] {
+                    std::mem::swap(&mut c.target, &mut c.back);
+                    c.swapped = true;
+                    c.refined_rows = None;
+                    c.drawn += 1;
+                    c.dirty = false;
+                } else {
+                    c.refined_rows = Some(end);
+                }
+            }
+        } else if let (Some(p), Some(g), Some(t)) = (&c.prepared, &c.graph, &c.target) {
             c.renderer.draw(p, g, encoder, &t.view, t.size);
+            c.max_pixels_per_frame = c.max_pixels_per_frame.max(t.size[0] as u64 * t.size[1] as u64);
             c.drawn += 1;
             c.dirty = false;
         }
@@ -113,4 +218,27 @@ impl egui_wgpu::CallbackTrait for RayCast {
     fn paint(&self, _info: egui::PaintCallbackInfo, _pass: &mut wgpu::RenderPass<'static>, _resources: &egui_wgpu::CallbackResources) {
         // Nothing: egui shows the target as an image in the same frame.
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::next_budget;
+
+    #[test]
+    fn the_budget_steers_ui_frames_towards_33_ms() {
+        assert_eq!(next_budget(10_000, 66.0), 5_000, "twice too slow: half the pixels");
+        assert_eq!(next_budget(10_000, 400.0), 5_000, "never less than half at once");
+        assert_eq!(next_budget(10_000, 30.0), 10_000, "near 33 ms: kept");
+        assert_eq!(next_budget(10_000, 10.0), 12_500, "fast: a quarter more");
+        assert_eq!(next_budget(1_100, 500.0), 1_024, "a floor");
+        // Frames that cost time in proportion to their pixels settle in the band.
+        let (mut b, us_per_px) = (INITIAL, 6.0);
+        for _ in 0..40 {
+            b = next_budget(b, b as f32 * us_per_px / 1000.0);
+        }
+        let ms = b as f32 * us_per_px / 1000.0;
+        assert!((25.0..=40.0).contains(&ms), "settled at {ms} ms a frame");
+    }
+
+    const INITIAL: u32 = super::INITIAL_BUDGET_PX;
 }

@@ -93,8 +93,13 @@ impl Viewer {
         let (w, h) = (rect.width() * ppp, rect.height() * ppp);
         let cap = self.opts.max_res as f32 / w.max(h).max(1.0);
         let mut scale = cap.min(1.0);
+        self.learn_frame_budget(ui);
+        let budget = self.core.lock().map(|c| c.budget_px).unwrap_or(super::view3d::INITIAL_BUDGET_PX);
         if interacting {
-            scale *= self.opts.interactive_scale;
+            // Whole frames while dragging or editing, at the resolution the
+            // budget of one UI frame allows (at most `interactive_scale`).
+            let fits = (budget as f32 / (w * scale * h * scale).max(1.0)).sqrt();
+            scale *= self.opts.interactive_scale.min(fits).max(0.05);
         }
         let size = [((w * scale).round() as u32).max(8), ((h * scale).round() as u32).max(8)];
         let mut need_callback = false;
@@ -113,9 +118,18 @@ impl Viewer {
                 None => {}
             }
         } else if let Ok(mut c) = self.core.lock() {
-            if c.ensure_target(size)
-                && let Some(t) = &c.target
-            {
+            // A still frame over the budget is refined band by band into the
+            // second texture while the shown one keeps the last whole image.
+            c.refine = !interacting && size[0] as u64 * size[1] as u64 > c.budget_px as u64;
+            let mut new_view = if c.refine {
+                c.ensure_back(size);
+                c.target.is_none() && c.ensure_target(size)
+            } else {
+                c.refined_rows = None;
+                c.ensure_target(size)
+            };
+            new_view |= std::mem::take(&mut c.swapped);
+            if new_view && let Some(t) = &c.target {
                 let mut r = self.rs.renderer.write();
                 match self.tex_id {
                     Some(id) => r.update_egui_texture_from_wgpu_texture(&self.rs.device, &t.view, wgpu::FilterMode::Linear, id),
@@ -123,7 +137,12 @@ impl Viewer {
                 }
             }
             need_callback = c.dirty && c.prepared.is_some();
+            if need_callback && c.refine {
+                // The next band next frame.
+                ui.ctx().request_repaint();
+            }
         }
+        self.drew_last_frame = need_callback;
         if need_callback {
             ui.painter().add(egui_wgpu::Callback::new_paint_callback(rect, RayCast(self.core.clone())));
         }
@@ -147,6 +166,23 @@ impl Viewer {
         if interacting {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(320));
         }
+    }
+
+    /// Learns the pixels one UI frame may draw from the frame that just
+    /// ended, when it drew 3D work: a frame slower than ~40 ms shrinks the
+    /// budget, one faster than ~25 ms grows it, so that UI frames take about
+    /// 33 ms (`ViewerOptions::frame_budget_px` fixes it instead).
+    fn learn_frame_budget(&mut self, ui: &egui::Ui) {
+        let Ok(mut c) = self.core.lock() else { return };
+        if let Some(fixed) = self.opts.frame_budget_px {
+            c.budget_px = fixed.max(1);
+            return;
+        }
+        if !self.drew_last_frame {
+            return;
+        }
+        let ms = ui.input(|i| i.unstable_dt) * 1000.0;
+        c.budget_px = super::view3d::next_budget(c.budget_px, ms);
     }
 
     /// With a polygon tool selected, a left click on the 3D view adds a

@@ -496,3 +496,28 @@ fn a_gpu_memory_budget_is_checked_before_anything_is_allocated() {
     let held: u64 = p.gpu_memory().iter().map(|m| m.texture_bytes + m.gradient_bytes).sum();
     assert!(held + need.table_bytes <= need.total_bytes);
 }
+
+/// A frame drawn band by band (as the viewer refines a still frame over
+/// several UI frames, each band its own submission) is the frame drawn at
+/// once, byte for byte — with a pre-pass too (the IDVR frustum's depth
+/// texture, drawn with the first band and read by the later ones).
+#[test]
+fn a_frame_drawn_in_bands_equals_the_whole_frame() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    for case in ["graphs/demo.toml", "graphs/idvr_cutaway.toml"] {
+        let mut g = volgraph::graph::file::load(&root().join(case)).unwrap();
+        if let Some(missing) = crate::common::absent_extra_data(&g) {
+            crate::common::cannot_run(format!("{case}: {} is absent", missing.display()));
+            continue;
+        }
+        g.scene.size = [64, 48];
+        let p = r.prepare(&g, &reg).unwrap();
+        let whole = r.render_image(&p, &g, [64, 48]).unwrap();
+        for band in [1, 7, 48] {
+            let banded = r.render_image_in_bands(&p, &g, [64, 48], band).unwrap();
+            assert_eq!(max_diff(&whole, &banded), 0, "{case}: bands of {band} rows differ from the whole frame");
+        }
+        assert!(whole.pixels().any(|p| p.0[3] > 0 && p.0[0] > 0), "{case}: an empty image proves nothing");
+    }
+}

@@ -31,6 +31,9 @@ fn harness_opts(source: Source, reg: volgraph::registry::Registry, opts: ViewerO
         return None;
     }
     let rs = egui_kittest::wgpu::create_render_state(egui_kittest::wgpu::default_wgpu_setup(), egui_wgpu::RendererOptions::PREDICTABLE);
+    // The harness's frame times are simulated (0.1 s a step): nothing to learn
+    // a frame budget from, so a fixed one (whole frames unless a test sets less).
+    let opts = ViewerOptions { frame_budget_px: opts.frame_budget_px.or(Some(1 << 20)), ..opts };
     let viewer = Viewer::new(rs.clone(), reg, source, opts);
     let mut h = Harness::builder()
         .with_size(egui::vec2(800.0, 600.0))
@@ -1077,4 +1080,79 @@ fn structural_edits_and_picks_run_off_the_ui_thread() {
     let at_b = volgraph::reference::pick(&g, &reg, p.plan(), &vols, size, pixel).unwrap().expect("the blob under b");
     assert!(h.state().crosshair().as_vec3().distance(at_b) < 1e-3, "the crosshair {:?} is not b's pick {at_b:?}", h.state().crosshair());
     eprintln!("picks dropped as stale: {}", h.state().picks_dropped());
+}
+
+/// A `--script` drag, fed to the harness as the window's input hook feeds
+/// it: the camera orbits, and every frame after the first has its UI-thread
+/// time recorded for the printed percentiles.
+#[test]
+fn a_scripted_drag_orbits_and_times_every_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(mut h) = harness_on(blob_source(dir.path())) else { return };
+    let eye = h.state().graph().unwrap().camera.eye;
+    h.state_mut().play_script_now(volgraph::viewer::script::Interaction::Drag, 6);
+    let start = std::time::Instant::now();
+    while !h.state().script().is_some_and(|s| s.done()) {
+        for e in h.state_mut().take_script_events() {
+            h.event(e);
+        }
+        h.step();
+        assert!(start.elapsed().as_secs() < 60, "the script did not finish");
+    }
+    for e in h.state_mut().take_script_events() {
+        h.event(e);
+    }
+    h.step();
+    let s = h.state().script().unwrap();
+    assert_eq!(s.frame_ms.len(), 5, "one time per frame after the first");
+    assert!(s.frame_ms.iter().all(|ms| *ms > 0.0));
+    assert!(s.summary().contains("over 5 frames"), "{}", s.summary());
+    assert_ne!(h.state().graph().unwrap().camera.eye, eye, "the scripted drag orbits the camera");
+}
+
+/// Progressive refinement in time: with a budget of 1500 pixels a UI
+/// frame, a still 96-pixel frame is drawn in bands over several UI frames —
+/// none drawing more than the budget — while the last whole image stays
+/// shown; once whole, the shown frame is exactly the frame drawn at once.
+/// A change during the refinement restarts it, and what shows at the end is
+/// the changed case.
+#[test]
+fn still_frames_refine_band_by_band_within_the_frame_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = ViewerOptions { max_res: 96, frame_budget_px: Some(1500), ..Default::default() };
+    let Some(mut h) = harness_opts(blob_source(dir.path()), common::registry(), opts) else { return };
+    let size = h.state().render_size();
+    assert!(size[0] as u64 * size[1] as u64 > 3 * 1500, "the still frame {size:?} is several budgets");
+    let full = h.state().render_image(size).unwrap();
+    assert_eq!(common::max_diff(&h.state().shown_frame().unwrap(), &full), 0, "the refined frame is the whole frame");
+    assert!(h.state().max_pixels_per_frame() <= 1500, "a UI frame drew {} pixels", h.state().max_pixels_per_frame());
+
+    // An opacity edit: the old image stays until the new one is whole.
+    h.state_mut().edit(|g, _| {
+        volgraph::viewer::scene::set_param(g, 2, "opacity", volgraph::value::Value::Float(1.0));
+    });
+    // Past the interaction (0.3 s of simulated time), then refining.
+    h.run_steps(4);
+    let mut shown_while_refining = Vec::new();
+    let start = std::time::Instant::now();
+    while h.state().is_busy() {
+        let _ = h.render();
+        if h.state().is_refining() {
+            shown_while_refining.push(h.state().shown_frame().unwrap());
+        }
+        h.step();
+        assert!(start.elapsed().as_secs() < 60, "the refinement did not finish");
+    }
+    let _ = h.render();
+    let edited = h.state().render_image(size).unwrap();
+    assert_ne!(edited, full, "the edit changes the frame");
+    let last = h.state().shown_frame().unwrap();
+    assert_eq!(common::max_diff(&last, &edited), 0, "after refining, the edited frame shows");
+    assert!(shown_while_refining.len() >= 2, "the edited still frame took {} UI frames to refine", shown_while_refining.len());
+    // While it refined, a whole older image showed (the last interactive
+    // frame, smaller), never the bands drawn so far.
+    for f in &shown_while_refining {
+        assert!(f.dimensions() != last.dimensions() || *f == full, "a half-drawn frame was shown");
+    }
+    assert!(h.state().max_pixels_per_frame() <= 1500, "a UI frame drew {} pixels", h.state().max_pixels_per_frame());
 }
