@@ -6,14 +6,14 @@
 #   fuzz/run.sh run TARGET [RUNS] [SECS]  fuzz one target until RUNS executions or SECS
 #                                         seconds (defaults 1000000 and 1800), then print
 #                                         one summary line: executions, seconds, edges
-#                                         (TIMEOUT=N: the per-input hang limit, default 1 s;
-#                                         raise it on a machine that is busy with other work,
-#                                         where a starved process misses 1 s of wall time)
+#                                         (TIMEOUT=N: the per-input hang limit in seconds, default
+#                                         5 for the graph and node targets, 2 for the volume
+#                                         targets; raise it on a machine busy with other work)
 #   fuzz/run.sh smoke [SECS]              build and run every target for about SECS seconds in
 #                                         all (default 56; fixed seed and input counts); exits 0 with a message when
 #                                         the nightly toolchain or cargo-fuzz is missing
 #
-# Every run: a crash, a hang (-timeout=1: more than 1 s on one input; see TIMEOUT) or one
+# Every run: a crash, a hang (more than the per-input limit; see TIMEOUT) or one
 # allocation over 1 GiB (-malloc_limit_mb=1024) stops it with the input in
 # fuzz/artifacts/TARGET/. Replay one with
 #   cargo test --test integration fuzz_regressions
@@ -23,9 +23,19 @@ cd "$(dirname "$0")/.."
 
 TARGETS=(graph case_roundtrip param_value node_folder nifti nrrd dicom)
 
+# The per-input hang limit: an input of the graph targets compiles the
+# largest committed case (30 nodes) twice under ASan, up to about 1 s on
+# the 2-core CI machine; a volume input takes under 0.1 s.
+timeout_for() {
+    case $1 in
+        graph | case_roundtrip | param_value | node_folder) echo "${TIMEOUT:-5}" ;;
+        *) echo "${TIMEOUT:-2}" ;;
+    esac
+}
+
 options() {
     local t=$1
-    local common=(-timeout="${TIMEOUT:-1}" -rss_limit_mb=2048 -malloc_limit_mb=1024 -print_final_stats=1)
+    local common=(-timeout="$(timeout_for "$t")" -rss_limit_mb=2048 -malloc_limit_mb=1024 -print_final_stats=1)
     case $t in
         graph | case_roundtrip | param_value) echo "${common[*]} -max_len=65536 -dict=fuzz/dict/graph.dict" ;;
         node_folder) echo "${common[*]} -max_len=65536 -dict=fuzz/dict/node.dict" ;;

@@ -113,6 +113,7 @@ pub fn depth_volume(source: &Volume, node: u32, key: &Key) -> Volume {
         intercept: 0.0,
         kind_hint: source.kind_hint,
         notices: Vec::new(),
+        range_cache: Default::default(),
     }
 }
 

@@ -170,6 +170,7 @@ pub fn mask_volume(grid: &Volume, kind: &str, node: u32, values: Vec<f32>) -> Vo
         intercept: 0.0,
         kind_hint: crate::volume::ModalityHint::Label,
         notices: Vec::new(),
+        range_cache: Default::default(),
     }
 }
 

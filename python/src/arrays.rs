@@ -91,6 +91,7 @@ pub fn volume(py: Python<'_>, what: &str, args: &ArrayArgs<'_>) -> PyResult<Volu
         intercept,
         kind_hint,
         notices: Vec::new(),
+        range_cache: Default::default(),
     })
 }
 

@@ -124,6 +124,7 @@ mod tests {
             intercept,
             kind_hint: ModalityHint::Unknown,
             notices: Vec::new(),
+            range_cache: Default::default(),
         }
     }
 

@@ -832,6 +832,10 @@ impl Viewer {
         if done {
             if let Some(s) = &self.script {
                 eprintln!("{}", s.summary());
+                if std::env::var_os("VOLGRAPH_SCRIPT_FRAMES").is_some() {
+                    let each: Vec<String> = s.frame_ms.iter().map(|ms| format!("{ms:.0}")).collect();
+                    eprintln!("each frame (ms): {}", each.join(" "));
+                }
             }
         } else {
             ctx.request_repaint();

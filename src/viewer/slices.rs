@@ -237,6 +237,7 @@ mod tests {
             intercept: 0.0,
             kind_hint: crate::volume::ModalityHint::Unknown,
             notices: Vec::new(),
+            range_cache: Default::default(),
         })
     }
 

@@ -566,6 +566,7 @@ fn stack(dir: &Path, uid: &str, mut slices: Vec<Slice>) -> Result<Volume, Volume
         intercept,
         kind_hint,
         notices: notice.into_iter().collect(),
+        range_cache: Default::default(),
     })
 }
 

@@ -93,6 +93,26 @@ pub struct Volume {
     /// sentence each (e.g. a DICOM series resampled onto a regular grid);
     /// empty for a volume loaded as stored. `volgraph info` prints them.
     pub notices: Vec<String>,
+    /// [`Volume::value_range`], computed on first use (a scan of every
+    /// voxel, too slow for each frame of a large volume).
+    pub range_cache: RangeCache,
+}
+
+/// A volume's value range, computed once. A clone starts empty: a clone
+/// (`Volume { voxels, ..v.clone() }`) may hold other voxels.
+#[derive(Default)]
+pub struct RangeCache(std::sync::OnceLock<(f32, f32)>);
+
+impl Clone for RangeCache {
+    fn clone(&self) -> Self {
+        RangeCache::default()
+    }
+}
+
+impl std::fmt::Debug for RangeCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("RangeCache")
+    }
 }
 
 /// Voxel storage in the file's native sample type (byte order already fixed).
@@ -354,6 +374,10 @@ impl Volume {
     /// Minimum and maximum scaled value over all frames, ignoring NaN.
     /// Returns `(0.0, 0.0)` when there is no non-NaN value.
     pub fn value_range(&self) -> (f32, f32) {
+        *self.range_cache.0.get_or_init(|| self.scan_value_range())
+    }
+
+    fn scan_value_range(&self) -> (f32, f32) {
         let Some((lo, hi)) = with_voxels!(&self.voxels, v => raw_min_max(v)) else {
             return (0.0, 0.0);
         };

@@ -549,6 +549,7 @@ pub(super) fn load(path: &Path) -> Result<Volume, VolumeError> {
         intercept,
         kind_hint,
         notices: Vec::new(),
+        range_cache: Default::default(),
     })
 }
 

@@ -499,6 +499,7 @@ pub(super) fn load(path: &Path) -> Result<Volume, VolumeError> {
         intercept: 0.0,
         kind_hint,
         notices: Vec::new(),
+        range_cache: Default::default(),
     })
 }
 
