@@ -234,19 +234,31 @@ pub fn check_with(g: &SceneGraph, reg: &Registry, opts: &Options) -> Result<(), 
             }
         }
     }
-    // Cycles: report each node that lies on one.
-    for scc in petgraph::algo::tarjan_scc(&g.graph) {
-        let cyclic = scc.len() > 1
-            || scc.first().is_some_and(|ix| g.graph.edges_directed(*ix, petgraph::Direction::Outgoing).any(|e| e.target() == *ix));
-        if cyclic {
+    // Cycles: report each node that lies on one (the node editor marks
+    // every node of it, the one just wired back included), naming the whole
+    // cycle each time; a cycle's nodes in id order.
+    let mut sccs: Vec<Vec<u32>> = petgraph::algo::tarjan_scc(&g.graph)
+        .into_iter()
+        .filter(|scc| {
+            scc.len() > 1
+                || scc.first().is_some_and(|ix| g.graph.edges_directed(*ix, petgraph::Direction::Outgoing).any(|e| e.target() == *ix))
+        })
+        .map(|scc| {
             let mut ids: Vec<u32> = scc.iter().map(|ix| g.graph[*ix].id).collect();
             ids.sort();
-            let first = g.node(ids[0]).expect("scc node exists");
-            d.push(
-                Diagnostic::new(Code::Cycle, path, format!("the graph has a cycle through nodes {}", join_ids(&ids)))
-                    .at(first.spans.node.clone(), "on a cycle")
-                    .node(ids[0]),
-            );
+            ids
+        })
+        .collect();
+    sccs.sort();
+    for ids in &sccs {
+        for id in ids {
+            let Some(n) = g.node(*id) else { continue };
+            let message = if ids.len() == 1 {
+                "the node is an input of its own (a cycle)".to_string()
+            } else {
+                format!("the graph has a cycle through nodes {}", join_ids(ids))
+            };
+            d.push(Diagnostic::new(Code::Cycle, path, message).at(n.spans.node.clone(), "on a cycle").node(*id));
         }
     }
     match composites.len() {

@@ -65,7 +65,7 @@ codes! {
     UnknownPort = "E009",
     /// an input names a node that does not exist
     MissingNode = "E010",
-    /// the graph has a cycle
+    /// a node lies on a cycle (reported on each node of it, naming the whole cycle)
     Cycle = "E011",
     /// no composite node
     NoComposite = "E012",
