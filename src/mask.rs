@@ -332,20 +332,36 @@ pub fn resolve<E: From<Diagnostic>>(
     key: &str,
     compute: impl FnOnce() -> Result<Vec<f32>, E>,
 ) -> Result<(Volume, Origin), E> {
-    let kind = g.node(id).map(|n| n.kind.clone()).unwrap_or_default();
-    let file = file_of(g, id);
-    let stored = match &file {
-        Some(f) => read_stored(g, id, f, grid, key)?,
-        None => Stored::Missing,
-    };
-    if let Stored::Fresh(v) = stored {
-        return Ok((mask_volume(grid, &kind, id, v.frame_f32(0)), Origin::Loaded));
+    if let Some(mask) = stored(g, id, grid, key)? {
+        return Ok((mask, Origin::Loaded));
     }
-    let mask = mask_volume(grid, &kind, id, compute()?);
-    if let Some(f) = &file {
-        write_stored(g, id, f, &mask, key)?;
+    Ok((computed(g, id, grid, key, compute()?)?, Origin::Computed))
+}
+
+/// [`resolve`]'s first half: the mask pass node `id`'s `file` holds for
+/// `key`, or `None` when the pass must compute it (no file, or one from
+/// another key or none yet). Any other file is an error on `file`.
+pub fn stored(g: &SceneGraph, id: u32, grid: &Volume, key: &str) -> Result<Option<Volume>, Diagnostic> {
+    let Some(f) = file_of(g, id) else { return Ok(None) };
+    Ok(match read_stored(g, id, &f, grid, key)? {
+        Stored::Fresh(v) => Some(mask_volume(grid, &kind_of(g, id), id, v.frame_f32(0))),
+        _ => None,
+    })
+}
+
+/// [`resolve`]'s second half: the mask of `values` (the pass's output, x
+/// fastest) on `grid`'s grid, written to the node's `file` atomically when
+/// one is set.
+pub fn computed(g: &SceneGraph, id: u32, grid: &Volume, key: &str, values: Vec<f32>) -> Result<Volume, Diagnostic> {
+    let mask = mask_volume(grid, &kind_of(g, id), id, values);
+    if let Some(f) = file_of(g, id) {
+        write_stored(g, id, &f, &mask, key)?;
     }
-    Ok((mask, Origin::Computed))
+    Ok(mask)
+}
+
+fn kind_of(g: &SceneGraph, id: u32) -> String {
+    g.node(id).map(|n| n.kind.clone()).unwrap_or_default()
 }
 
 /// Copies the scene camera into pass node `id`'s capture view ("Capture mask

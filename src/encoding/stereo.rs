@@ -89,6 +89,20 @@ pub fn eye_graphs(g: &SceneGraph, size: [u32; 2]) -> Result<Option<[SceneGraph; 
     })))
 }
 
+/// The frame that drew `pixel` of an output of `size`, for casting a pick
+/// ray through it: side by side, the eye whose half holds the pixel (its
+/// graph, the eye's size and the pixel within that half); anaglyph, whose
+/// eyes overlap on every pixel, and stereo off, the graph itself (the
+/// centre camera sees halfway between the eyes, where a fused point is).
+pub fn frame_at(g: &SceneGraph, size: [u32; 2], pixel: [u32; 2]) -> Result<(SceneGraph, [u32; 2], [u32; 2]), Diagnostic> {
+    if g.scene.stereo.mode != StereoMode::SideBySide {
+        return Ok((g.clone(), size, pixel));
+    }
+    let Some([left, right]) = eye_graphs(g, size)? else { return Ok((g.clone(), size, pixel)) };
+    let eye = eye_size(StereoMode::SideBySide, size);
+    Ok(if pixel[0] < eye[0] { (left, eye, pixel) } else { (right, eye, [(pixel[0] - eye[0]).min(eye[0] - 1), pixel[1]]) })
+}
+
 /// The output image of `mode` from the two eye images (each of
 /// [`eye_size`]): side by side, left eye on the left; anaglyph, red from
 /// the left eye and green and blue from the right.
@@ -149,6 +163,33 @@ mod tests {
         }
         assert_eq!(l.eye[0], -30.0);
         assert_eq!(r.eye[0], 30.0);
+    }
+
+    /// A pixel of a side-by-side output belongs to the eye whose half holds
+    /// it: a point projected by the right eye is found again at that pixel
+    /// plus the left half's width.
+    #[test]
+    fn a_side_by_side_pixel_maps_to_its_eye() {
+        let mut g = SceneGraph::new("stereo.toml");
+        g.camera = Camera { eye: [0.0, -300.0, 0.0], target: [0.0; 3], fov_y: 30.0, ..Camera::default() };
+        g.scene.stereo.mode = StereoMode::SideBySide;
+        g.scene.stereo.eye_separation = 40.0;
+        let size = [128, 64];
+        let p = Vec3::new(12.0, 60.0, -4.0);
+        let [_, r] = eye_cameras(&g.camera, 40.0, convergence(&g.camera, None), [64, 64]);
+        let x = pixel_x(&r, [64, 64], p);
+        let (eye, eye_size, pixel) = frame_at(&g, size, [64 + x as u32, 30]).unwrap();
+        assert_eq!(eye_size, [64, 64]);
+        assert_eq!(pixel, [x as u32, 30]);
+        assert_eq!(eye.camera.eye, r.eye);
+        assert_eq!(eye.camera.shift, r.shift);
+        assert_eq!(eye.scene.stereo.mode, StereoMode::Off);
+        let (eye, _, pixel) = frame_at(&g, size, [10, 3]).unwrap();
+        assert!(eye.camera.eye[0] < 0.0, "the left half is the left eye");
+        assert_eq!(pixel, [10, 3]);
+        g.scene.stereo.mode = StereoMode::Anaglyph;
+        let (centre, s, pixel) = frame_at(&g, size, [100, 3]).unwrap();
+        assert_eq!((centre.camera.eye, s, pixel), (g.camera.eye, size, [100, 3]));
     }
 
     #[test]

@@ -176,6 +176,12 @@ impl Prepared {
     pub fn mask_loads(&self) -> u64 {
         self.mask_loads
     }
+    /// Computed masks whose CPU copy has not arrived yet (with
+    /// [`Renderer::defer_mask_readback`]; their textures are drawn from
+    /// already). Their slots' [`Prepared::volumes`] hold the previous mask.
+    pub fn masks_pending(&self) -> usize {
+        self.masks.iter().filter(|m| m.has_pending()).count()
+    }
     /// The 3D texture bound for volume slot `k` (a time change rewrites it in
     /// place, so it stays the same texture).
     /// What each volume slot holds on the GPU: its texture's bytes per
@@ -256,6 +262,11 @@ pub struct Renderer {
     /// GPU memory a prepared case may need, in bytes (`--gpu-memory`); `None`:
     /// no limit but the device's own (wgpu cannot tell how much it has).
     pub budget: Option<u64>,
+    /// A computed mask's CPU copy is read back without blocking: the pass
+    /// writes the slot's texture (drawn from at once), and
+    /// [`Renderer::finish_masks`] takes the copy a later frame (the viewer);
+    /// off, `update` waits for it (`render`, tests).
+    pub defer_mask_readback: bool,
 }
 
 impl Renderer {
@@ -273,6 +284,7 @@ impl Renderer {
             builds: 0,
             adopted: 0,
             budget: None,
+            defer_mask_readback: false,
         }
     }
 

@@ -380,44 +380,86 @@ fn check_3d_limit(gpu: &Gpu, v: &Volume) -> Result<(), RenderError> {
 /// copy-alignment padding.
 pub(super) fn read_texture(
     gpu: &Gpu,
-    mut encoder: wgpu::CommandEncoder,
+    encoder: wgpu::CommandEncoder,
     tex: &wgpu::Texture,
     row_bytes: u32,
     rows: u32,
     label: &str,
 ) -> Result<Vec<u8>, RenderError> {
-    let device = &gpu.device;
-    let size = tex.size();
-    let padded = row_bytes.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-    let readback = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some(label),
-        size: padded as u64 * rows as u64,
-        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-        mapped_at_creation: false,
-    });
-    encoder.copy_texture_to_buffer(
-        wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-        wgpu::TexelCopyBufferInfo {
-            buffer: &readback,
-            layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(size.height) },
-        },
-        size,
-    );
-    gpu.queue.submit([encoder.finish()]);
-    let slice = readback.slice(..);
-    let (tx, rx) = std::sync::mpsc::channel();
-    slice.map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None }).map_err(|e| RenderError::Gpu(e.to_string()))?;
-    rx.recv().map_err(|e| RenderError::Gpu(e.to_string()))?.map_err(|e| RenderError::Gpu(e.to_string()))?;
-    gpu.take_errors()?;
-    let mapped = slice.get_mapped_range().map_err(|e| RenderError::Gpu(e.to_string()))?;
-    let mut out = Vec::with_capacity((row_bytes * rows) as usize);
-    for row in mapped.chunks(padded as usize) {
-        out.extend_from_slice(&row[..row_bytes as usize]);
+    let mut r = Readback::start(gpu, encoder, tex, row_bytes, rows, label);
+    r.finish(gpu, true)?.ok_or_else(|| RenderError::Gpu(format!("{label}: the wait ended unmapped")))
+}
+
+/// A texture's copy into a mappable buffer, submitted and being mapped:
+/// [`Readback::finish`] takes its rows once the GPU got there, waiting or
+/// not (the viewer asks each UI frame instead of blocking one).
+pub(super) struct Readback {
+    buffer: wgpu::Buffer,
+    padded: u32,
+    row_bytes: u32,
+    mapped: std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
+}
+
+impl Readback {
+    /// Appends the copy of `tex` (rows of `row_bytes`, height × depth) to
+    /// `encoder`, submits it and asks for the buffer's mapping.
+    pub(super) fn start(
+        gpu: &Gpu,
+        mut encoder: wgpu::CommandEncoder,
+        tex: &wgpu::Texture,
+        row_bytes: u32,
+        rows: u32,
+        label: &str,
+    ) -> Readback {
+        let size = tex.size();
+        let padded = row_bytes.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let buffer = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: padded as u64 * rows as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buffer,
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(size.height) },
+            },
+            size,
+        );
+        gpu.queue.submit([encoder.finish()]);
+        let (tx, mapped) = std::sync::mpsc::channel();
+        buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        Readback { buffer, padded, row_bytes, mapped }
     }
-    drop(mapped);
-    readback.unmap();
-    Ok(out)
+
+    /// The rows without their copy-alignment padding once the buffer is
+    /// mapped (`wait`: blocks until it is), or `None` while the GPU is not
+    /// there yet.
+    pub(super) fn finish(&mut self, gpu: &Gpu, wait: bool) -> Result<Option<Vec<u8>>, RenderError> {
+        let poll = if wait { wgpu::PollType::Wait { submission_index: None, timeout: None } } else { wgpu::PollType::Poll };
+        gpu.device.poll(poll).map_err(|e| RenderError::Gpu(e.to_string()))?;
+        let r = if wait {
+            self.mapped.recv().map_err(|e| RenderError::Gpu(e.to_string()))?
+        } else {
+            match self.mapped.try_recv() {
+                Ok(r) => r,
+                Err(std::sync::mpsc::TryRecvError::Empty) => return Ok(None),
+                Err(e) => return Err(RenderError::Gpu(e.to_string())),
+            }
+        };
+        r.map_err(|e| RenderError::Gpu(e.to_string()))?;
+        gpu.take_errors()?;
+        let slice = self.buffer.slice(..);
+        let mapped = slice.get_mapped_range().map_err(|e| RenderError::Gpu(e.to_string()))?;
+        let mut out = Vec::with_capacity(mapped.len() / self.padded.max(1) as usize * self.row_bytes as usize);
+        for row in mapped.chunks(self.padded as usize) {
+            out.extend_from_slice(&row[..self.row_bytes as usize]);
+        }
+        drop(mapped);
+        self.buffer.unmap();
+        Ok(Some(out))
+    }
 }

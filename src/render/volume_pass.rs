@@ -28,6 +28,22 @@ pub(super) struct MaskState {
     frame_buf: wgpu::Buffer,
     pass_buf: wgpu::Buffer,
     key: Option<String>,
+    /// A computed mask whose CPU copy is on its way back (deferred readback).
+    pending: Option<PendingMask>,
+}
+
+impl MaskState {
+    pub(super) fn has_pending(&self) -> bool {
+        self.pending.is_some()
+    }
+}
+
+/// A mask the pass wrote into its slot's texture, read back without blocking.
+struct PendingMask {
+    key: String,
+    /// The graph it was computed for: where its `file` is written.
+    graph: SceneGraph,
+    readback: resources::Readback,
 }
 
 /// The compute pipelines of `c`'s volume passes, in `plan.volume_passes` order.
@@ -85,6 +101,7 @@ pub(super) fn mask_states(device: &wgpu::Device, plan: &Plan, frame_size: u64) -
                 mapped_at_creation: false,
             }),
             key: None,
+            pending: None,
         })
         .collect()
 }
@@ -99,35 +116,54 @@ impl Renderer {
             let vp = p.compiled.plan.volume_passes[i].clone();
             let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
             let key = crate::mask::key(&p.compiled.plan, g, reg, &vp, &vols, times)?;
-            if p.masks[i].key.as_deref() == Some(key.as_str()) {
+            let held = p.masks[i].pending.as_ref().map(|m| m.key.as_str()).or(p.masks[i].key.as_deref());
+            if held == Some(key.as_str()) {
                 continue;
             }
+            // A newer key replaces a readback still on its way (its texture is overwritten too).
+            p.masks[i].pending = None;
             // The grid volume as loaded: the mask's `source` derives from its path.
             let grid = self.volumes.get(&g.resolve_path(&p.compiled.plan.volumes[slot].file))?;
-            let mut computed = false;
-            let resolved: Result<_, RenderError> = crate::mask::resolve(g, node, &grid, &key, || {
-                let values = self.compute_mask(p, i, g, reg)?;
-                computed = true;
-                Ok(values)
-            });
-            // Counted even when saving it then failed: the GPU did compute it.
-            p.mask_computes += u64::from(computed);
-            let (mask, origin) = resolved?;
-            if origin == crate::mask::Origin::Loaded {
+            if let Some(mask) = crate::mask::stored(g, node, &grid, &key)? {
                 // A computed mask is in the texture already (the pass writes it there); a loaded one is not.
                 resources::write_3d(&self.gpu, &p.slots[slot].texture, bytemuck::cast_slice(&mask.frame_f32(0)));
                 p.mask_loads += 1;
+                p.volumes[slot] = Arc::new(mask);
+                p.masks[i].key = Some(key);
+                continue;
             }
-            p.volumes[slot] = Arc::new(mask);
-            p.masks[i].key = Some(key);
+            let readback = self.compute_mask(p, i, g, reg)?;
+            p.masks[i].pending = Some(PendingMask { key, graph: g.clone(), readback });
         }
-        Ok(())
+        self.finish_masks(p, !self.defer_mask_readback).map(|_| ())
+    }
+
+    /// Takes the CPU copies of computed masks whose readback has arrived
+    /// (`wait`: all of them, blocking): each becomes its slot's volume and
+    /// is written to its node's `file` when one is set. Returns how many
+    /// arrived; [`Prepared::masks_pending`] says how many are still coming.
+    pub fn finish_masks(&mut self, p: &mut Prepared, wait: bool) -> Result<usize, RenderError> {
+        let mut arrived = 0;
+        for i in 0..p.masks.len() {
+            let Some(pending) = p.masks[i].pending.as_mut() else { continue };
+            let Some(bytes) = pending.readback.finish(&self.gpu, wait)? else { continue };
+            let Some(pending) = p.masks[i].pending.take() else { continue };
+            let (node, slot) = (p.masks[i].node, p.masks[i].slot);
+            // Counted even when saving it then fails: the GPU did compute it.
+            p.mask_computes += 1;
+            arrived += 1;
+            let grid = self.volumes.get(&pending.graph.resolve_path(&p.compiled.plan.volumes[slot].file))?;
+            let mask = crate::mask::computed(&pending.graph, node, &grid, &pending.key, bytemuck::pod_collect_to_vec(&bytes))?;
+            p.volumes[slot] = Arc::new(mask);
+            p.masks[i].key = Some(pending.key);
+        }
+        Ok(arrived)
     }
 
     /// Runs volume pass `i` of `p` on the GPU: the depth image from its
     /// capture view, then the voxelization into its slot's texture; returns
-    /// the mask read back (x fastest).
-    fn compute_mask(&self, p: &Prepared, i: usize, g: &SceneGraph, reg: &Registry) -> Result<Vec<f32>, RenderError> {
+    /// the mask's readback (f32 values, x fastest), started.
+    fn compute_mask(&self, p: &Prepared, i: usize, g: &SceneGraph, reg: &Registry) -> Result<resources::Readback, RenderError> {
         let device = &self.gpu.device;
         let m = &p.masks[i];
         let params = encoding::node_params(g, reg, m.node)?;
@@ -212,7 +248,6 @@ impl Renderer {
             cp.dispatch_workgroups(nx.div_ceil(vx), ny.div_ceil(vy), nz.div_ceil(vz));
         }
         // One row per (y, z) of 4-byte texels: the mask's f32 values, x fastest.
-        let bytes = resources::read_texture(&self.gpu, encoder, tex, 4 * nx, ny * nz, "mask readback")?;
-        Ok(bytemuck::pod_collect_to_vec(&bytes))
+        Ok(resources::Readback::start(&self.gpu, encoder, tex, 4 * nx, ny * nz, "mask readback"))
     }
 }

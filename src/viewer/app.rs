@@ -287,7 +287,11 @@ impl Viewer {
         let own_device = own.is_some();
         let gpu = own.unwrap_or_else(|| Gpu::from_device(rs.device.clone(), rs.queue.clone(), rs.adapter.get_info()));
         let reg = Arc::new(reg);
-        let mut core = Core::new(Renderer::with_gpu(gpu), reg.clone());
+        let mut renderer = Renderer::with_gpu(gpu);
+        // A mask recompute (a parameter edit) draws at once; its CPU copy
+        // for slices and picks arrives in a later frame (`poll_masks`).
+        renderer.defer_mask_readback = true;
+        let mut core = Core::new(renderer, reg.clone());
         core.own_device = own_device;
         let core = Arc::new(Mutex::new(core));
         let mut v = Viewer {
@@ -353,7 +357,7 @@ impl Viewer {
             Source::Graph(p) => p.display().to_string(),
             Source::Files(f, _) => f.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
         };
-        std::thread::spawn(move || {
+        super::worker::spawn(move || {
             let _ = tx.send(load(&source, &reg, &device));
         });
         self.loading = Some((what, rx));
@@ -369,7 +373,10 @@ impl Viewer {
         self.loading.is_some()
             || self.compile.is_some()
             || self.is_picking()
-            || self.core.lock().is_ok_and(|c| c.dirty && c.prepared.is_some())
+            || self
+                .core
+                .lock()
+                .is_ok_and(|c| (c.dirty && c.prepared.is_some()) || c.prepared.as_ref().is_some_and(|p| p.masks_pending() > 0))
     }
     /// A pick is being cast (or waits for the one being cast).
     pub fn is_picking(&self) -> bool {
@@ -425,6 +432,14 @@ impl Viewer {
     }
     pub fn registry(&self) -> &Registry {
         &self.reg
+    }
+    /// The volumes the 3D view draws, per slot (masks as their CPU copies).
+    pub fn drawn_volumes(&self) -> Vec<Arc<Volume>> {
+        self.core.lock().ok().and_then(|c| c.prepared.as_ref().map(|p| p.volumes.clone())).unwrap_or_default()
+    }
+    /// Recomputed masks whose CPU copy has not arrived yet.
+    pub fn masks_pending(&self) -> usize {
+        self.core.lock().ok().and_then(|c| c.prepared.as_ref().map(|p| p.masks_pending())).unwrap_or(0)
     }
     pub fn pipeline_builds(&self) -> u64 {
         self.core.lock().map(|c| c.renderer.pipeline_builds()).unwrap_or(0)
@@ -614,7 +629,28 @@ impl Viewer {
     fn refresh_volumes(&mut self) {
         let vols: Vec<Arc<Volume>> = self.core.lock().ok().and_then(|c| c.prepared.as_ref().map(|p| p.volumes.clone())).unwrap_or_default();
         for v in vols {
-            self.volumes.entry(v.source.clone()).or_insert(v);
+            // Replaced, not only added: a recomputed mask keeps its source.
+            self.volumes.insert(v.source.clone(), v);
+        }
+    }
+
+    /// Takes the CPU copies of recomputed masks that arrived (the slices
+    /// and picks read them); asks for another frame while any is coming.
+    fn poll_masks(&mut self, ctx: &egui::Context) {
+        let arrived = {
+            let Ok(mut guard) = self.core.lock() else { return };
+            let c = &mut *guard;
+            let Some(p) = c.prepared.as_mut() else { return };
+            if p.masks_pending() == 0 {
+                return;
+            }
+            ctx.request_repaint();
+            c.renderer.finish_masks(p, false)
+        };
+        match arrived {
+            Ok(0) => {}
+            Ok(_) => self.refresh_volumes(),
+            Err(e) => self.error = Some(e.to_string()),
         }
     }
 
@@ -634,6 +670,7 @@ impl Viewer {
         let last_good = {
             let Ok(mut c) = self.core.lock() else { return };
             let mut renderer = Renderer::with_gpu(gpu);
+            renderer.defer_mask_readback = true;
             renderer.volumes = std::mem::take(&mut c.renderer.volumes);
             renderer.budget = c.renderer.budget;
             c.renderer = renderer;
@@ -742,7 +779,7 @@ impl Viewer {
             }) else {
                 return;
             };
-            std::thread::spawn(move || {
+            super::worker::spawn(move || {
                 let _ = tx.send(prepare_off_thread(&gc, &reg, &device, &loaded, &hashes));
             });
             self.compile = Some((g, rx));
@@ -850,6 +887,7 @@ impl Viewer {
         let dt = ui.ctx().input(|i| i.unstable_dt) * 1000.0;
         self.frame_ms = if self.frame_ms == 0.0 { dt } else { self.frame_ms * 0.8 + dt * 0.2 };
         self.poll_background();
+        self.poll_masks(ui.ctx());
         self.poll_pick();
         // GPU errors the renderer's sink caught while drawing (instead of a panic).
         if let Some(Err(e)) = self.core.lock().ok().map(|c| c.renderer.gpu.take_errors()) {

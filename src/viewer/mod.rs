@@ -12,7 +12,8 @@
 //! callback), [`slices`] (CPU MPR), `tf_editor`, [`node_editor`] (egui-snarl;
 //! its model edits are public for tests), [`camera`] (orbit/pan/zoom/standard
 //! views), [`scene`] (graph queries and parameter edits), `widgets`
-//! (parameter widgets from the registry's types).
+//! (parameter widgets from the registry's types), `worker` (background
+//! threads below the UI thread's priority).
 
 mod app;
 pub mod camera;
@@ -27,6 +28,7 @@ mod top_bar;
 mod view3d;
 mod view3d_ui;
 mod widgets;
+mod worker;
 
 pub use app::{Source, Viewer, ViewerOptions, default_quicklook};
 

@@ -56,10 +56,17 @@ pub struct Core {
     pub swapped: bool,
     /// The most pixels one UI frame drew so far (tests hold it to the budget).
     pub max_pixels_per_frame: u64,
+    /// The structure `budget_px` was learned on, and the budgets learned on
+    /// others: a pixel of a new structure (a MIP instead of a skipping
+    /// front-to-back) may cost many times what one of the last did.
+    budget_structure: Option<String>,
+    budgets: std::collections::BTreeMap<String, u32>,
 }
 
 /// The pixel budget of a UI frame before any frame time is measured.
 pub const INITIAL_BUDGET_PX: u32 = 16_384;
+/// The smallest pixel budget of a UI frame.
+pub const MIN_BUDGET_PX: u32 = 1024;
 
 /// The next pixel budget after a UI frame that drew 3D work took `ms`:
 /// scaled towards 33 ms when it took over 40 ms (by at most half), grown by
@@ -73,7 +80,7 @@ pub fn next_budget(budget_px: u32, ms: f32) -> u32 {
     } else {
         b
     };
-    next.clamp(1024.0, (1u32 << 24) as f32) as u32
+    next.clamp(MIN_BUDGET_PX as f32, (1u32 << 24) as f32) as u32
 }
 
 impl Core {
@@ -94,7 +101,25 @@ impl Core {
             budget_px: INITIAL_BUDGET_PX,
             swapped: false,
             max_pixels_per_frame: 0,
+            budget_structure: None,
+            budgets: std::collections::BTreeMap::new(),
         }
+    }
+
+    /// Keeps `budget_px` that of the structure being drawn: on a change the
+    /// old one's budget is kept for a return to it, and the new one starts
+    /// from what it had before, or a quarter of the current budget when it
+    /// is new (the budget then grows by a quarter a frame while frames are fast).
+    pub fn follow_structure(&mut self) {
+        let Some(hash) = self.prepared.as_ref().map(|p| p.structure_hash().to_string()) else { return };
+        if self.budget_structure.as_deref() == Some(hash.as_str()) {
+            return;
+        }
+        if let Some(old) = self.budget_structure.take() {
+            self.budgets.insert(old, self.budget_px);
+            self.budget_px = self.budgets.get(&hash).copied().unwrap_or((self.budget_px / 4).max(MIN_BUDGET_PX));
+        }
+        self.budget_structure = Some(hash);
     }
 
     /// Something the frame shows changed: draw it again (a refinement

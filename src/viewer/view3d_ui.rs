@@ -178,11 +178,12 @@ impl Viewer {
             c.budget_px = fixed.max(1);
             return;
         }
-        if !self.drew_last_frame {
-            return;
+        if self.drew_last_frame {
+            let ms = ui.input(|i| i.unstable_dt) * 1000.0;
+            c.budget_px = super::view3d::next_budget(c.budget_px, ms);
         }
-        let ms = ui.input(|i| i.unstable_dt) * 1000.0;
-        c.budget_px = super::view3d::next_budget(c.budget_px, ms);
+        // After learning from the last frame, which the previous structure drew.
+        c.follow_structure();
     }
 
     /// With a polygon tool selected, a left click on the 3D view adds a
@@ -278,9 +279,11 @@ impl Viewer {
     /// Casts the pick's ray on a worker (the CPU reference, 50–90 ms on the
     /// shipped cases): the UI thread keeps drawing meanwhile.
     fn start_pick(&mut self, pos: egui::Pos2, rect: egui::Rect, seq: u64) {
-        let Some(g) = self.graph.clone() else { return };
+        let Some(g) = self.graph.as_ref() else { return };
         let size = [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32];
         let pixel = [(pos.x - rect.left()).max(0.0) as u32, (pos.y - rect.top()).max(0.0) as u32];
+        // Side by side, the ray is the eye's whose half was clicked.
+        let Ok((g, size, pixel)) = crate::encoding::stereo::frame_at(g, size, pixel) else { return };
         let (plan, vols) = {
             let Ok(core) = self.core.lock() else { return };
             let Some(p) = core.prepared.as_ref() else { return };
@@ -288,7 +291,7 @@ impl Viewer {
         };
         let reg = self.reg.clone();
         let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
+        super::worker::spawn(move || {
             let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
             let r = crate::reference::pick(&g, &reg, &plan, &refs, size, pixel).map_err(|e| e.to_string());
             let _ = tx.send(r);
@@ -357,16 +360,16 @@ impl Viewer {
         }
         let (lo, hi) = slices::registered_bounds(layers.iter().map(|l| (l.0.as_ref(), l.5)));
         let refs: Vec<&Volume> = vols.iter().map(|v| v.as_ref()).collect();
+        let size = [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32];
+        let at = [(pos.x - rect.left()).max(0.0), (pos.y - rect.top()).max(0.0)];
+        let (eye, eye_size, pixel) = crate::encoding::stereo::frame_at(g, size, [at[0] as u32, at[1] as u32]).ok()?;
         let f = {
             let core = self.core.lock().ok()?;
-            crate::encoding::frame_data(
-                g,
-                core.prepared.as_ref()?.plan(),
-                &refs,
-                [rect.width().max(1.0) as u32, rect.height().max(1.0) as u32],
-            )
+            crate::encoding::frame_data(&eye, core.prepared.as_ref()?.plan(), &refs, eye_size)
         };
-        let (o, d) = camera::pixel_ray(f.world_from_clip, [pos.x - rect.left(), pos.y - rect.top()], [rect.width(), rect.height()]);
+        // The pointer within the eye's frame, keeping its fraction of a pixel.
+        let within = [pixel[0] as f32 + at[0].fract(), pixel[1] as f32 + at[1].fract()];
+        let (o, d) = camera::pixel_ray(f.world_from_clip, within, [eye_size[0] as f32, eye_size[1] as f32]);
         let (o, d) = (o.as_dvec3(), d.as_dvec3());
         let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
         for a in 0..3 {

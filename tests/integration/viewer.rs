@@ -945,6 +945,50 @@ fn the_viewer_shows_the_stereo_pair() {
     assert!(distinct(&on_screen) > 8, "the pair is on screen");
 }
 
+/// Picking in a side-by-side pair casts the ray of the eye whose half was
+/// double-clicked: a bright cube's projection in the right eye's half, and
+/// then in the left eye's, both pick the cube (the centre camera over the
+/// whole view would look far off to the side at either pixel).
+#[test]
+fn a_stereo_pick_casts_the_clicked_eyes_ray() {
+    let dir = tempfile::tempdir().unwrap();
+    let spot = glam::DVec3::new(6.0, 0.0, 4.0);
+    let mut p = volgraph::phantom::Phantom::centred([40, 40, 40], [1.0; 3]);
+    p.fill(|w, _| if (w - spot).abs().max_element() <= 3.0 { 1.0 } else { 0.0 });
+    p.write_nifti(&dir.path().join("spot.nii")).unwrap();
+    let text = common::G::new(64, "perspective", [0.0, -150.0, 0.0], [0.0, 0.0, 1.0], "")
+        .node(1, "volume", "", "file = \"spot.nii\"")
+        .node(3, "classify.lut1d", "in = 1", "tf = \"gray\", window_center = 0.5, window_width = 0.2")
+        .node(4, "combine.linear", "in = [3]", "")
+        .node(5, "composite.front_to_back", "in = 4", "")
+        .text;
+    std::fs::write(dir.path().join("pair.toml"), text).unwrap();
+    let Some(mut h) = harness_on(Source::Graph(dir.path().join("pair.toml"))) else { return };
+    h.state_mut().edit(|g, _| {
+        g.scene.stereo.mode = volgraph::graph::StereoMode::SideBySide;
+        g.scene.stereo.eye_separation = 30.0;
+    });
+    settle(&mut h);
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let g = h.state().graph().unwrap().clone();
+    let rect = h.state().view3d_rect();
+    let size = [rect.width() as u32, rect.height() as u32];
+    let eyes = volgraph::encoding::stereo::eye_graphs(&g, size).unwrap().unwrap();
+    let half = volgraph::encoding::stereo::eye_size(volgraph::graph::StereoMode::SideBySide, size);
+    for (k, eye) in eyes.iter().enumerate().rev() {
+        let m = volgraph::encoding::camera_matrices(&eye.camera, half).clip_from_world;
+        let clip = m * spot.as_vec3().extend(1.0);
+        let ndc = clip.truncate() / clip.w;
+        let x = k as f32 * half[0] as f32 + (ndc.x * 0.5 + 0.5) * half[0] as f32;
+        let pos = egui::pos2(rect.left() + x, rect.top() + (0.5 - ndc.y * 0.5) * rect.height());
+        double_click(&mut h, pos);
+        settle(&mut h);
+        let picked = h.state().crosshair();
+        assert!(h.state().status().starts_with("picked"), "eye {k}: {}", h.state().status());
+        assert!(picked.distance(spot) < 5.5, "eye {k}: picked {picked:?}, the cube is at {spot:?}");
+    }
+}
+
 /// Registered slices: a volume moved by a `transform` (rotated 30° about z
 /// and about x, translated) shows its bright cube at the same world point
 /// in the 3D pick and in all three slices through the crosshair; where the
@@ -1155,4 +1199,38 @@ fn still_frames_refine_band_by_band_within_the_frame_budget() {
         assert!(f.dimensions() != last.dimensions() || *f == full, "a half-drawn frame was shown");
     }
     assert!(h.state().max_pixels_per_frame() <= 1500, "a UI frame drew {} pixels", h.state().max_pixels_per_frame());
+}
+
+/// A mask recompute does not hold up the UI thread: the edit that moves
+/// the skull mask's capture view returns with the mask's CPU copy still on
+/// its way, yet the 3D view already draws the new mask (the pass wrote its
+/// texture), exactly as `render` draws the edited case; once the copy has
+/// arrived the slices and picks read the same mask `render` computes.
+#[test]
+fn a_mask_recompute_draws_at_once_and_its_copy_arrives_later() {
+    let Some(mut h) = harness_on(Source::Graph(common::root().join("graphs/skull_mask_view_independent.toml"))) else { return };
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    let before = h.state().drawn_volumes();
+    h.state_mut().edit(|g, _| {
+        volgraph::viewer::camera::orbit(&mut g.camera, 50.0, 10.0);
+        assert!(volgraph::mask::capture_view(g, 3));
+    });
+    assert_eq!(h.state().masks_pending(), 1, "the edit waited for the mask's readback");
+    let g = h.state().graph().unwrap().clone();
+    let size = h.state().render_size();
+    let shown = h.state().render_image(size).unwrap();
+    let mut r = common::renderer().unwrap();
+    let p = r.prepare(&g, h.state().registry()).unwrap();
+    assert_eq!(common::max_diff(&shown, &r.render_view(&p, &g, size).unwrap()), 0, "the view drew the new mask before its copy arrived");
+    settle(&mut h);
+    assert_eq!(h.state().masks_pending(), 0);
+    let after = h.state().drawn_volumes();
+    assert_eq!(after.len(), p.volumes.len());
+    let mut changed = 0;
+    for ((a, b), old) in after.iter().zip(&p.volumes).zip(&before) {
+        assert_eq!(a.source, b.source);
+        assert!(a.frame_f32(0) == b.frame_f32(0), "{}: the viewer's copy is not render's", a.source.display());
+        changed += usize::from(a.frame_f32(0) != old.frame_f32(0));
+    }
+    assert_eq!(changed, 1, "the edit changed the mask and nothing else");
 }
