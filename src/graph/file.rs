@@ -224,10 +224,17 @@ fn apply_settings(
     }
 }
 
+/// `x` as the f32 a setting holds, when it is finite there too (1e99 is a
+/// finite f64 but an infinite f32, which a save would write as `inf`).
+fn finite_f32(x: f64) -> Option<f32> {
+    let y = x as f32;
+    y.is_finite().then_some(y)
+}
+
 fn floats<const N: usize>(v: &Value) -> Result<[f32; N], String> {
     match v.as_f64_list() {
-        Some(l) if l.len() == N && l.iter().all(|x| x.is_finite()) => Ok(std::array::from_fn(|i| l[i] as f32)),
-        _ => Err(format!("expected a list of {N} finite numbers, found {v}")),
+        Some(l) if l.len() == N && l.iter().all(|x| finite_f32(*x).is_some()) => Ok(std::array::from_fn(|i| l[i] as f32)),
+        _ => Err(format!("expected a list of {N} finite numbers (within ±3.4e38), found {v}")),
     }
 }
 
@@ -239,9 +246,9 @@ fn boolean(v: &Value) -> Result<bool, String> {
 }
 
 fn positive(v: &Value) -> Result<f32, String> {
-    match v.as_f64() {
-        Some(x) if x.is_finite() && x > 0.0 => Ok(x as f32),
-        _ => Err(format!("expected a positive number, found {v}")),
+    match v.as_f64().and_then(finite_f32) {
+        Some(x) if x > 0.0 => Ok(x),
+        _ => Err(format!("expected a positive number (up to 3.4e38), found {v}")),
     }
 }
 
