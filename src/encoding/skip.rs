@@ -171,48 +171,66 @@ impl Transparency {
 /// the two-pass chamfer transform over the 26 neighbours.
 pub fn empty_distance(bricks: [usize; 3], occupied: &[bool]) -> Vec<u8> {
     let [bx, by, bz] = bricks;
+    // On a grid padded by one far brick on every side, so that the 26
+    // neighbours of every brick exist and the passes need no bounds checks
+    // (the viewer recomputes a chain's grid on each table edit).
     let far = u16::MAX;
-    let mut d: Vec<u16> = occupied.iter().map(|o| if *o { 0 } else { far }).collect();
-    let idx = |x: usize, y: usize, z: usize| x + bx * (y + by * z);
-    // The 13 neighbours before a brick in raster order, and (negated) the 13 after.
-    let mut before = Vec::new();
-    for dz in -1i32..=0 {
-        for dy in -1i32..=1 {
-            for dx in -1i32..=1 {
-                if (dz, dy, dx) < (0, 0, 0) {
-                    before.push((dx, dy, dz));
+    let (px, py) = (bx + 2, by + 2);
+    let padded = |x: usize, y: usize, z: usize| (x + 1) + px * ((y + 1) + py * (z + 1));
+    let mut d = vec![far; px * py * (bz + 2)];
+    for z in 0..bz {
+        for y in 0..by {
+            for x in 0..bx {
+                if occupied[x + bx * (y + by * z)] {
+                    d[padded(x, y, z)] = 0;
                 }
             }
         }
     }
-    let relax = |x: usize, y: usize, z: usize, sign: i32, d: &mut Vec<u16>| {
-        let here = idx(x, y, z);
-        for (dx, dy, dz) in &before {
-            let (nx, ny, nz) = (x as i32 + sign * dx, y as i32 + sign * dy, z as i32 + sign * dz);
-            if nx < 0 || ny < 0 || nz < 0 || nx >= bx as i32 || ny >= by as i32 || nz >= bz as i32 {
-                continue;
-            }
-            let n = d[idx(nx as usize, ny as usize, nz as usize)];
-            if n != far && n + 1 < d[here] {
-                d[here] = n + 1;
+    // The offsets of the 13 neighbours before a brick in raster order (the
+    // 13 after are their negations).
+    let mut before = Vec::with_capacity(13);
+    for dz in -1isize..=0 {
+        for dy in -1isize..=1 {
+            for dx in -1isize..=1 {
+                if (dz, dy, dx) < (0, 0, 0) {
+                    before.push(dx + px as isize * (dy + py as isize * dz));
+                }
             }
         }
+    }
+    let relax = |d: &mut [u16], here: usize, sign: isize| {
+        let mut best = d[here];
+        for o in &before {
+            // A far neighbour stays far: saturating.
+            best = best.min(d[(here as isize + sign * o) as usize].saturating_add(1));
+        }
+        d[here] = best;
     };
     for z in 0..bz {
         for y in 0..by {
-            for x in 0..bx {
-                relax(x, y, z, 1, &mut d);
+            let row = padded(0, y, z);
+            for here in row..row + bx {
+                relax(&mut d, here, 1);
             }
         }
     }
     for z in (0..bz).rev() {
         for y in (0..by).rev() {
-            for x in (0..bx).rev() {
-                relax(x, y, z, -1, &mut d);
+            let row = padded(0, y, z);
+            for here in (row..row + bx).rev() {
+                relax(&mut d, here, -1);
             }
         }
     }
-    d.into_iter().map(|v| v.min(255) as u8).collect()
+    let mut out = Vec::with_capacity(bx * by * bz);
+    for z in 0..bz {
+        for y in 0..by {
+            let row = padded(0, y, z);
+            out.extend(d[row..row + bx].iter().map(|v| (*v).min(255) as u8));
+        }
+    }
+    out
 }
 
 /// The `skip_grid` buffer: a header word per chain (the word offset of its
@@ -232,34 +250,30 @@ pub fn skip_words(grids: &[Vec<u8>]) -> Vec<u32> {
     words
 }
 
-/// The `skip_grid` words of a plan that skips (`plan.skip`), from each
-/// volume slot's brick ranges (`None` for slots no chain reads) and the
-/// atlas rows: per chain, a brick is occupied unless its classify declares
-/// `[empty_space]` and is transparent over the brick's range.
-pub fn skip_grid(
+/// Chain `c`'s grid of the `skip_grid` buffer ([`skip_words`] packs the
+/// chains'), from its volume slot's brick ranges (`None` for slots no chain
+/// reads) and the atlas rows: a brick is occupied unless the chain's
+/// classify declares `[empty_space]` and is transparent over the brick's
+/// range; each brick holds its distance to the nearest occupied one
+/// (empty when the slot has no ranges).
+pub fn chain_grid(
     plan: &Plan,
     g: &SceneGraph,
     reg: &Registry,
+    c: usize,
     ranges: &[Option<&BrickRanges>],
     atlas: &[Vec<[f32; 4]>],
-) -> Result<Vec<u32>, Diagnostics> {
-    let mut grids = Vec::with_capacity(plan.chains.len());
-    for c in &plan.chains {
-        let Some(r) = ranges[c.volume_slot] else {
-            grids.push(Vec::new());
-            continue;
-        };
-        let kind = crate::compile::plan::kind_of(g, reg, c.classify);
-        let params = super::node_params(g, reg, c.classify).map_err(|d| Diagnostics(vec![d]))?;
-        let rows =
-            plan.luts.iter().filter(|l| l.node == c.classify).map(|l| (l.resource.clone(), (l.row as usize, l.rows as usize))).collect();
-        let occupied: Vec<bool> = match Transparency::new(kind, &params, &rows, atlas) {
-            Some(t) => r.ranges.iter().map(|range| range.is_none_or(|(lo, hi)| !t.transparent(lo, hi))).collect(),
-            None => vec![true; r.ranges.len()],
-        };
-        grids.push(empty_distance(r.bricks, &occupied));
-    }
-    Ok(skip_words(&grids))
+) -> Result<Vec<u8>, Diagnostics> {
+    let c = &plan.chains[c];
+    let Some(r) = ranges[c.volume_slot] else { return Ok(Vec::new()) };
+    let kind = crate::compile::plan::kind_of(g, reg, c.classify);
+    let params = super::node_params(g, reg, c.classify).map_err(|d| Diagnostics(vec![d]))?;
+    let rows = plan.luts.iter().filter(|l| l.node == c.classify).map(|l| (l.resource.clone(), (l.row as usize, l.rows as usize))).collect();
+    let occupied: Vec<bool> = match Transparency::new(kind, &params, &rows, atlas) {
+        Some(t) => r.ranges.iter().map(|range| range.is_none_or(|(lo, hi)| !t.transparent(lo, hi))).collect(),
+        None => vec![true; r.ranges.len()],
+    };
+    Ok(empty_distance(r.bricks, &occupied))
 }
 
 #[cfg(test)]
@@ -301,22 +315,24 @@ mod tests {
     /// The chamfer transform equals the brute-force Chebyshev distance.
     #[test]
     fn empty_distance_is_the_chessboard_distance() {
-        let bricks = [9usize, 7, 6];
-        let n = bricks[0] * bricks[1] * bricks[2];
-        let occupied: Vec<bool> = (0..n).map(|i| i % 37 == 5 || i == 200).collect();
-        let d = empty_distance(bricks, &occupied);
-        let at = |i: usize| [i % 9, (i / 9) % 7, i / 63];
-        for (i, got) in d.iter().enumerate() {
-            let p = at(i);
-            let want = (0..n)
-                .filter(|j| occupied[*j])
-                .map(|j| {
-                    let q = at(j);
-                    (0..3).map(|a| p[a].abs_diff(q[a])).max().unwrap()
-                })
-                .min()
-                .unwrap();
-            assert_eq!(*got as usize, want, "brick {p:?}");
+        // Flat and thin grids too: the padded passes must not wrap between rows.
+        for bricks in [[9usize, 7, 6], [1, 5, 1], [6, 1, 3], [4, 3, 1], [1, 1, 7]] {
+            let n = bricks[0] * bricks[1] * bricks[2];
+            let occupied: Vec<bool> = (0..n).map(|i| i % 37 == 5 || i == n / 2).collect();
+            let d = empty_distance(bricks, &occupied);
+            let at = |i: usize| [i % bricks[0], (i / bricks[0]) % bricks[1], i / (bricks[0] * bricks[1])];
+            for (i, got) in d.iter().enumerate() {
+                let p = at(i);
+                let want = (0..n)
+                    .filter(|j| occupied[*j])
+                    .map(|j| {
+                        let q = at(j);
+                        (0..3).map(|a| p[a].abs_diff(q[a])).max().unwrap()
+                    })
+                    .min()
+                    .unwrap();
+                assert_eq!(*got as usize, want, "grid {bricks:?}, brick {p:?}");
+            }
         }
         assert_eq!(empty_distance([2, 1, 1], &[false, false]), vec![255, 255], "nothing occupied: as far as can be");
     }

@@ -176,6 +176,11 @@ impl Prepared {
     pub fn mask_loads(&self) -> u64 {
         self.mask_loads
     }
+    /// How many chains' skip grids were computed (at prepare, then for each
+    /// edit of a chain's table, window or opacity); 0 when the plan does not skip.
+    pub fn skip_grid_computes(&self) -> u64 {
+        self.skip.as_ref().map_or(0, |s| s.grid_computes)
+    }
     /// Computed masks whose CPU copy has not arrived yet (with
     /// [`Renderer::defer_mask_readback`]; their textures are drawn from
     /// already). Their slots' [`Prepared::volumes`] hold the previous mask.

@@ -1,12 +1,14 @@
 //! Empty-space skipping on the GPU: a prepared graph's `skip_grid` storage
 //! buffer and the brick ranges it is computed from (`crate::encoding::skip`).
 //! The ranges are computed once per volume file and time, and kept by the
-//! renderer across prepares (a structural edit does not recompute them); the grid is recomputed and rewritten on every update, since
-//! tables, windows and opacities decide it — a buffer write, never a pipeline.
+//! renderer across prepares (a structural edit does not recompute them); a
+//! chain's grid is recomputed when its table, window or opacity changed
+//! (not for another chain's edit) and the buffer rewritten — a buffer
+//! write, never a pipeline.
 
 use super::{Prepared, RenderError, Renderer};
 use crate::compile::Plan;
-use crate::encoding::skip::{BrickRanges, brick_dims, skip_grid, skip_words};
+use crate::encoding::skip::{BrickRanges, brick_dims, chain_grid, skip_words};
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::volume::Volume;
@@ -49,10 +51,13 @@ pub(super) struct SkipState {
     pub buffer: wgpu::Buffer,
     /// Per volume slot a chain reads: the time its ranges were computed at, and the ranges.
     ranges: Vec<Option<(f32, Arc<BrickRanges>)>>,
-    /// Digest of what the buffer was last computed from ([`grid_inputs`]):
-    /// an edit that changes none of it (a shading parameter, a clip) leaves
-    /// the buffer as it is.
-    inputs: Option<blake3::Hash>,
+    /// Per chain, the digest of what its grid was last computed from
+    /// ([`chain_inputs`]) and the grid: an edit that changes none of it (a
+    /// shading parameter, a clip, another chain's table) leaves it as it is,
+    /// and the buffer is rewritten only when some chain's grid changed.
+    chains: Vec<Option<(blake3::Hash, Vec<u8>)>>,
+    /// How many chain grids were computed so far.
+    pub grid_computes: u64,
 }
 
 impl SkipState {
@@ -73,7 +78,7 @@ impl SkipState {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        SkipState { buffer, ranges: vec![None; volumes.len()], inputs: None }
+        SkipState { buffer, ranges: vec![None; volumes.len()], chains: vec![None; plan.chains.len()], grid_computes: 0 }
     }
 }
 
@@ -145,32 +150,39 @@ impl Renderer {
                 state.ranges[k] = Some((t, self.brick_ranges.get(v, t)));
             }
         }
-        let inputs = grid_inputs(&p.compiled.plan, g, &state.ranges, rows);
-        if state.inputs == Some(inputs) {
-            return Ok(());
-        }
-        state.inputs = Some(inputs);
         let ranges: Vec<Option<&BrickRanges>> = state.ranges.iter().map(|r| r.as_ref().map(|(_, b)| b.as_ref())).collect();
-        let words = skip_grid(&p.compiled.plan, g, reg, &ranges, rows).map_err(RenderError::Graph)?;
-        self.gpu.queue.write_buffer(&state.buffer, 0, bytemuck::cast_slice(&words));
+        let mut changed = false;
+        for c in 0..p.compiled.plan.chains.len() {
+            let inputs = chain_inputs(&p.compiled.plan, g, c, &state.ranges, rows);
+            if state.chains[c].as_ref().is_some_and(|(held, _)| *held == inputs) {
+                continue;
+            }
+            let grid = chain_grid(&p.compiled.plan, g, reg, c, &ranges, rows).map_err(RenderError::Graph)?;
+            state.chains[c] = Some((inputs, grid));
+            state.grid_computes += 1;
+            changed = true;
+        }
+        if changed {
+            let grids: Vec<Vec<u8>> = state.chains.iter().map(|c| c.as_ref().map(|(_, grid)| grid.clone()).unwrap_or_default()).collect();
+            self.gpu.queue.write_buffer(&state.buffer, 0, bytemuck::cast_slice(&skip_words(&grids)));
+        }
         Ok(())
     }
 }
 
-/// Everything the skip grid depends on besides the plan: each chain's
-/// classify parameters (window, opacity, tables), the atlas rows of its
-/// tables and which brick ranges its volume has.
-fn grid_inputs(plan: &Plan, g: &SceneGraph, ranges: &[Option<(f32, Arc<BrickRanges>)>], rows: &[Vec<[f32; 4]>]) -> blake3::Hash {
+/// Everything chain `c`'s grid depends on besides the plan: its classify
+/// parameters (window, opacity, tables), the atlas rows of its tables and
+/// which brick ranges its volume has.
+fn chain_inputs(plan: &Plan, g: &SceneGraph, c: usize, ranges: &[Option<(f32, Arc<BrickRanges>)>], rows: &[Vec<[f32; 4]>]) -> blake3::Hash {
+    let c = &plan.chains[c];
     let mut h = blake3::Hasher::new();
-    for c in &plan.chains {
-        h.update(format!("{:?}", g.node(c.classify).map(|n| &n.params)).as_bytes());
-        for l in plan.luts.iter().filter(|l| l.node == c.classify) {
-            for row in rows.iter().skip(l.row as usize).take(l.rows as usize) {
-                h.update(bytemuck::cast_slice(row));
-            }
+    h.update(format!("{:?}", g.node(c.classify).map(|n| &n.params)).as_bytes());
+    for l in plan.luts.iter().filter(|l| l.node == c.classify) {
+        for row in rows.iter().skip(l.row as usize).take(l.rows as usize) {
+            h.update(bytemuck::cast_slice(row));
         }
-        let held = ranges[c.volume_slot].as_ref().map(|(_, r)| Arc::as_ptr(r) as usize);
-        h.update(format!("{held:?}").as_bytes());
     }
+    let held = ranges[c.volume_slot].as_ref().map(|(_, r)| Arc::as_ptr(r) as usize);
+    h.update(format!("{held:?}").as_bytes());
     h.finalize()
 }

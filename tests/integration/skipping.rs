@@ -85,10 +85,13 @@ fn window_edits_rewrite_the_grid_not_the_pipeline() {
     let builds = r.pipeline_builds();
     let before = r.render_image(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap();
     let skipped_before = r.sample_counts(prepared.as_ref().unwrap(), &g, &reg, [40, 40]).unwrap().unwrap();
+    let grids = prepared.as_ref().unwrap().skip_grid_computes();
+    assert_eq!(grids, 2, "one grid per chain at prepare");
     // A window low enough to make the scalp's faint values visible: fewer empty bricks.
     g.node_mut(2).unwrap().params.insert("window_center".into(), volgraph::value::Value::Float(40.0));
     r.sync(&mut prepared, &g, &reg).unwrap();
     assert_eq!(r.pipeline_builds(), builds, "a window edit built a pipeline");
+    assert_eq!(prepared.as_ref().unwrap().skip_grid_computes(), grids + 1, "the other chain's grid was recomputed too");
     let edited = r.render_image(prepared.as_ref().unwrap(), &g, [40, 40]).unwrap();
     let skipped_after = r.sample_counts(prepared.as_ref().unwrap(), &g, &reg, [40, 40]).unwrap().unwrap();
     let computes = r.brick_range_computes();
