@@ -29,7 +29,8 @@
 //! rewritten. A file that is not a volgraph mask is never overwritten, and a
 //! volgraph mask on another grid than the grid volume's is an error too (the
 //! case's volume changed): both are reported on the node's `file` parameter.
-//! [`resolve`] is that policy; the renderer only supplies the computation.
+//! [`stored`] and [`computed`] are that policy; the renderer only supplies
+//! the computation (and may take its values back a frame later).
 
 use crate::compile::plan::{ExtraSource, Plan, VolumePass};
 use crate::diag::Code;
@@ -311,36 +312,11 @@ pub fn write_stored(g: &SceneGraph, id: u32, path: &Path, mask: &Volume, key: &s
     crate::graph::file::write_atomic(path, &bytes).map_err(fail)
 }
 
-/// Where [`resolve`] took a mask from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Origin {
-    /// From the pass node's `file`, which held the mask for its key.
-    Loaded,
-    /// By `compute`, then written to `file` when one is set.
-    Computed,
-}
-
-/// Pass node `id`'s mask for `key` on `grid`'s grid (`grid` as loaded: the
-/// mask's `source` derives from its path). The node's `file`, when it holds
-/// this key's mask, is loaded; otherwise `compute` runs (the pass on the GPU,
-/// values x fastest) and, with `file` set, the result is written there
-/// atomically. Any other file is an error on `file` (see the module docs).
-pub fn resolve<E: From<Diagnostic>>(
-    g: &SceneGraph,
-    id: u32,
-    grid: &Volume,
-    key: &str,
-    compute: impl FnOnce() -> Result<Vec<f32>, E>,
-) -> Result<(Volume, Origin), E> {
-    if let Some(mask) = stored(g, id, grid, key)? {
-        return Ok((mask, Origin::Loaded));
-    }
-    Ok((computed(g, id, grid, key, compute()?)?, Origin::Computed))
-}
-
-/// [`resolve`]'s first half: the mask pass node `id`'s `file` holds for
-/// `key`, or `None` when the pass must compute it (no file, or one from
-/// another key or none yet). Any other file is an error on `file`.
+/// The mask pass node `id`'s `file` holds for `key` on `grid`'s grid
+/// (`grid` as loaded: the mask's `source` derives from its path), or `None`
+/// when the pass must compute it (no file, or one from another key or none
+/// yet) and hand its values to [`computed`]. Any other file is an error on
+/// `file` (see the module docs).
 pub fn stored(g: &SceneGraph, id: u32, grid: &Volume, key: &str) -> Result<Option<Volume>, Diagnostic> {
     let Some(f) = file_of(g, id) else { return Ok(None) };
     Ok(match read_stored(g, id, &f, grid, key)? {
@@ -349,9 +325,8 @@ pub fn stored(g: &SceneGraph, id: u32, grid: &Volume, key: &str) -> Result<Optio
     })
 }
 
-/// [`resolve`]'s second half: the mask of `values` (the pass's output, x
-/// fastest) on `grid`'s grid, written to the node's `file` atomically when
-/// one is set.
+/// The mask of `values` (the pass's output, x fastest) on `grid`'s grid,
+/// written to the node's `file` atomically when one is set.
 pub fn computed(g: &SceneGraph, id: u32, grid: &Volume, key: &str, values: Vec<f32>) -> Result<Volume, Diagnostic> {
     let mask = mask_volume(grid, &kind_of(g, id), id, values);
     if let Some(f) = file_of(g, id) {

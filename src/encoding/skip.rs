@@ -236,11 +236,11 @@ pub fn empty_distance(bricks: [usize; 3], occupied: &[bool]) -> Vec<u8> {
 /// The `skip_grid` buffer: a header word per chain (the word offset of its
 /// grid), then each chain's distances, four bricks to a word (brick i in
 /// bits 8·(i mod 4) of word i / 4), bricks x fastest.
-pub fn skip_words(grids: &[Vec<u8>]) -> Vec<u32> {
+pub fn skip_words<G: AsRef<[u8]>>(grids: &[G]) -> Vec<u32> {
     let mut words: Vec<u32> = vec![0; grids.len()];
     for (c, grid) in grids.iter().enumerate() {
         words[c] = words.len() as u32;
-        for chunk in grid.chunks(4) {
+        for chunk in grid.as_ref().chunks(4) {
             words.push(chunk.iter().enumerate().map(|(i, b)| (*b as u32) << (8 * i)).sum());
         }
     }

@@ -163,7 +163,7 @@ impl Renderer {
             changed = true;
         }
         if changed {
-            let grids: Vec<Vec<u8>> = state.chains.iter().map(|c| c.as_ref().map(|(_, grid)| grid.clone()).unwrap_or_default()).collect();
+            let grids: Vec<&[u8]> = state.chains.iter().map(|c| c.as_ref().map_or(&[][..], |(_, grid)| grid.as_slice())).collect();
             self.gpu.queue.write_buffer(&state.buffer, 0, bytemuck::cast_slice(&skip_words(&grids)));
         }
         Ok(())

@@ -1,7 +1,7 @@
 //! Volume passes (`pass.*` nodes, see [`crate::mask`]) on the GPU: their two
 //! compute pipelines, a prepared graph's state for each ([`MaskState`]),
 //! keeping every mask current — only when its key changes, loaded from the
-//! node's `file` or computed as [`crate::mask::resolve`] decides — and
+//! node's `file` ([`crate::mask::stored`]) or computed and stored ([`crate::mask::computed`]) — and
 //! running one pass ([`Renderer::compute_mask`]).
 
 use super::{Prepared, RenderError, Renderer, resources};
@@ -108,7 +108,7 @@ pub(super) fn mask_states(device: &wgpu::Device, plan: &Plan, frame_size: u64) -
 
 impl Renderer {
     /// Brings every volume pass's mask whose key changed up to date (loaded
-    /// from its `file` or computed, as [`crate::mask::resolve`] decides); its
+    /// from its `file` or computed, as [`crate::mask::stored`] decides); its
     /// slot's texture is rewritten in place.
     pub(super) fn sync_masks(&mut self, p: &mut Prepared, g: &SceneGraph, reg: &Registry, times: &[f32]) -> Result<(), RenderError> {
         for i in 0..p.masks.len() {

@@ -279,6 +279,15 @@ pub struct Viewer {
     pub(super) drew_last_frame: bool,
 }
 
+/// The viewer's renderer on `gpu`: a mask recompute (a parameter edit)
+/// draws at once, and its CPU copy for slices and picks arrives in a later
+/// frame (`poll_masks`).
+fn viewer_renderer(gpu: Gpu) -> Renderer {
+    let mut renderer = Renderer::with_gpu(gpu);
+    renderer.defer_mask_readback = true;
+    renderer
+}
+
 impl Viewer {
     /// A viewer on eframe's (or a harness's) device; loading starts at once
     /// in the background.
@@ -287,11 +296,7 @@ impl Viewer {
         let own_device = own.is_some();
         let gpu = own.unwrap_or_else(|| Gpu::from_device(rs.device.clone(), rs.queue.clone(), rs.adapter.get_info()));
         let reg = Arc::new(reg);
-        let mut renderer = Renderer::with_gpu(gpu);
-        // A mask recompute (a parameter edit) draws at once; its CPU copy
-        // for slices and picks arrives in a later frame (`poll_masks`).
-        renderer.defer_mask_readback = true;
-        let mut core = Core::new(renderer, reg.clone());
+        let mut core = Core::new(viewer_renderer(gpu), reg.clone());
         core.own_device = own_device;
         let core = Arc::new(Mutex::new(core));
         let mut v = Viewer {
@@ -669,8 +674,7 @@ impl Viewer {
         let described = gpu.describe();
         let last_good = {
             let Ok(mut c) = self.core.lock() else { return };
-            let mut renderer = Renderer::with_gpu(gpu);
-            renderer.defer_mask_readback = true;
+            let mut renderer = viewer_renderer(gpu);
             renderer.volumes = std::mem::take(&mut c.renderer.volumes);
             renderer.budget = c.renderer.budget;
             c.renderer = renderer;

@@ -945,6 +945,14 @@ fn the_viewer_shows_the_stereo_pair() {
     assert!(distinct(&on_screen) > 8, "the pair is on screen");
 }
 
+/// A dark 40³ volume of 1 mm voxels centred on the origin holding a bright
+/// cube of half-side `half` mm at world `centre`, written to `path`.
+fn write_bright_cube(path: &std::path::Path, centre: glam::DVec3, half: f64) {
+    let mut p = volgraph::phantom::Phantom::centred([40, 40, 40], [1.0; 3]);
+    p.fill(|w, _| if (w - centre).abs().max_element() <= half { 1.0 } else { 0.0 });
+    p.write_nifti(path).unwrap();
+}
+
 /// Picking in a side-by-side pair casts the ray of the eye whose half was
 /// double-clicked: a bright cube's projection in the right eye's half, and
 /// then in the left eye's, both pick the cube (the centre camera over the
@@ -953,9 +961,7 @@ fn the_viewer_shows_the_stereo_pair() {
 fn a_stereo_pick_casts_the_clicked_eyes_ray() {
     let dir = tempfile::tempdir().unwrap();
     let spot = glam::DVec3::new(6.0, 0.0, 4.0);
-    let mut p = volgraph::phantom::Phantom::centred([40, 40, 40], [1.0; 3]);
-    p.fill(|w, _| if (w - spot).abs().max_element() <= 3.0 { 1.0 } else { 0.0 });
-    p.write_nifti(&dir.path().join("spot.nii")).unwrap();
+    write_bright_cube(&dir.path().join("spot.nii"), spot, 3.0);
     let text = common::G::new(64, "perspective", [0.0, -150.0, 0.0], [0.0, 0.0, 1.0], "")
         .node(1, "volume", "", "file = \"spot.nii\"")
         .node(3, "classify.lut1d", "in = 1", "tf = \"gray\", window_center = 0.5, window_width = 0.2")
@@ -998,9 +1004,7 @@ fn slices_resample_through_the_registration_as_the_3d_view_does() {
     let dir = tempfile::tempdir().unwrap();
     // A 5 mm bright cube at file-world (6, −5, 4) in a dark 40³ volume.
     let spot = glam::DVec3::new(6.0, -5.0, 4.0);
-    let mut p = volgraph::phantom::Phantom::centred([40, 40, 40], [1.0; 3]);
-    p.fill(|w, _| if (w - spot).abs().max_element() <= 2.5 { 1.0 } else { 0.0 });
-    p.write_nifti(&dir.path().join("spot.nii")).unwrap();
+    write_bright_cube(&dir.path().join("spot.nii"), spot, 2.5);
     let (rotate, translate) = ([20.0f32, 0.0, 30.0], [9.0f32, 4.0, -7.0]);
     let text = common::G::new(64, "perspective", [0.0, -150.0, 0.0], [0.0, 0.0, 1.0], "")
         .node(1, "volume", "", "file = \"spot.nii\"")
