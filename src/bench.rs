@@ -61,6 +61,11 @@ pub struct BenchReport {
     /// What the case needs, estimated before anything is allocated (the
     /// figure `--gpu-memory` is checked against).
     pub gpu_need: Option<crate::render::budget::MemoryNeed>,
+    /// Reading the volume files, before `pipeline_ms` (load to first frame
+    /// is this + `pipeline_ms` + `first_frame_ms`).
+    pub load_ms: Option<f64>,
+    /// Volumes drawn at a coarser level than their files, and why.
+    pub level_notices: Vec<String>,
 }
 
 /// The environment variable naming a hand-written WGSL file to time the
@@ -214,6 +219,8 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
         against: None,
         gpu_memory: Vec::new(),
         gpu_need: None,
+        load_ms: None,
+        level_notices: Vec::new(),
     };
     if compile_only {
         report.device = "none (compile only)".into();
@@ -223,10 +230,12 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
     r.budget = spec.gpu_memory;
     report.device = r.gpu.describe();
     // Load volumes first so the pipeline figure is the pipeline alone.
+    let t = Instant::now();
     let mut loaded = Vec::new();
     for slot in &compiled.plan.volumes {
         loaded.push(r.volumes.get(&g.resolve_path(&slot.file))?);
     }
+    report.load_ms = Some(ms(t));
     report.gpu_need = Some(crate::render::budget::estimate(&compiled.plan, g, reg, &loaded, r.gpu.has_r16_unorm())?);
     let t = Instant::now();
     let mut prepared = Some(r.prepare(g, reg)?);
@@ -241,6 +250,7 @@ pub fn measure(g: &SceneGraph, reg: &Registry, spec: &BenchSpec) -> Result<Bench
     let generated_image = r.render_image(p, g, size)?;
     report.first_frame_ms = Some(ms(t));
     report.gpu_memory = p.gpu_memory();
+    report.level_notices = p.level_notices().to_vec();
     let t = Instant::now();
     let hand_written_image = hand_written.as_ref().map(|hw| r.render_image_hand_written(p, g, size, hw)).transpose()?;
     let hw_first_frame = ms(t);
@@ -340,6 +350,7 @@ impl std::fmt::Display for BenchReport {
         writeln!(f, "compile:      {:.3} ms (graph → validated WGSL, median of 20)", r.compile_ms)?;
         let phases: Vec<String> = r.phases_ms.iter().map(|(k, v)| format!("{} {v:.3}", &k[2..])).collect();
         writeln!(f, "  phases (ms): {}", phases.join(", "))?;
+        writeln!(f, "load:         {} (reading the volume files)", opt(r.load_ms))?;
         writeln!(f, "pipeline:     {}", opt(r.pipeline_ms))?;
         writeln!(f, "first frame:  {} (after the pipeline; includes a driver's compile at first draw)", opt(r.first_frame_ms))?;
         writeln!(f, "frame:        {} (median of {})", opt(r.median_frame_ms), r.frames)?;
@@ -349,6 +360,9 @@ impl std::fmt::Display for BenchReport {
                 "gpu need:     {} (estimated before allocating; --gpu-memory is checked against it)",
                 crate::render::budget::mb(n.total_bytes)
             )?;
+        }
+        for n in &r.level_notices {
+            writeln!(f, "level:        {n}")?;
         }
         for m in &r.gpu_memory {
             writeln!(

@@ -57,6 +57,16 @@ impl Phantom {
 
     /// Writes a gzip-compressed NIfTI-1 (`.nii.gz`) quantized to uint8 with
     /// `scl_slope` = max / 255: small enough to commit as sample data.
+    /// Writes an uncompressed NIfTI-1 of int16 samples (values rounded and
+    /// clamped, no scaling): a CT in Hounsfield units as scanners store it.
+    pub fn write_nifti_i16(&self, path: &Path) -> std::io::Result<()> {
+        let mut bytes = self.nifti_header(4, 16, 1.0);
+        bytes.extend(self.values.iter().flat_map(|v| (v.round().clamp(-32768.0, 32767.0) as i16).to_le_bytes()));
+        let mut f = std::fs::File::create(path)?;
+        f.write_all(&bytes)?;
+        f.sync_all()
+    }
+
     pub fn write_nifti_u8_gz(&self, path: &Path) -> std::io::Result<()> {
         let mut enc = flate2::write::GzEncoder::new(std::fs::File::create(path)?, flate2::Compression::best());
         enc.write_all(&self.nifti_bytes(true))?;
@@ -107,6 +117,18 @@ impl Phantom {
     fn nifti_bytes(&self, as_u8: bool) -> Vec<u8> {
         let max = self.values.iter().fold(0.0f32, |m, v| m.max(*v));
         let slope = if as_u8 && max > 0.0 { max / 255.0 } else { 1.0 };
+        let (datatype, bitpix) = if as_u8 { (2, 8) } else { (16, 32) }; // uint8 or float32
+        let mut h = self.nifti_header(datatype, bitpix, slope);
+        if as_u8 {
+            h.extend(self.values.iter().map(|v| (v / slope).round().clamp(0.0, 255.0) as u8));
+        } else {
+            h.extend(self.values.iter().flat_map(|v| v.to_le_bytes()));
+        }
+        h
+    }
+
+    /// A NIfTI-1 header (and the 4 bytes to the data) for this grid.
+    fn nifti_header(&self, datatype: i16, bitpix: i16, slope: f32) -> Vec<u8> {
         let mut h = vec![0u8; 352];
         let put_i16 = |h: &mut Vec<u8>, at: usize, v: i16| h[at..at + 2].copy_from_slice(&v.to_le_bytes());
         let put_f32 = |h: &mut Vec<u8>, at: usize, v: f32| h[at..at + 4].copy_from_slice(&v.to_le_bytes());
@@ -118,8 +140,8 @@ impl Phantom {
         for a in 3..7 {
             put_i16(&mut h, 42 + 2 * a, 1);
         }
-        put_i16(&mut h, 70, if as_u8 { 2 } else { 16 }); // uint8 or float32
-        put_i16(&mut h, 72, if as_u8 { 8 } else { 32 });
+        put_i16(&mut h, 70, datatype);
+        put_i16(&mut h, 72, bitpix);
         put_f32(&mut h, 76, 1.0);
         for a in 0..3 {
             put_f32(&mut h, 80 + 4 * a, self.affine.col(a).truncate().length() as f32);
@@ -133,11 +155,6 @@ impl Phantom {
             }
         }
         h[344..348].copy_from_slice(b"n+1\0");
-        if as_u8 {
-            h.extend(self.values.iter().map(|v| (v / slope).round().clamp(0.0, 255.0) as u8));
-        } else {
-            h.extend(self.values.iter().flat_map(|v| v.to_le_bytes()));
-        }
         h
     }
 }

@@ -83,7 +83,7 @@ pub struct RenderArgs {
     /// Set a parameter: NODE_ID.PARAM=VALUE, scene.KEY=VALUE or camera.KEY=VALUE (TOML values).
     #[arg(long = "set", value_name = "NODE.PARAM=VALUE", allow_hyphen_values = true)]
     pub set: Vec<String>,
-    /// GPU memory the case may take (e.g. 512M, 4G): a case that needs more is refused before anything is allocated
+    /// GPU memory the case may take (e.g. 512M, 4G): volumes that do not fit are drawn at coarser levels (saying so); a case that cannot fit at all is refused before anything is allocated
     #[arg(long, value_name = "SIZE", value_parser = crate::render::budget::parse_size)]
     pub gpu_memory: Option<u64>,
     #[command(flatten)]
@@ -321,6 +321,9 @@ fn render_cmd(dirs: &[PathBuf], args: RenderArgs) -> Result<(), String> {
         g.scene.size = s;
     }
     let prepared = renderer.prepare(&g, &reg).map_err(|e| render_error(e, &g))?;
+    for notice in prepared.level_notices() {
+        eprintln!("notice: {notice}");
+    }
     if let Some(path_file) = &args.camera_path {
         return render_camera_path(&renderer, &prepared, &g, path_file, &args.output);
     }

@@ -29,6 +29,9 @@ pub struct ViewArgs {
     /// Pixels the 3D view may draw per UI frame, fixed (default: learned from frame times, about 33 ms a frame); a huge value draws every frame whole
     #[arg(long, value_name = "PIXELS")]
     pub frame_budget: Option<u32>,
+    /// GPU memory the case may take (e.g. 512M, 4G): volumes that do not fit are drawn at coarser levels, which the 3D view says
+    #[arg(long, value_name = "SIZE", value_parser = crate::render::budget::parse_size)]
+    pub gpu_memory: Option<u64>,
     #[command(flatten)]
     pub quick: QuickArgs,
 }
@@ -70,6 +73,7 @@ pub fn run(dirs: &[PathBuf], args: ViewArgs) -> Result<(), String> {
         frames: args.frames,
         script: args.script.map(|i| (i, args.script_frames.clamp(2, 100_000))),
         frame_budget_px: args.frame_budget,
+        gpu_memory: args.gpu_memory,
         ..Default::default()
     };
     crate::viewer::run(reg, source, opts, [args.window_size[0] as f32, args.window_size[1] as f32])

@@ -13,6 +13,9 @@ use crate::encoding::texels::{TexelFormat, format_for};
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::volume::Volume;
+use crate::volume::level::{self, Factor};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::sync::Arc;
 
 /// What one volume slot needs.
@@ -45,10 +48,22 @@ pub const GRADIENT_BYTES_PER_VOXEL: u64 = 8;
 /// The need of `plan` over `volumes` (one per slot, as prepared: derived
 /// and mask slots already replaced); `r16`: the device has `R16Unorm`.
 pub fn estimate(plan: &Plan, g: &SceneGraph, reg: &Registry, volumes: &[Arc<Volume>], r16: bool) -> Result<MemoryNeed, RenderError> {
+    estimate_at(plan, g, reg, volumes, r16, &|_| level::FULL)
+}
+
+/// The need with each slot's volume drawn at `factor_of(volume)`.
+fn estimate_at(
+    plan: &Plan,
+    g: &SceneGraph,
+    reg: &Registry,
+    volumes: &[Arc<Volume>],
+    r16: bool,
+    factor_of: &dyn Fn(&Volume) -> Factor,
+) -> Result<MemoryNeed, RenderError> {
     let wanted = super::resources::precomputed_wanted(plan, g, reg)?;
     let mut needs = Vec::new();
     for (k, (slot, v)) in plan.volumes.iter().zip(volumes).enumerate() {
-        let voxels = v.voxel_count() as u64;
+        let voxels = level::dims_at(v.dims, factor_of(v)).iter().map(|d| *d as u64).product::<u64>();
         // A derived or mask slot, or a 4D volume, holds real values.
         let format = if slot.derived.is_some() || v.frames > 1 { TexelFormat::R32Float } else { format_for(v, r16) };
         let bytes_per_voxel = format.bytes_per_texel() as u64;
@@ -66,6 +81,133 @@ pub fn estimate(plan: &Plan, g: &SceneGraph, reg: &Registry, volumes: &[Arc<Volu
     let table_bytes = u64::from(plan.lut_atlas_rows()) * crate::encoding::LUT_WIDTH as u64 * 16;
     let total_bytes = needs.iter().map(|n| n.texture_bytes + n.gradient_bytes).sum::<u64>() + table_bytes;
     Ok(MemoryNeed { volumes: needs, table_bytes, total_bytes })
+}
+
+/// How many times a volume may be halved to fit (32× coarser per axis at most).
+pub const MAX_HALVINGS: u32 = 5;
+
+/// The level a volume file is drawn at, and why it is not the full one.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct Level {
+    pub factor: Factor,
+    /// The sentence a user sees (render's stderr, the viewer's status,
+    /// `bench`); `None` at the full level.
+    pub notice: Option<String>,
+}
+
+/// Per volume file of `volumes` (the slots' full-resolution sources, keyed
+/// by `Volume::source`), the level that makes every axis fit `max_dim`
+/// texels and then the case fit `budget`: the volume taking the most memory
+/// is halved first, again and again, at most [`MAX_HALVINGS`] times. A case
+/// that does not fit even so is refused, as before, naming what it needs.
+pub fn choose_levels(
+    plan: &Plan,
+    g: &SceneGraph,
+    reg: &Registry,
+    volumes: &[Arc<Volume>],
+    r16: bool,
+    budget: Option<u64>,
+    max_dim: usize,
+) -> Result<BTreeMap<PathBuf, Level>, RenderError> {
+    let mut factors: BTreeMap<PathBuf, Factor> = volumes.iter().map(|v| (v.source.clone(), level::FULL)).collect();
+    let mut limited = BTreeMap::new();
+    for v in volumes {
+        let f = factors.get_mut(&v.source).expect("every source has a factor");
+        for (d, x) in v.dims.iter().zip(f.iter_mut()) {
+            while d.div_ceil(*x as usize) > max_dim {
+                *x *= 2;
+                limited.insert(v.source.clone(), ());
+            }
+        }
+    }
+    let need_at = |factors: &BTreeMap<PathBuf, Factor>| estimate_at(plan, g, reg, volumes, r16, &|v| factors[&v.source]);
+    let full = need_at(&BTreeMap::from_iter(factors.keys().map(|p| (p.clone(), level::FULL))))?;
+    let mut budget_halved = BTreeMap::<PathBuf, ()>::new();
+    if let Some(budget) = budget {
+        loop {
+            let need = need_at(&factors)?;
+            if need.total_bytes <= budget {
+                break;
+            }
+            // The file taking the most memory that can still be halved.
+            let mut by_file: BTreeMap<&PathBuf, u64> = BTreeMap::new();
+            for (n, v) in need.volumes.iter().zip(volumes) {
+                *by_file.entry(&v.source).or_default() += n.texture_bytes + n.gradient_bytes;
+            }
+            let halvable = |p: &PathBuf| {
+                let v = volumes.iter().find(|v| &v.source == p).expect("a slot's volume");
+                let f = factors[p];
+                f.iter().map(|x| x.trailing_zeros()).max().unwrap_or(0) < MAX_HALVINGS && level::dims_at(v.dims, f).iter().any(|d| *d > 1)
+            };
+            let Some((path, _)) =
+                by_file.into_iter().filter(|(p, _)| halvable(p)).max_by_key(|(p, b)| (*b, std::cmp::Reverse((*p).clone())))
+            else {
+                return Err(RenderError::OverBudget(over_budget_message(&full, budget)));
+            };
+            let path = path.clone();
+            let v = volumes.iter().find(|v| v.source == path).expect("a slot's volume");
+            let f = factors.get_mut(&path).expect("every source has a factor");
+            let dims = level::dims_at(v.dims, *f);
+            for a in 0..3 {
+                if dims[a] > 1 {
+                    f[a] *= 2;
+                }
+            }
+            budget_halved.insert(path, ());
+        }
+    }
+    let final_need = need_at(&factors)?;
+    let mut levels = BTreeMap::new();
+    for (path, factor) in &factors {
+        let v = volumes.iter().find(|v| &v.source == path).expect("a slot's volume");
+        let nodes: Vec<String> =
+            plan.volumes.iter().zip(volumes).filter(|(_, v)| &v.source == path).map(|(s, _)| s.node.to_string()).collect();
+        let d = level::dims_at(v.dims, *factor);
+        let name = format!(
+            "{} ({})",
+            if nodes.len() == 1 { format!("node {}", nodes[0]) } else { format!("nodes {}", nodes.join(", ")) },
+            path.display()
+        );
+        let mut why = Vec::new();
+        if limited.contains_key(path) {
+            why.push(format!(
+                "its {}×{}×{} voxels exceed this GPU's 3D texture limit of {max_dim} per axis",
+                v.dims[0], v.dims[1], v.dims[2]
+            ));
+        }
+        if budget_halved.contains_key(path) {
+            why.push(format!(
+                "the case needs {} at full resolution, over the GPU memory budget of {} (--gpu-memory; it takes {} now)",
+                mb(full.total_bytes),
+                mb(budget.unwrap_or(0)),
+                mb(final_need.total_bytes)
+            ));
+        }
+        let notice = (*factor != level::FULL).then(|| {
+            format!(
+                "{name} is drawn at a coarser level, {} ({}×{}×{} voxels of {}×{}×{}): {}",
+                describe_factor(*factor),
+                d[0],
+                d[1],
+                d[2],
+                v.dims[0],
+                v.dims[1],
+                v.dims[2],
+                why.join("; ")
+            )
+        });
+        levels.insert(path.clone(), Level { factor: *factor, notice });
+    }
+    Ok(levels)
+}
+
+/// "2× coarser", "2× coarser along x", "4× coarser along x, 2× along z".
+pub fn describe_factor(f: Factor) -> String {
+    if f[0] == f[1] && f[1] == f[2] {
+        return format!("{}× coarser", f[0]);
+    }
+    let parts: Vec<String> = ["x", "y", "z"].iter().zip(f).filter(|(_, x)| *x > 1).map(|(a, x)| format!("{x}× along {a}")).collect();
+    format!("coarser {}", parts.join(", "))
 }
 
 /// Megabytes, for messages.

@@ -34,7 +34,7 @@ use crate::diag::{Diagnostic, Diagnostics};
 use crate::encoding;
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
-use crate::volume::{Volume, VolumeError};
+use crate::volume::{Volume, VolumeError, level};
 use raycast::CachedPipeline;
 use resources::{SlotResources, TextureCache};
 use std::collections::BTreeMap;
@@ -116,6 +116,8 @@ pub struct SlotMemory {
     pub texture_bytes: u64,
     /// Precomputed gradients (8 bytes a voxel, half floats), 0 while none are bound.
     pub gradient_bytes: u64,
+    /// The level drawn: `[1, 1, 1]` in full, else the per-axis coarsening.
+    pub level: level::Factor,
 }
 
 /// A graph made ready to draw: its pipeline, buffers, textures, bind groups.
@@ -145,6 +147,10 @@ pub struct Prepared {
     skip: Option<skip::SkipState>,
     /// The statistics variant's pipeline (`Renderer::sample_counts`), built on first use.
     statistics: std::sync::OnceLock<wgpu::RenderPipeline>,
+    /// Per volume slot, the level its file is drawn at (`volume::level`).
+    factors: Vec<level::Factor>,
+    /// One sentence per file drawn at a coarser level, saying why.
+    level_notices: Vec<String>,
 }
 
 impl Prepared {
@@ -187,8 +193,18 @@ impl Prepared {
     pub fn masks_pending(&self) -> usize {
         self.masks.iter().filter(|m| m.has_pending()).count()
     }
-    /// The 3D texture bound for volume slot `k` (a time change rewrites it in
-    /// place, so it stays the same texture).
+    /// Per volume slot, the level its file is drawn at: `[1, 1, 1]` for the
+    /// full volume, else the per-axis coarsening ([`crate::volume::level`]);
+    /// [`Prepared::volumes`] holds the volumes as drawn.
+    pub fn levels(&self) -> &[level::Factor] {
+        &self.factors
+    }
+    /// One sentence per volume file drawn at a coarser level, naming its
+    /// nodes, the level and why (the texture limit, the budget); empty when
+    /// every volume is drawn in full.
+    pub fn level_notices(&self) -> &[String] {
+        &self.level_notices
+    }
     /// What each volume slot holds on the GPU: its texture's bytes per
     /// voxel and size, and its precomputed gradients' (0 while none are bound).
     pub fn gpu_memory(&self) -> Vec<SlotMemory> {
@@ -204,7 +220,8 @@ impl Prepared {
             .volumes
             .iter()
             .zip(&self.slots)
-            .map(|(plan, slot)| {
+            .zip(&self.factors)
+            .map(|((plan, slot), factor)| {
                 let voxels = slot.texture.size();
                 let voxels = u64::from(voxels.width) * u64::from(voxels.height) * u64::from(voxels.depth_or_array_layers);
                 let gradients =
@@ -217,6 +234,7 @@ impl Prepared {
                     bytes_per_voxel: slot.texture.format().block_copy_size(None).unwrap_or(4),
                     texture_bytes: bytes(&slot.texture),
                     gradient_bytes: gradients,
+                    level: *factor,
                 }
             })
             .collect()
@@ -229,6 +247,8 @@ impl Prepared {
         }
     }
 
+    /// The 3D texture bound for volume slot `k` (a time change rewrites it in
+    /// place, so it stays the same texture).
     pub fn volume_texture(&self, k: usize) -> &wgpu::Texture {
         &self.slots[k].texture
     }
@@ -262,6 +282,8 @@ pub struct Renderer {
     adopted: u64,
     textures: TextureCache,
     pub volumes: VolumeCache,
+    /// Coarser levels of the cached volumes, for cases that do not fit.
+    coarse: resources::LevelCache,
     brick_ranges: skip::RangeCache,
     builds: u64,
     /// GPU memory a prepared case may need, in bytes (`--gpu-memory`); `None`:
@@ -285,6 +307,7 @@ impl Renderer {
             pipelines: BTreeMap::new(),
             textures: TextureCache::default(),
             volumes: VolumeCache::default(),
+            coarse: resources::LevelCache::default(),
             brick_ranges: skip::RangeCache::default(),
             builds: 0,
             adopted: 0,
@@ -366,6 +389,17 @@ impl Renderer {
         for slot in &compiled.plan.volumes {
             volumes.push(self.volumes.get(&g.resolve_path(&slot.file))?);
         }
+        // The level each file is drawn at: the full one unless an axis is
+        // over the device's 3D texture limit or the case over the budget;
+        // refused (before anything is allocated) when even the coarsest
+        // levels cannot fit.
+        let max_dim = self.gpu.device.limits().max_texture_dimension_3d as usize;
+        let levels = budget::choose_levels(&compiled.plan, g, reg, &volumes, self.gpu.has_r16_unorm(), self.budget, max_dim)?;
+        let factors: Vec<level::Factor> = volumes.iter().map(|v| levels[&v.source].factor).collect();
+        let level_notices: Vec<String> = levels.values().filter_map(|l| l.notice.clone()).collect();
+        for (v, factor) in volumes.iter_mut().zip(&factors) {
+            *v = self.coarse.get(v, *factor);
+        }
         let times = encoding::volume_times(&compiled.plan, g, reg).map_err(RenderError::Graph)?;
         // Derived slots (a curvilinear crop's depth volume): computed here, on
         // the CPU, from the slot's source volume.
@@ -382,13 +416,6 @@ impl Renderer {
                 let key = crate::crop::key_for(&compiled.plan, g, reg, &vols, node, times[k])?;
                 volumes[k] = Arc::new(crate::crop::depth_volume(&volumes[k], node, &key));
                 derived_keys[k] = Some(key);
-            }
-        }
-        // Refuse before allocating anything when the case cannot fit.
-        if let Some(budget) = self.budget {
-            let need = budget::estimate(&compiled.plan, g, reg, &volumes, self.gpu.has_r16_unorm())?;
-            if need.total_bytes > budget {
-                return Err(RenderError::OverBudget(budget::over_budget_message(&need, budget)));
             }
         }
         let mut slot_textures = Vec::new();
@@ -452,6 +479,8 @@ impl Renderer {
             pass_targets: std::sync::Mutex::new(None),
             skip,
             statistics: std::sync::OnceLock::new(),
+            factors,
+            level_notices,
         };
         p.bind_groups = self.bind_groups(&p)?;
         self.update(&mut p, g, reg)?;

@@ -11,7 +11,7 @@ use crate::encoding;
 use crate::encoding::texels::{REAL_VALUES, TexelFormat};
 use crate::graph::SceneGraph;
 use crate::registry::Registry;
-use crate::volume::{Volume, VolumeError};
+use crate::volume::{Volume, VolumeError, level};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -43,13 +43,43 @@ impl VolumeCache {
     }
 }
 
+/// A cached texture's volume source, grid and frame.
+type TextureKey = (PathBuf, [usize; 3], usize);
+
+/// Coarser levels of cached volumes ([`crate::volume::level`]), each kept
+/// while its full volume is the one the [`VolumeCache`] holds.
+#[derive(Default)]
+pub(super) struct LevelCache {
+    levels: BTreeMap<(PathBuf, level::Factor), (Arc<Volume>, Arc<Volume>)>,
+}
+
+impl LevelCache {
+    /// `full` at `factor` (`full` itself at the full level).
+    pub(super) fn get(&mut self, full: &Arc<Volume>, factor: level::Factor) -> Arc<Volume> {
+        if factor == level::FULL {
+            return full.clone();
+        }
+        let key = (full.source.clone(), factor);
+        if let Some((held, coarse)) = self.levels.get(&key)
+            && Arc::ptr_eq(held, full)
+        {
+            return coarse.clone();
+        }
+        // A volume replaced in the cache (a reload) drops its old levels.
+        self.levels.retain(|(p, _), (held, _)| p != &full.source || Arc::ptr_eq(held, full));
+        let coarse = Arc::new(full.at_level(factor));
+        self.levels.insert(key, (full.clone(), coarse.clone()));
+        coarse
+    }
+}
+
 /// 3D textures shared by every graph that draws the same volume file, keyed
-/// by the volume's source and a frame ([`GRADIENTS`]: its first frame's
-/// precomputed gradients).
+/// by the volume's source, its grid (a coarser level has a smaller one) and
+/// a frame ([`GRADIENTS`]: its first frame's precomputed gradients).
 #[derive(Default)]
 pub(super) struct TextureCache {
     /// Each texture with its texel decode (see `encoding::texels`).
-    textures: BTreeMap<(PathBuf, usize), (Arc<wgpu::Texture>, [f32; 2])>,
+    textures: BTreeMap<TextureKey, (Arc<wgpu::Texture>, [f32; 2])>,
 }
 
 /// Per volume slot, whether a chain's `gradient` parameter asks for precomputed gradients.
@@ -92,7 +122,7 @@ impl TextureCache {
     /// Frame `frame` of `v` in its narrowest exact texel format, and the
     /// texel decode the shader applies.
     fn volume(&mut self, gpu: &Gpu, v: &Volume, frame: usize) -> Result<(Arc<wgpu::Texture>, [f32; 2]), RenderError> {
-        let key = (v.source.clone(), frame);
+        let key = (v.source.clone(), v.dims, frame);
         if let Some(t) = self.textures.get(&key) {
             return Ok(t.clone());
         }
@@ -105,7 +135,7 @@ impl TextureCache {
 
     /// The precomputed gradient texture of `v`'s first frame.
     fn gradients(&mut self, gpu: &Gpu, v: &Volume) -> Result<Arc<wgpu::Texture>, RenderError> {
-        let key = (v.source.clone(), GRADIENTS);
+        let key = (v.source.clone(), v.dims, GRADIENTS);
         if let Some((t, _)) = self.textures.get(&key) {
             return Ok(t.clone());
         }
@@ -240,6 +270,7 @@ impl Renderer {
             let key = crate::crop::key_for(&p.compiled.plan, g, reg, &vols, node, times[k])?;
             if p.slots[k].derived_key.as_ref() != Some(&key) {
                 let source = self.volumes.get(&g.resolve_path(&slot.file))?;
+                let source = self.coarse.get(&source, p.factors[k]);
                 let v = Arc::new(crate::crop::depth_volume(&source, node, &key));
                 write_3d(&self.gpu, &p.slots[k].texture, bytemuck::cast_slice(&v.frame_f32(0)));
                 p.volumes[k] = v;

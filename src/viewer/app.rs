@@ -76,6 +76,9 @@ pub struct ViewerOptions {
     /// Pixels one UI frame may draw, fixed (tests); `None`: learned from
     /// the frames' times (about 33 ms a frame).
     pub frame_budget_px: Option<u32>,
+    /// GPU memory the case may take (`--gpu-memory`): over it, volumes are
+    /// drawn at coarser levels, which the 3D view says.
+    pub gpu_memory: Option<u64>,
 }
 
 impl Default for ViewerOptions {
@@ -88,6 +91,7 @@ impl Default for ViewerOptions {
             own_device: false,
             script: None,
             frame_budget_px: None,
+            gpu_memory: None,
         }
     }
 }
@@ -296,7 +300,9 @@ impl Viewer {
         let own_device = own.is_some();
         let gpu = own.unwrap_or_else(|| Gpu::from_device(rs.device.clone(), rs.queue.clone(), rs.adapter.get_info()));
         let reg = Arc::new(reg);
-        let mut core = Core::new(viewer_renderer(gpu), reg.clone());
+        let mut renderer = viewer_renderer(gpu);
+        renderer.budget = opts.gpu_memory;
+        let mut core = Core::new(renderer, reg.clone());
         core.own_device = own_device;
         let core = Arc::new(Mutex::new(core));
         let mut v = Viewer {

@@ -163,6 +163,17 @@ impl Viewer {
             ui.painter().image(id, rect, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
         }
         self.polygon_outlines(ui, rect);
+        // A volume drawn coarser than its file (the GPU memory budget, the
+        // texture limit) must not pass for the full data.
+        let notices =
+            self.core.lock().map(|c| c.prepared.as_ref().map(|p| p.level_notices().to_vec()).unwrap_or_default()).unwrap_or_default();
+        if !notices.is_empty() {
+            let text = notices.join("\n");
+            let galley = ui.painter().layout(text, egui::FontId::proportional(12.0), egui::Color32::YELLOW, rect.width() - 12.0);
+            let at = rect.left_top() + egui::vec2(6.0, 6.0);
+            ui.painter().rect_filled(egui::Rect::from_min_size(at, galley.size()).expand(3.0), 3.0, egui::Color32::from_black_alpha(180));
+            ui.painter().galley(at, galley, egui::Color32::YELLOW);
+        }
         if interacting {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(320));
         }

@@ -51,6 +51,7 @@
 //! progress bar on stderr when stderr is a terminal, and are quiet otherwise.
 
 mod dicom;
+pub mod level;
 mod nifti;
 mod nrrd;
 mod raw;

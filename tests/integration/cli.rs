@@ -94,6 +94,35 @@ fn quick_look_mip_renders_one_pixel_per_voxel_and_emits_a_graph() {
     assert_eq!(image::open(&png2).unwrap().to_rgba8(), img);
 }
 
+/// `--gpu-memory` below what the file needs: the render draws a coarser
+/// level and says so on stderr; below what any level needs, it is refused
+/// with exit 1 naming the need, and writes nothing.
+#[test]
+fn render_on_a_small_gpu_memory_budget_draws_coarser_and_says_so() {
+    if !gpu_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("mip.png");
+    let args = |budget: &'static str| {
+        ["render", "data/mni_icbm152_t1.nii.gz", "--mode", "mip", "--view", "axial", "--ortho", "--gpu-memory", budget]
+    };
+    let (code, _, err) = volgraph(&[&args("2M")[..], &["-o", png.to_str().unwrap()]].concat());
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("notice: node 1 (") && err.contains("is drawn at a coarser level, 2× coarser (99×117×95 voxels of 197×233×189)"),
+        "{err}"
+    );
+    assert!(err.contains("over the GPU memory budget of 2.1 MB"), "{err}");
+    let img = image::open(&png).unwrap().to_rgba8();
+    assert!(img.pixels().filter(|p| p.0[0] > 40).count() > 197 * 233 / 4, "the coarse MIP is nearly blank");
+    let none = dir.path().join("none.png");
+    let (code, _, err) = volgraph(&[&args("2K")[..], &["-o", none.to_str().unwrap()]].concat());
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("over the budget of 0.0 MB") && err.contains("ways out"), "{err}");
+    assert!(!none.exists());
+}
+
 #[test]
 fn render_errors_name_the_file_or_the_assignment() {
     let dir = tempfile::tempdir().unwrap();

@@ -484,17 +484,121 @@ fn a_gpu_memory_budget_is_checked_before_anything_is_allocated() {
     assert!(held[0].gradient_bytes > 0 && held[1].gradient_bytes == 0);
     drop(p);
 
+    // One byte short: the case is drawn with its largest volume (the uint8
+    // file with its precomputed gradients, 1 + 8 B a voxel, against the
+    // float file's 4) one level coarser, saying so, within the budget.
     r.budget = Some(need.total_bytes - 1);
+    let p = r.prepare(&g, &reg).expect("a case just over its budget draws at a coarser level");
+    assert_eq!(p.levels(), &[[2, 2, 2], [1, 1, 1]], "the largest volume is halved first");
+    let notices = p.level_notices().join("\n");
+    assert!(
+        notices.contains("node 1 (") && notices.contains("a.nii.gz) is drawn at a coarser level, 2× coarser (12×10×8 voxels of 24×20×16)"),
+        "{notices}"
+    );
+    assert!(notices.contains("over the GPU memory budget") && notices.contains("--gpu-memory"), "{notices}");
+    let held: u64 = p.gpu_memory().iter().map(|m| m.texture_bytes + m.gradient_bytes).sum();
+    assert!(held + need.table_bytes < need.total_bytes, "the renderer's own accounting: {held} B held");
+    drop(p);
+    // A budget of the tables alone cannot hold any volume at any level: refused, naming what it needs.
+    r.budget = Some(need.table_bytes);
     let err = match r.prepare(&g, &reg) {
         Err(e) => e.to_string(),
-        Ok(_) => panic!("a case over its budget was prepared"),
+        Ok(_) => panic!("a case over its budget at every level was prepared"),
     };
     assert!(err.contains("over the budget") && err.contains("node 1 (a.nii.gz)") && err.contains("node 10 (b.nii)"), "{err}");
     assert!(err.contains("--set 3.gradient=central"), "the way out names the shading node: {err}");
     r.budget = Some(need.total_bytes);
     let p = r.prepare(&g, &reg).unwrap();
+    assert_eq!(p.levels(), &[[1, 1, 1], [1, 1, 1]]);
+    assert!(p.level_notices().is_empty());
     let held: u64 = p.gpu_memory().iter().map(|m| m.texture_bytes + m.gradient_bytes).sum();
     assert!(held + need.table_bytes <= need.total_bytes);
+}
+
+/// A case four times its budget is drawn at a coarser level that fits, and
+/// the picture is the CPU reference's of that level within 2/255; with the
+/// budget raised it is drawn in full again (and matches the full reference).
+#[test]
+fn a_case_over_its_budget_draws_a_coarser_level_that_matches_the_reference() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = Phantom::centred([48, 40, 32], [0.5, 0.625, 0.75]);
+    p.fill(|w, _| {
+        let d = ((w.x / 9.0).powi(2) + (w.y / 10.0).powi(2) + (w.z / 9.0).powi(2)).sqrt();
+        (1.0 - d).max(0.0) as f32 + 0.15 * (w.x * 0.3).sin() as f32
+    });
+    p.write_nifti(&dir.path().join("big.nii")).unwrap();
+    let text = header(48, "perspective", [35.0, -45.0, 20.0], "")
+        + &chain(1, "big.nii", "\"gray\"", 0.5, 1.0, true)
+        + &tail("combine.linear", &[3], "composite.front_to_back");
+    let g = graph_in(dir.path(), "g.toml", &text);
+    let compiled = volgraph::compile::compile(&g, &reg).unwrap();
+    let vols: Vec<_> = compiled.plan.volumes.iter().map(|s| r.volumes.get(&g.resolve_path(&s.file)).unwrap()).collect();
+    let need = volgraph::render::budget::estimate(&compiled.plan, &g, &reg, &vols, r.gpu.has_r16_unorm()).unwrap();
+    let budget = need.total_bytes / 4;
+    r.budget = Some(budget);
+    let (coarse, coarse_ref) = gpu_and_reference(&mut r, &g, &reg);
+    let prepared = r.prepare(&g, &reg).unwrap();
+    assert_eq!(prepared.levels(), &[[2, 2, 2]]);
+    assert_eq!(prepared.volumes[0].dims, [24, 20, 16], "the reference sampled the level drawn");
+    assert!(prepared.level_notices()[0].contains("2× coarser (24×20×16 voxels of 48×40×32)"), "{:?}", prepared.level_notices());
+    let held: u64 = prepared.gpu_memory().iter().map(|m| m.texture_bytes + m.gradient_bytes).sum();
+    assert!(held + need.table_bytes <= budget, "{held} B of volumes held on a budget of {budget} B");
+    drop(prepared);
+    keep(&coarse, "level_coarse_gpu.png");
+    keep(&coarse_ref, "level_coarse_reference.png");
+    let d = max_diff(&coarse, &coarse_ref);
+    assert!(d <= 2, "the coarse level: GPU and CPU reference differ by {d}/255");
+
+    r.budget = Some(need.total_bytes);
+    let (full, full_ref) = gpu_and_reference(&mut r, &g, &reg);
+    keep(&full, "level_full_gpu.png");
+    assert!(r.prepare(&g, &reg).unwrap().level_notices().is_empty());
+    let d = max_diff(&full, &full_ref);
+    assert!(d <= 2, "the full level: GPU and CPU reference differ by {d}/255");
+    // The levels are different pictures of the same blob: most pixels agree
+    // roughly, and some differ (the coarse one was not the full one drawn again).
+    let close = full.pixels().zip(coarse.pixels()).filter(|(a, b)| a.0.iter().zip(b.0).all(|(x, y)| x.abs_diff(y) <= 24)).count();
+    assert!(close * 10 >= full.pixels().count() * 9, "only {close} pixels of {} near the full picture", full.pixels().count());
+    assert!(max_diff(&full, &coarse) > 2, "the coarse level drew the full picture");
+}
+
+/// A volume longer than the device's 3D texture limit is drawn halved along
+/// that axis only (not refused), saying so, and matches the reference there.
+#[test]
+fn a_volume_longer_than_the_texture_limit_draws_coarser_along_that_axis() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    let max = r.gpu.device.limits().max_texture_dimension_3d as usize;
+    let long = max + 252;
+    // A rod along x, 0.1 mm voxels: 2300 × 0.1 = 230 mm on lavapipe's 2048 limit.
+    let mut p = Phantom::centred([long, 24, 24], [0.1, 1.0, 1.0]);
+    p.fill(|w, _| {
+        let r = (w.y * w.y + w.z * w.z).sqrt();
+        ((1.0 - r / 10.0).max(0.0) * (0.6 + 0.4 * (w.x * 0.05).cos())) as f32
+    });
+    p.write_nifti_u8_gz(&dir.path().join("rod.nii.gz")).unwrap();
+    let size = 64;
+    let text = header(size, "orthographic", [0.0, -300.0, 60.0], "")
+        .replace("ortho_height = 40.0", &format!("ortho_height = {}", long as f64 * 0.1 * 1.05))
+        + &chain(1, "rod.nii.gz", "\"gray\"", 0.5, 1.0, false)
+        + &tail("combine.linear", &[2], "composite.front_to_back");
+    let g = graph_in(dir.path(), "g.toml", &text);
+    let prepared = r.prepare(&g, &reg).unwrap_or_else(|e| panic!("a volume over the texture limit was refused: {e}"));
+    assert_eq!(prepared.levels(), &[[2, 1, 1]]);
+    assert_eq!(prepared.volumes[0].dims, [long.div_ceil(2), 24, 24]);
+    let notice = &prepared.level_notices()[0];
+    assert!(notice.contains("2× along x") && notice.contains(&format!("3D texture limit of {max} per axis")), "{notice}");
+    drop(prepared);
+    let (gpu, cpu) = gpu_and_reference(&mut r, &g, &reg);
+    keep(&gpu, "level_long_rod_gpu.png");
+    let d = max_diff(&gpu, &cpu);
+    assert!(d <= 2, "GPU and CPU reference differ by {d}/255");
+    // The rod spans the image: its left, middle and right thirds are lit.
+    let lit = |x0: u32, x1: u32| (x0..x1).any(|x| (0..size).any(|y| gpu.get_pixel(x, y).0[0] > 60));
+    assert!(lit(2, 20) && lit(24, 40) && lit(44, 62), "the rod is not drawn end to end");
 }
 
 /// A frame drawn band by band (as the viewer refines a still frame over

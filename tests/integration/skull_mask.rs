@@ -306,3 +306,31 @@ fn bad_capture_sizes_and_mask_files_are_typed_errors() {
     let Err(volgraph::render::RenderError::Graph(d)) = r.prepare(&bad, &reg) else { panic!("a mask as a chain volume was accepted") };
     assert!(d.0.iter().any(|x| x.code == Code::PassVolumeMisused), "{d}");
 }
+
+/// On a GPU memory budget the head is drawn a level coarser: the pass's
+/// mask is computed on the coarse grid (its slot's), matches the oracle's
+/// mask of the coarse volumes, and the image matches the oracle's.
+#[test]
+fn on_a_small_budget_the_mask_is_computed_on_the_coarser_level() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    write_head(dir.path());
+    let g = graph_in(dir.path(), "g.toml", &graph([0.0, -80.0, 0.0], [0.0, 0.0, 1.0], LATERAL));
+    // Full: two float volumes and a float mask, 3 × 4 × 48³ bytes; room for a quarter of it.
+    r.budget = Some(3 * 4 * 48 * 48 * 48 / 4);
+    let p = r.prepare(&g, &reg).unwrap();
+    assert!(p.levels().iter().all(|f| *f == [2, 2, 2]), "{:?}", p.levels());
+    let gpu = gpu_mask(&p);
+    let cpu = oracle_mask(&p, &g, &reg);
+    assert_eq!(cpu.dims, [24, 24, 24]);
+    assert_eq!(gpu.len(), 24 * 24 * 24);
+    let differ = gpu.iter().zip(&cpu.frame_f32(0)).filter(|(a, b)| a != b).count();
+    assert!(differ * 100 <= gpu.len(), "{differ} voxels differ from the oracle");
+    assert!(gpu.iter().filter(|v| **v == 1.0).count() > 500, "hardly anything is peeled");
+    drop(p);
+    let (img, reference) = gpu_and_reference(&mut r, &g, &reg);
+    keep(&img, "skull_mask_coarse_gpu.png");
+    let d = max_diff(&img, &reference);
+    assert!(d <= 2, "GPU and CPU reference differ by {d}/255 at the coarse level");
+}
