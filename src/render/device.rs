@@ -55,6 +55,27 @@ pub struct Gpu {
     faults: Mutex<Vec<Fault>>,
 }
 
+/// The device volgraph asks an adapter for, in `render` and in the viewer
+/// (eframe's device is opened with it too, so both hold volumes alike):
+/// 16-bit normalized textures where the adapter has them (int16/uint16
+/// volumes at 2 bytes a voxel instead of 4), and every sampled-texture
+/// binding it offers (each volume binds a texture, two when shaded from
+/// precomputed gradients; the downlevel 16 would cap a graph at 7 such
+/// volumes), on the downlevel limits at the adapter's resolutions.
+pub fn device_descriptor(adapter: &wgpu::Adapter) -> wgpu::DeviceDescriptor<'static> {
+    wgpu::DeviceDescriptor {
+        label: Some("volgraph"),
+        required_features: adapter.features() & wgpu::Features::TEXTURE_FORMAT_16BIT_NORM,
+        required_limits: wgpu::Limits {
+            max_sampled_textures_per_shader_stage: adapter.limits().max_sampled_textures_per_shader_stage,
+            ..wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits())
+        },
+        experimental_features: wgpu::ExperimentalFeatures::disabled(),
+        memory_hints: wgpu::MemoryHints::Performance,
+        trace: wgpu::Trace::Off,
+    }
+}
+
 impl Gpu {
     /// Whether the device can hold 16-bit volumes as `R16Unorm` textures
     /// (wgpu's TEXTURE_FORMAT_16BIT_NORM; absent on the web and on some
@@ -63,7 +84,8 @@ impl Gpu {
         self.device.features().contains(wgpu::Features::TEXTURE_FORMAT_16BIT_NORM)
     }
 
-    /// Opens the first adapter wgpu offers (a real GPU, or lavapipe).
+    /// Opens the first adapter wgpu offers (a real GPU, or lavapipe), with
+    /// [`device_descriptor`].
     pub fn new() -> Result<Gpu, RenderError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
         if std::env::var_os("WGPU_BACKEND").is_none() {
@@ -78,21 +100,8 @@ impl Gpu {
         }))
         .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
         let adapter_info = adapter.get_info();
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("volgraph"),
-            // 16-bit normalized textures hold int16/uint16 volumes at 2 bytes a voxel.
-            required_features: adapter.features() & wgpu::Features::TEXTURE_FORMAT_16BIT_NORM,
-            // Each volume binds a texture (two when shaded from precomputed
-            // gradients): take all the adapter offers, not the downlevel 16.
-            required_limits: wgpu::Limits {
-                max_sampled_textures_per_shader_stage: adapter.limits().max_sampled_textures_per_shader_stage,
-                ..wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits())
-            },
-            experimental_features: wgpu::ExperimentalFeatures::disabled(),
-            memory_hints: wgpu::MemoryHints::Performance,
-            trace: wgpu::Trace::Off,
-        }))
-        .map_err(|e| RenderError::Device(e.to_string()))?;
+        let (device, queue) =
+            pollster::block_on(adapter.request_device(&device_descriptor(&adapter))).map_err(|e| RenderError::Device(e.to_string()))?;
         Ok(Gpu::from_device(device, queue, adapter_info))
     }
 

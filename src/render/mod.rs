@@ -25,7 +25,7 @@ mod skip;
 mod volume_pass;
 
 pub use against::HandWritten;
-pub use device::{FAULT_ENV, Fault, Gpu};
+pub use device::{FAULT_ENV, Fault, Gpu, device_descriptor};
 pub use resources::VolumeCache;
 pub use skip::SampleCounts;
 

@@ -448,6 +448,14 @@ impl Viewer {
     pub fn drawn_volumes(&self) -> Vec<Arc<Volume>> {
         self.core.lock().ok().and_then(|c| c.prepared.as_ref().map(|p| p.volumes.clone())).unwrap_or_default()
     }
+    /// What each volume slot of the 3D view holds on the GPU.
+    pub fn gpu_memory(&self) -> Vec<crate::render::SlotMemory> {
+        self.core.lock().ok().and_then(|c| c.prepared.as_ref().map(|p| p.gpu_memory())).unwrap_or_default()
+    }
+    /// The volumes the 3D view draws coarser than their files, and why (shown over the view).
+    pub fn level_notices(&self) -> Vec<String> {
+        self.core.lock().ok().and_then(|c| c.prepared.as_ref().map(|p| p.level_notices().to_vec())).unwrap_or_default()
+    }
     /// Recomputed masks whose CPU copy has not arrived yet.
     pub fn masks_pending(&self) -> usize {
         self.core.lock().ok().and_then(|c| c.prepared.as_ref().map(|p| p.masks_pending())).unwrap_or(0)

@@ -34,10 +34,20 @@ pub use app::{Source, Viewer, ViewerOptions, default_quicklook};
 
 /// Opens the viewer window (eframe, wgpu backend) and runs until it closes.
 /// `window` is the inner size in points.
+/// eframe's wgpu setup with volgraph's device ([`crate::render::device_descriptor`]):
+/// the viewer's volumes then take the bytes `render`'s do (int16 at 2 bytes a
+/// voxel where the adapter has 16-bit normalized textures).
+pub fn wgpu_configuration() -> egui_wgpu::WgpuConfiguration {
+    let mut setup = egui_wgpu::WgpuSetupCreateNew::without_display_handle();
+    setup.device_descriptor = std::sync::Arc::new(crate::render::device_descriptor);
+    egui_wgpu::WgpuConfiguration { wgpu_setup: egui_wgpu::WgpuSetup::CreateNew(setup), ..Default::default() }
+}
+
 pub fn run(reg: crate::registry::Registry, source: Source, opts: ViewerOptions, window: [f32; 2]) -> Result<(), String> {
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size(window).with_title("volgraph"),
         renderer: eframe::Renderer::Wgpu,
+        wgpu_options: wgpu_configuration(),
         ..Default::default()
     };
     eframe::run_native(

@@ -165,14 +165,14 @@ impl Viewer {
         self.polygon_outlines(ui, rect);
         // A volume drawn coarser than its file (the GPU memory budget, the
         // texture limit) must not pass for the full data.
-        let notices =
-            self.core.lock().map(|c| c.prepared.as_ref().map(|p| p.level_notices().to_vec()).unwrap_or_default()).unwrap_or_default();
+        let notices = self.level_notices();
         if !notices.is_empty() {
-            let text = notices.join("\n");
-            let galley = ui.painter().layout(text, egui::FontId::proportional(12.0), egui::Color32::YELLOW, rect.width() - 12.0);
-            let at = rect.left_top() + egui::vec2(6.0, 6.0);
-            ui.painter().rect_filled(egui::Rect::from_min_size(at, galley.size()).expand(3.0), 3.0, egui::Color32::from_black_alpha(180));
-            ui.painter().galley(at, galley, egui::Color32::YELLOW);
+            let text =
+                egui::RichText::new(notices.join("\n")).color(egui::Color32::YELLOW).background_color(egui::Color32::from_black_alpha(180));
+            let area = egui::Rect::from_min_max(rect.left_top() + egui::vec2(6.0, 6.0), rect.right_bottom() - egui::vec2(6.0, 6.0));
+            ui.scope_builder(egui::UiBuilder::new().max_rect(area).layout(egui::Layout::top_down(egui::Align::LEFT)), |ui| {
+                ui.add(egui::Label::new(text).wrap());
+            });
         }
         if interacting {
             ui.ctx().request_repaint_after(std::time::Duration::from_millis(320));

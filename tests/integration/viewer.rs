@@ -30,7 +30,12 @@ fn harness_opts(source: Source, reg: volgraph::registry::Registry, opts: ViewerO
         eprintln!("skipping viewer test (VOLGRAPH_SKIP_GPU is set)");
         return None;
     }
-    let rs = egui_kittest::wgpu::create_render_state(egui_kittest::wgpu::default_wgpu_setup(), egui_wgpu::RendererOptions::PREDICTABLE);
+    // The harness's device is volgraph's, as eframe's is in `volgraph view`.
+    let mut setup = egui_kittest::wgpu::default_wgpu_setup();
+    if let egui_wgpu::WgpuSetup::CreateNew(new) = &mut setup {
+        new.device_descriptor = std::sync::Arc::new(volgraph::render::device_descriptor);
+    }
+    let rs = egui_kittest::wgpu::create_render_state(setup, egui_wgpu::RendererOptions::PREDICTABLE);
     // The harness's frame times are simulated (0.1 s a step): nothing to learn
     // a frame budget from, so a fixed one (whole frames unless a test sets less).
     let opts = ViewerOptions { frame_budget_px: opts.frame_budget_px.or(Some(1 << 20)), ..opts };
@@ -834,6 +839,33 @@ fn a_lost_device_is_replaced_and_the_view_comes_back() {
     });
     settle(&mut h);
     assert!(differing(&after, &view3d(&mut h)) > 0, "an edit after the recovery changed nothing");
+}
+
+/// The viewer's device holds volumes as `render`'s does (int16 at 2 bytes a
+/// voxel where the adapter has 16-bit normalized textures), and on a
+/// `--gpu-memory` budget the 3D view draws a coarser level and says so over
+/// the image.
+#[test]
+fn the_viewer_holds_volumes_at_their_width_and_says_when_it_draws_coarser() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut ct = volgraph::phantom::Phantom::centred([40, 36, 32], [1.0, 1.0, 1.0]);
+    ct.fill(|w, _| (1000.0 * (1.0 - w.length() / 14.0).max(0.0) - 200.0) as f32);
+    let file = dir.path().join("ct.nii");
+    ct.write_nifti_i16(&file).unwrap();
+    let r16 = common::renderer().is_some_and(|r| r.gpu.has_r16_unorm());
+    // Under the int16 file's 92 kB: the view holds a 2× coarser level.
+    let opts = ViewerOptions { max_res: 96, gpu_memory: Some(40 * 36 * 32), ..Default::default() };
+    let Some(mut h) = harness_opts(Source::from_paths(std::slice::from_ref(&file)), common::registry(), opts) else { return };
+    let memory = h.state().gpu_memory();
+    assert_eq!(memory.len(), 1);
+    assert_eq!(memory[0].bytes_per_voxel, if r16 { 2 } else { 4 }, "{memory:?}");
+    assert_eq!((memory[0].level, memory[0].voxels), ([2, 2, 2], 20 * 18 * 16), "{memory:?}");
+    let notices = h.state().level_notices();
+    assert_eq!(notices.len(), 1);
+    assert!(notices[0].contains("ct.nii) is drawn at a coarser level, 2× coarser (20×18×16 voxels of 40×36×32)"), "{notices:?}");
+    let _ = h.render();
+    let shown = h.query_by_label_contains("is drawn at a coarser level");
+    assert!(shown.is_some(), "the 3D view does not say that it draws a coarser level");
 }
 
 #[test]
