@@ -25,6 +25,9 @@ pub mod autotf;
 pub mod batch;
 pub mod bench;
 pub mod check;
+// The command line (terminal, files, windows) is native only; everything
+// else builds for wasm32-unknown-unknown too (`.ci/run` checks it).
+#[cfg(not(target_arch = "wasm32"))]
 pub mod cli;
 pub mod compile;
 pub mod crop;

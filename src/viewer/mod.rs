@@ -32,8 +32,6 @@ mod worker;
 
 pub use app::{Source, Viewer, ViewerOptions, default_quicklook};
 
-/// Opens the viewer window (eframe, wgpu backend) and runs until it closes.
-/// `window` is the inner size in points.
 /// eframe's wgpu setup with volgraph's device ([`crate::render::device_descriptor`]):
 /// the viewer's volumes then take the bytes `render`'s do (int16 at 2 bytes a
 /// voxel where the adapter has 16-bit normalized textures).
@@ -43,6 +41,10 @@ pub fn wgpu_configuration() -> egui_wgpu::WgpuConfiguration {
     egui_wgpu::WgpuConfiguration { wgpu_setup: egui_wgpu::WgpuSetup::CreateNew(setup), ..Default::default() }
 }
 
+/// Opens the viewer window (eframe, wgpu backend) and runs until it closes.
+/// `window` is the inner size in points. Native only: in a browser eframe
+/// runs on a canvas instead (issue 17), not in a window of its own.
+#[cfg(not(target_arch = "wasm32"))]
 pub fn run(reg: crate::registry::Registry, source: Source, opts: ViewerOptions, window: [f32; 2]) -> Result<(), String> {
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size(window).with_title("volgraph"),
@@ -61,8 +63,10 @@ pub fn run(reg: crate::registry::Registry, source: Source, opts: ViewerOptions, 
     .map_err(|e| format!("cannot open the viewer window: {e}"))
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 struct App(Viewer);
 
+#[cfg(not(target_arch = "wasm32"))]
 impl eframe::App for App {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.0.show(ui);
