@@ -625,3 +625,55 @@ fn a_frame_drawn_in_bands_equals_the_whole_frame() {
         assert!(whole.pixels().any(|p| p.0[3] > 0 && p.0[0] > 0), "{case}: an empty image proves nothing");
     }
 }
+
+/// Twelve shaded volumes, each from its own file and with precomputed
+/// gradients, in one graph: it compiles, renders and matches the CPU
+/// reference, and every one of the twelve is drawn where its file places it.
+/// The shader binds 25 textures (a volume and its gradients per slot, and
+/// the table atlas), over the downlevel 16: it runs because the device asks
+/// for every binding the adapter has (lavapipe's are many); bindings that do
+/// not grow with the number of volumes are still to come (issue 18).
+#[test]
+fn twelve_shaded_volumes_render_and_match_the_reference() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let dir = tempfile::tempdir().unwrap();
+    let (dims, spacing) = ([16usize, 14, 12], [1.0, 1.0, 1.0]);
+    let mut text = header(64, "orthographic", [0.0, -200.0, 0.0], "").replace("ortho_height = 40.0", "ortho_height = 96.0");
+    let mut shaded = Vec::new();
+    let mut centres = Vec::new();
+    for n in 0..12u32 {
+        // A 4 × 3 grid in the x–z plane, 22 mm apart.
+        let centre = glam::DVec3::new(22.0 * (f64::from(n % 4) - 1.5), 0.0, 22.0 * (f64::from(n / 4) - 1.0));
+        let origin = [0, 1, 2].map(|a| centre[a] - (dims[a] as f64 - 1.0) * spacing[a] / 2.0);
+        let mut p = Phantom::new(dims, spacing, origin);
+        let level = 0.4 + 0.05 * f64::from(n);
+        p.fill(|w, _| (level * (1.0 - (w - centre).length() / 6.5).max(0.0)) as f32);
+        let file = format!("blob{n}.nii");
+        p.write_nifti(&dir.path().join(&file)).unwrap();
+        let id = 1 + 3 * n;
+        text += &chain(id, &file, "\"gray\"", 0.5, 1.0, true);
+        shaded.push(id + 2);
+        centres.push(centre);
+    }
+    text += &tail("combine.linear", &shaded, "composite.front_to_back");
+    let mut g = graph_in(dir.path(), "g.toml", &text);
+    let sets: Vec<String> = shaded.iter().map(|id| format!("{id}.gradient=precomputed")).collect();
+    volgraph::graph::apply_sets(&mut g, &sets).unwrap();
+    let prepared = r.prepare(&g, &reg).unwrap_or_else(|e| panic!("twelve volumes: {e}"));
+    assert_eq!(prepared.plan().volumes.len(), 12);
+    assert!(prepared.precomputed_gradients().iter().all(|on| *on), "{:?}", prepared.precomputed_gradients());
+    drop(prepared);
+    let (gpu, cpu) = gpu_and_reference(&mut r, &g, &reg);
+    keep(&gpu, "twelve_volumes_gpu.png");
+    let d = max_diff(&gpu, &cpu);
+    assert!(d <= 2, "GPU and CPU reference differ by {d}/255");
+    // Orthographic from −y, 96 mm high at 64 px: world (x, z) → pixel.
+    let px = |c: glam::DVec3| ((32.0 + c.x * 64.0 / 96.0) as u32, (32.0 - c.z * 64.0 / 96.0) as u32);
+    let background = gpu.get_pixel(0, 0).0;
+    for (n, c) in centres.iter().enumerate() {
+        let (x, y) = px(*c);
+        let centre_px = gpu.get_pixel(x, y).0;
+        assert!(centre_px[0].abs_diff(background[0]) > 30, "volume {n} is not drawn at its centre ({x}, {y}): {centre_px:?}");
+    }
+}
