@@ -1313,3 +1313,71 @@ fn dicom_elements_claiming_more_than_the_file_allocate_nothing_near_the_claim() 
     }
     assert!(seen > 0);
 }
+
+// ---------------------------------------------------------------------------
+// Files in memory (a browser's dropped files, bytes from another program)
+
+/// Every volume in memory (`volume::load_from` over `InMemory`) is the volume
+/// on disk: each NIfTI and NRRD sample file, a `.hdr`/`.img` pair and a
+/// detached `.nhdr` with their second files among the files given. A file
+/// that is not among them, a missing detached data file and a DICOM file
+/// are refused naming the path.
+#[test]
+fn volumes_in_memory_are_the_volumes_on_disk() {
+    use volume::InMemory;
+    let same = |a: &Volume, b: &Volume, what: &str| {
+        assert_eq!(
+            (a.dims, a.frames, a.spacing, a.affine, a.slope, a.intercept, a.kind_hint),
+            (b.dims, b.frames, b.spacing, b.affine, b.slope, b.intercept, b.kind_hint),
+            "{what}"
+        );
+        assert!(a.voxels == b.voxels, "{what}: voxels differ");
+        assert_eq!(a.source, b.source, "{what}");
+    };
+    let mut checked = 0;
+    for rel in [
+        "mni_icbm152_t1.nii.gz",
+        "nibabel/anatomical.nii",
+        "nibabel/example4d.nii.gz",
+        "nibabel/example_nifti2.nii.gz",
+        "nibabel/functional.nii",
+        "nibabel/standard.nii.gz",
+        "nrrd/small.nrrd",
+        "phantoms/mni_objects.nii.gz",
+    ] {
+        let p = data(rel);
+        let files = InMemory::one(p.clone(), std::fs::read(&p).unwrap());
+        same(&volume::load_from(&files, &p).unwrap_or_else(|e| panic!("{rel} in memory: {e}")), &load(rel), rel);
+        checked += 1;
+    }
+    assert_eq!(checked, 8);
+    // A detached NRRD: header and data file, both in memory.
+    let (nhdr, raw) = (data("nrrd/detached.nhdr"), data("nrrd/detached.raw"));
+    let mut files = InMemory::one(nhdr.clone(), std::fs::read(&nhdr).unwrap());
+    let e = volume::load_from(&files, &nhdr).unwrap_err().to_string();
+    assert!(e.contains("detached.raw"), "a missing data file is named: {e}");
+    files.files.insert(raw.clone(), std::fs::read(&raw).unwrap());
+    same(&volume::load_from(&files, &nhdr).unwrap(), &load("nrrd/detached.nhdr"), "detached.nhdr");
+    // A NIfTI pair, loaded by either name.
+    let orig = standard_nii();
+    let mut h = orig[..348].to_vec();
+    h[344..348].copy_from_slice(b"ni1\0");
+    put_f32(&mut h, 108, 0.0, false);
+    let (hdr, img) = (PathBuf::from("case/pair.hdr"), PathBuf::from("case/pair.img"));
+    let files = InMemory { files: [(hdr.clone(), h), (img.clone(), orig[352..].to_vec())].into() };
+    let want = load("nibabel/standard.nii.gz").voxels;
+    assert!(volume::load_from(&files, &hdr).unwrap().voxels == want);
+    assert!(volume::load_from(&files, &img).unwrap().voxels == want);
+    // Refusals name the path.
+    let e = volume::load_from(&files, Path::new("case/other.nii")).unwrap_err().to_string();
+    assert!(e.starts_with("case/other.nii: "), "{e}");
+    let dcm = PathBuf::from("case/slice.dcm");
+    let e = volume::load_from(&InMemory::one(dcm.clone(), vec![0u8; 200]), &dcm).unwrap_err().to_string();
+    assert!(e.starts_with("case/slice.dcm: ") && e.contains("folder on disk"), "{e}");
+    // A broken file in memory gives the error it gives on disk.
+    let dir = tempfile::tempdir().unwrap();
+    let short = write(dir.path(), "short.nii", &orig[..420]);
+    let on_disk = volume::load(&short).unwrap_err().to_string();
+    let in_memory = volume::load_from(&InMemory::one(short.clone(), orig[..420].to_vec()), &short).unwrap_err().to_string();
+    assert_eq!(in_memory, on_disk);
+}

@@ -222,7 +222,7 @@ fn ipp_precision(obj: &DefaultDicomObject) -> [f64; 3] {
 
 /// Read the header of one candidate file; `Err` text says why it is skipped.
 fn read_slice(path: &Path) -> Result<Slice, String> {
-    let head = raw::read_prefix(path, 132).map_err(|e| e.to_string())?;
+    let head = raw::read_prefix(&super::Disk, path, 132).map_err(|e| e.to_string())?;
     if head.len() < 132 || &head[128..132] != b"DICM" {
         return Err("no DICM marker".into());
     }

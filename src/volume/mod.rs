@@ -51,7 +51,9 @@
 //! progress bar on stderr when stderr is a terminal, and are quiet otherwise.
 
 mod dicom;
+mod files;
 pub mod level;
+pub use files::{Disk, Files, InMemory};
 mod nifti;
 mod nrrd;
 mod raw;
@@ -399,39 +401,63 @@ impl Volume {
 /// `.ima` file (the series that file belongs to, read from its folder).
 /// Files with other names are recognised by their first bytes.
 pub fn load(path: &Path) -> Result<Volume, VolumeError> {
-    let meta = std::fs::metadata(path).map_err(|e| raw::io_err(path, e))?;
-    if meta.is_dir() {
+    if !path.exists() {
+        // The file system's own error, naming the path.
+        std::fs::metadata(path).map_err(|e| raw::io_err(path, e))?;
+    }
+    load_from(&Disk, path)
+}
+
+/// [`load`] reading from `files` (the disk, or files in memory): NIfTI
+/// (single files and `.hdr`/`.img` pairs) and NRRD (attached, or detached
+/// with its data file among `files`); DICOM series only from a folder on disk.
+pub fn load_from(files: &dyn Files, path: &Path) -> Result<Volume, VolumeError> {
+    if files.is_dir(path) {
         return dicom::load_folder(path, None);
+    }
+    if !files.is_file(path) {
+        return Err(raw::io_err(path, std::io::Error::new(std::io::ErrorKind::NotFound, "no such file")));
     }
     let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     let ends = |s: &str| name.ends_with(s);
     if ends(".nii") || ends(".nii.gz") || ends(".hdr") || ends(".img") {
-        return nifti::load(path);
+        return nifti::load(files, path);
     }
     if ends(".nrrd") || ends(".nhdr") {
-        return nrrd::load(path);
+        return nrrd::load(files, path);
     }
     if ends(".dcm") || ends(".dicom") || ends(".ima") {
-        return dicom::load_file_series(path);
+        return dicom_file(files, path);
     }
     // Unknown name: sniff.
-    let head = raw::read_prefix(path, 132)?;
+    let head = raw::read_prefix(files, path, 132)?;
     if head.is_empty() {
         return Err(VolumeError::UnknownFormat { path: path.to_path_buf(), detail: "empty file".into() });
     }
     if head.starts_with(b"NRRD") {
-        return nrrd::load(path);
+        return nrrd::load(files, path);
     }
     if head.len() >= 132 && &head[128..132] == b"DICM" {
-        return dicom::load_file_series(path);
+        return dicom_file(files, path);
     }
     if head.starts_with(&[0x1f, 0x8b]) || nifti::looks_like_header(&head) {
-        return nifti::load(path);
+        return nifti::load(files, path);
     }
     Err(VolumeError::UnknownFormat {
         path: path.to_path_buf(),
         detail: "not NIfTI (.nii, .nii.gz), NRRD (.nrrd, .nhdr) or DICOM (folder, .dcm)".into(),
     })
+}
+
+/// A DICOM file's series, read from its folder: on disk only.
+fn dicom_file(files: &dyn Files, path: &Path) -> Result<Volume, VolumeError> {
+    if !files.is_dir(path.parent().unwrap_or(Path::new("."))) {
+        return Err(VolumeError::Unsupported {
+            path: path.to_path_buf(),
+            detail: "a DICOM series is read from its folder on disk; from memory, give NIfTI or NRRD".into(),
+        });
+    }
+    dicom::load_file_series(path)
 }
 
 /// Pick the modality hint for formats without a modality field (and for

@@ -31,15 +31,14 @@
 //!   qform, and that to the diagonal.
 //! * `xyzt_units` is ignored (treated as mm), as nibabel does.
 
-use std::fs::File;
-use std::io::{BufReader, Read};
+use std::io::{BufRead, Read};
 use std::path::{Path, PathBuf};
 
 use flate2::bufread::MultiGzDecoder;
 use glam::{DMat4, DVec4};
 
 use super::raw::{self, DType, ReadFail};
-use super::{ModalityHint, Volume, VolumeError, affine_ok, guess_hint, spacing_of};
+use super::{Files, ModalityHint, Volume, VolumeError, affine_ok, guess_hint, spacing_of};
 
 const NIFTI_INTENT_LABEL: i32 = 1002;
 
@@ -347,12 +346,12 @@ fn choose_affine(h: &Header) -> DMat4 {
 }
 
 /// A reader over a file that may be gzip-compressed (sniffed from its bytes).
-enum Source {
-    Plain(BufReader<File>),
-    Gz(Box<MultiGzDecoder<BufReader<File>>>),
+enum Source<'a> {
+    Plain(Box<dyn BufRead + 'a>),
+    Gz(Box<MultiGzDecoder<Box<dyn BufRead + 'a>>>),
 }
 
-impl Read for Source {
+impl Read for Source<'_> {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         match self {
             Source::Plain(r) => r.read(buf),
@@ -361,15 +360,10 @@ impl Read for Source {
     }
 }
 
-impl Source {
-    fn open(path: &Path) -> Result<(Source, u64), VolumeError> {
-        let file = File::open(path).map_err(|e| raw::io_err(path, e))?;
-        let len = file.metadata().map_err(|e| raw::io_err(path, e))?.len();
-        let mut br = BufReader::new(file);
-        let head = {
-            use std::io::BufRead;
-            br.fill_buf().map_err(|e| raw::io_err(path, e))?.to_vec()
-        };
+impl<'a> Source<'a> {
+    fn open(files: &'a dyn Files, path: &Path) -> Result<(Source<'a>, u64), VolumeError> {
+        let (mut br, len) = files.open(path).map_err(|e| raw::io_err(path, e))?;
+        let head = br.fill_buf().map_err(|e| raw::io_err(path, e))?.to_vec();
         let gz = head.len() >= 2 && head[0] == 0x1f && head[1] == 0x8b;
         Ok(if gz { (Source::Gz(Box::new(MultiGzDecoder::new(br))), len) } else { (Source::Plain(br), len) })
     }
@@ -385,7 +379,7 @@ impl Source {
 }
 
 /// Read up to `n` bytes (fewer at end of stream).
-fn read_up_to(src: &mut Source, path: &Path, n: usize) -> Result<Vec<u8>, VolumeError> {
+fn read_up_to(src: &mut Source<'_>, path: &Path, n: usize) -> Result<Vec<u8>, VolumeError> {
     let mut buf = Vec::with_capacity(n);
     let r = src.by_ref().take(n as u64).read_to_end(&mut buf);
     match r {
@@ -394,8 +388,8 @@ fn read_up_to(src: &mut Source, path: &Path, n: usize) -> Result<Vec<u8>, Volume
     }
 }
 
-fn read_header(path: &Path) -> Result<(Header, Source, u64), VolumeError> {
-    let (mut src, file_len) = Source::open(path)?;
+fn read_header<'a>(files: &'a dyn Files, path: &Path) -> Result<(Header, Source<'a>, u64), VolumeError> {
+    let (mut src, file_len) = Source::open(files, path)?;
     let mut b = read_up_to(&mut src, path, 348)?;
     if b.len() < 4 {
         let what = if src.is_gz() { "decompresses to" } else { "is" };
@@ -411,26 +405,26 @@ fn read_header(path: &Path) -> Result<(Header, Source, u64), VolumeError> {
 }
 
 /// Find the other file of a `.hdr`/`.img` pair (same stem, same case style).
-fn pair_path(path: &Path, want_ext: &str) -> Option<PathBuf> {
+fn pair_path(files: &dyn Files, path: &Path, want_ext: &str) -> Option<PathBuf> {
     let name = path.file_name()?.to_string_lossy().into_owned();
     let lower = name.to_ascii_lowercase();
     let stem_len = [".hdr", ".img"].iter().find(|e| lower.ends_with(*e)).map(|e| name.len() - e.len())?;
     let stem = &name[..stem_len];
     for ext in [want_ext.to_string(), want_ext.to_ascii_uppercase()] {
         let p = path.with_file_name(format!("{stem}{ext}"));
-        if p.exists() {
+        if files.is_file(&p) {
             return Some(p);
         }
     }
     Some(path.with_file_name(format!("{stem}{want_ext}")))
 }
 
-pub(super) fn load(path: &Path) -> Result<Volume, VolumeError> {
+pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Volume, VolumeError> {
     let lower = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     // For a pair, the header lives in .hdr whichever file was named.
     let header_path =
-        if lower.ends_with(".img") { pair_path(path, ".hdr").unwrap_or_else(|| path.to_path_buf()) } else { path.to_path_buf() };
-    let (h, src, file_len) = read_header(&header_path)?;
+        if lower.ends_with(".img") { pair_path(files, path, ".hdr").unwrap_or_else(|| path.to_path_buf()) } else { path.to_path_buf() };
+    let (h, src, file_len) = read_header(files, &header_path)?;
 
     let dtype = datatype_of(&header_path, h.datatype)?;
     let (dims, frames) = shape_of(&header_path, &h.dim)?;
@@ -443,10 +437,10 @@ pub(super) fn load(path: &Path) -> Result<Volume, VolumeError> {
         let data_path = if lower.ends_with(".img") {
             path.to_path_buf()
         } else {
-            pair_path(&header_path, ".img").unwrap_or_else(|| header_path.with_extension("img"))
+            pair_path(files, &header_path, ".img").unwrap_or_else(|| header_path.with_extension("img"))
         };
         drop(src);
-        let (s, len) = Source::open(&data_path)?;
+        let (s, len) = Source::open(files, &data_path)?;
         (data_path, s, len, h.vox_offset as u64, 0u64)
     } else {
         let min = h.header_size + 4;

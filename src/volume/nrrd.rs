@@ -25,15 +25,14 @@
 //!   Without directions, `spacings` (NaN/missing → 1) give a diagonal affine.
 //!   LPS/LAS world axes are negated into RAS+.
 
-use std::fs::File;
-use std::io::{BufRead, BufReader, Read};
+use std::io::{BufRead, Read};
 use std::path::{Path, PathBuf};
 
 use flate2::bufread::MultiGzDecoder;
 use glam::{DMat4, DVec4};
 
 use super::raw::{self, DType, ReadFail};
-use super::{Volume, VolumeError, Voxels, affine_ok, guess_hint, spacing_of};
+use super::{Files, Volume, VolumeError, Voxels, affine_ok, guess_hint, spacing_of};
 
 /// Longest header accepted.
 const MAX_HEADER: u64 = 1 << 20;
@@ -228,10 +227,8 @@ fn skip_lines<R: BufRead>(r: &mut R, n: u64) -> std::io::Result<Option<u64>> {
     Ok(Some(total))
 }
 
-pub(super) fn load(path: &Path) -> Result<Volume, VolumeError> {
-    let file = File::open(path).map_err(|e| raw::io_err(path, e))?;
-    let file_len = file.metadata().map_err(|e| raw::io_err(path, e))?.len();
-    let mut reader = BufReader::new(file);
+pub(super) fn load(files: &dyn Files, path: &Path) -> Result<Volume, VolumeError> {
+    let (mut reader, file_len) = files.open(path).map_err(|e| raw::io_err(path, e))?;
     let hdr = read_header_text(path, &mut reader)?;
 
     let need = |key: &str| hdr.get(key).ok_or_else(|| bad(path, format!("missing required field \"{key}\"")));
@@ -380,9 +377,8 @@ pub(super) fn load(path: &Path) -> Result<Volume, VolumeError> {
             }
             let p = PathBuf::from(df);
             let p = if p.is_absolute() { p } else { path.parent().unwrap_or(Path::new("")).join(p) };
-            let f = File::open(&p).map_err(|e| raw::io_err(&p, e))?;
-            let len = f.metadata().map_err(|e| raw::io_err(&p, e))?.len();
-            (p, BufReader::new(f), len, 0u64)
+            let (f, len) = files.open(&p).map_err(|e| raw::io_err(&p, e))?;
+            (p, f, len, 0u64)
         }
         None => {
             if hdr.len >= file_len {

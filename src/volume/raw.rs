@@ -3,7 +3,6 @@
 //! (never allocating more than the header claims, never trusting it before
 //! bytes arrive), the optional progress bar, and the label heuristic.
 
-use std::fs::File;
 use std::io::{self, IsTerminal, Read};
 use std::path::Path;
 
@@ -26,8 +25,8 @@ pub(crate) fn io_err(path: &Path, source: io::Error) -> VolumeError {
 }
 
 /// The first `n` bytes of a file (fewer if the file is shorter).
-pub(crate) fn read_prefix(path: &Path, n: usize) -> Result<Vec<u8>, VolumeError> {
-    let f = File::open(path).map_err(|e| io_err(path, e))?;
+pub(crate) fn read_prefix(files: &dyn super::Files, path: &Path, n: usize) -> Result<Vec<u8>, VolumeError> {
+    let (f, _) = files.open(path).map_err(|e| io_err(path, e))?;
     let mut buf = Vec::with_capacity(n);
     f.take(n as u64).read_to_end(&mut buf).map_err(|e| io_err(path, e))?;
     Ok(buf)
