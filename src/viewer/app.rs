@@ -223,7 +223,9 @@ pub struct Viewer {
     pub(super) graph: Option<SceneGraph>,
     pub(super) initial_camera: Camera,
     pub(super) volumes: BTreeMap<PathBuf, Arc<Volume>>,
-    pub(super) hists: BTreeMap<PathBuf, Histogram>,
+    /// Per volume source, the histogram and the volume it was counted from
+    /// (a recomputed mask, a coarser level, a reload keep the source).
+    pub(super) hists: BTreeMap<PathBuf, (Arc<Volume>, Histogram)>,
     pub(super) tex_id: Option<egui::TextureId>,
     pub(super) last_interaction: f64,
     /// The core draws the interactive version of the graph (see

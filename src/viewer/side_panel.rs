@@ -46,7 +46,7 @@ impl Viewer {
                 if let Some(l) = ch.lut1d
                     && let Some(vol) = self.loaded_volume(&g, ch.volume)
                 {
-                    let hist = self.hists.entry(vol.source.clone()).or_insert_with(|| Histogram::of(&vol));
+                    let hist = Histogram::cached(&mut self.hists, &vol);
                     if self.tf_editors.entry(l).or_default().show(ui, &mut g, &reg, l, &vol, hist) {
                         self.edited = true;
                     }
@@ -125,7 +125,7 @@ impl Viewer {
                     let (window_center, window_width) = super::widgets::component_window(comp);
                     let tf = comp.get("tf").cloned().unwrap_or_else(|| Value::Str("gray".into()));
                     let mut p = TfParams { tf, window_center, window_width };
-                    let hist = self.hists.entry(vol.source.clone()).or_insert_with(|| Histogram::of(&vol));
+                    let hist = Histogram::cached(&mut self.hists, &vol);
                     let editor = self.object_tf_editors.entry((seg.node, k, c)).or_default();
                     if editor.edit(ui, reg, egui::Id::new(("object tf", seg.node, k, c)), &mut p, &vol, hist) {
                         comp.insert("tf".into(), p.tf);

@@ -12,6 +12,9 @@ use crate::registry::Registry;
 use crate::registry::presets::TfPoint;
 use crate::value::Value;
 use crate::volume::Volume;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
 
 /// Value histogram of a volume's first frame over its value range.
 pub struct Histogram {
@@ -32,6 +35,17 @@ impl Histogram {
             }
         }
         Histogram { lo, hi, counts }
+    }
+
+    /// The histogram of `v` from `cache` (by source), counted again when the
+    /// volume held there is not `v` itself: a recomputed mask or a reloaded
+    /// file keeps its source but not its values.
+    pub fn cached<'a>(cache: &'a mut BTreeMap<PathBuf, (Arc<Volume>, Histogram)>, v: &Arc<Volume>) -> &'a Histogram {
+        let fresh = cache.get(&v.source).is_some_and(|(held, _)| Arc::ptr_eq(held, v));
+        if !fresh {
+            cache.insert(v.source.clone(), (v.clone(), Histogram::of(v)));
+        }
+        &cache[&v.source].1
     }
     fn at(&self, value: f64) -> u32 {
         if value < self.lo || value > self.hi {
@@ -237,5 +251,38 @@ impl TfEditor {
             ui.small(m);
         }
         changed
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn volume(values: Vec<f32>) -> Arc<Volume> {
+        Arc::new(Volume {
+            source: PathBuf::from("mask of 3"),
+            dims: [values.len(), 1, 1],
+            frames: 1,
+            spacing: [1.0; 3],
+            affine: glam::DMat4::IDENTITY,
+            voxels: crate::volume::Voxels::F32(values),
+            slope: 1.0,
+            intercept: 0.0,
+            kind_hint: crate::volume::ModalityHint::Unknown,
+            notices: Vec::new(),
+            range_cache: Default::default(),
+        })
+    }
+
+    /// A recomputed mask keeps its source: its histogram is counted again.
+    #[test]
+    fn a_histogram_follows_the_volume_not_its_source() {
+        let mut cache = BTreeMap::new();
+        let before = volume(vec![0.0, 0.0, 0.0, 1.0]);
+        let counts = Histogram::cached(&mut cache, &before).counts.clone();
+        assert_eq!((counts[0], counts[255]), (3, 1));
+        let after = volume(vec![0.0, 1.0, 1.0, 1.0]);
+        let counts = Histogram::cached(&mut cache, &after).counts.clone();
+        assert_eq!((counts[0], counts[255]), (1, 3), "the old mask's histogram was kept");
     }
 }
