@@ -87,21 +87,28 @@ impl Gpu {
     /// Opens the first adapter wgpu offers (a real GPU, or lavapipe), with
     /// [`device_descriptor`].
     pub fn new() -> Result<Gpu, RenderError> {
+        pollster::block_on(Gpu::open())
+    }
+
+    /// [`Gpu::new`] without blocking: where a thread must not wait (a
+    /// browser's), await it instead.
+    pub async fn open() -> Result<Gpu, RenderError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
         if std::env::var_os("WGPU_BACKEND").is_none() {
             desc.backends = wgpu::Backends::PRIMARY;
         }
         let instance = wgpu::Instance::new(desc);
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            compatible_surface: None,
-            force_fallback_adapter: false,
-            apply_limit_buckets: false,
-        }))
-        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
+        let adapter = instance
+            .request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                compatible_surface: None,
+                force_fallback_adapter: false,
+                apply_limit_buckets: false,
+            })
+            .await
+            .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
         let adapter_info = adapter.get_info();
-        let (device, queue) =
-            pollster::block_on(adapter.request_device(&device_descriptor(&adapter))).map_err(|e| RenderError::Device(e.to_string()))?;
+        let (device, queue) = adapter.request_device(&device_descriptor(&adapter)).await.map_err(|e| RenderError::Device(e.to_string()))?;
         Ok(Gpu::from_device(device, queue, adapter_info))
     }
 

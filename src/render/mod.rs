@@ -26,6 +26,7 @@ mod volume_pass;
 
 pub use against::HandWritten;
 pub use device::{FAULT_ENV, Fault, Gpu, device_descriptor};
+pub use raycast::PendingImage;
 pub use resources::VolumeCache;
 pub use skip::SampleCounts;
 

@@ -326,6 +326,24 @@ impl Renderer {
         g: &SceneGraph,
         size: [u32; 2],
     ) -> Result<image::RgbaImage, RenderError> {
+        self.start_image_with(pipeline, p, g, size)?.wait(self)
+    }
+
+    /// Draws one frame of `size` pixels and starts reading it back, without
+    /// waiting: where a thread must not block (a browser's), ask
+    /// [`PendingImage::try_take`] each frame; [`Renderer::render_image`] is
+    /// this and [`PendingImage::wait`].
+    pub fn start_image(&self, p: &Prepared, g: &SceneGraph, size: [u32; 2]) -> Result<PendingImage, RenderError> {
+        self.start_image_with(&self.pipelines[p.structure_hash()].pipeline, p, g, size)
+    }
+
+    fn start_image_with(
+        &self,
+        pipeline: &wgpu::RenderPipeline,
+        p: &Prepared,
+        g: &SceneGraph,
+        size: [u32; 2],
+    ) -> Result<PendingImage, RenderError> {
         let device = &self.gpu.device;
         let max = device.limits().max_texture_dimension_2d;
         if size[0] > max || size[1] > max || size[0] == 0 || size[1] == 0 {
@@ -356,9 +374,34 @@ impl Renderer {
         let view = target.create_view(&wgpu::TextureViewDescriptor::default());
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         self.draw_with(pipeline, p, g, &mut encoder, &view, size, None);
-        let pixels = resources::read_texture(&self.gpu, encoder, &target, 4 * size[0], size[1], "readback");
+        let readback = resources::Readback::start(&self.gpu, encoder, &target, 4 * size[0], size[1], "readback");
+        Ok(PendingImage { readback, size })
+    }
+}
+
+/// A frame drawn and on its way back from the GPU ([`Renderer::start_image`]).
+pub struct PendingImage {
+    readback: resources::Readback,
+    size: [u32; 2],
+}
+
+impl PendingImage {
+    /// The image once the GPU has delivered it, `None` before; never blocks.
+    pub fn try_take(&mut self, r: &Renderer) -> Result<Option<image::RgbaImage>, RenderError> {
+        self.take(r, false)
+    }
+
+    /// The image, waiting for it (native threads).
+    pub fn wait(mut self, r: &Renderer) -> Result<image::RgbaImage, RenderError> {
+        self.take(r, true)?.ok_or_else(|| RenderError::Gpu("readback: the wait ended unmapped".into()))
+    }
+
+    fn take(&mut self, r: &Renderer, wait: bool) -> Result<Option<image::RgbaImage>, RenderError> {
+        let pixels = self.readback.finish(&r.gpu, wait);
         // A loss shows as failed mapping or polling first: say what happened.
-        self.gpu.check_lost()?;
-        image::RgbaImage::from_raw(size[0], size[1], pixels?).ok_or_else(|| RenderError::Gpu("readback size mismatch".into()))
+        r.gpu.check_lost()?;
+        let Some(pixels) = pixels? else { return Ok(None) };
+        let [w, h] = self.size;
+        image::RgbaImage::from_raw(w, h, pixels).map(Some).ok_or_else(|| RenderError::Gpu("readback size mismatch".into()))
     }
 }

@@ -677,3 +677,33 @@ fn twelve_shaded_volumes_render_and_match_the_reference() {
         assert!(centre_px[0].abs_diff(background[0]) > 30, "volume {n} is not drawn at its centre ({x}, {y}): {centre_px:?}");
     }
 }
+
+/// A frame read back without blocking (`start_image`, then `try_take` until
+/// it arrives: what a browser's event loop must do) is the frame
+/// `render_image` waits for, byte for byte; taking it does not block.
+#[test]
+fn a_frame_taken_without_waiting_is_the_waited_frame() {
+    let Some(mut r) = renderer() else { return };
+    let reg = registry();
+    let mut g = volgraph::graph::file::load(&root().join("graphs/demo.toml")).unwrap();
+    g.scene.size = [48, 40];
+    let p = r.prepare(&g, &reg).unwrap();
+    let waited = r.render_image(&p, &g, [48, 40]).unwrap();
+    let mut pending = r.start_image(&p, &g, [48, 40]).unwrap();
+    let started = std::time::Instant::now();
+    let mut polls = 0u32;
+    let taken = loop {
+        let t = std::time::Instant::now();
+        let got = pending.try_take(&r).unwrap();
+        assert!(t.elapsed() < std::time::Duration::from_secs(2), "try_take blocked for {:?}", t.elapsed());
+        polls += 1;
+        if let Some(img) = got {
+            break img;
+        }
+        assert!(started.elapsed() < std::time::Duration::from_secs(60), "the frame never arrived ({polls} polls)");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    };
+    assert_eq!(max_diff(&waited, &taken), 0, "the frame taken without waiting differs");
+    assert!(waited.pixels().any(|px| px.0[0] > 0), "an empty image proves nothing");
+    eprintln!("arrived after {polls} polls");
+}
