@@ -84,6 +84,7 @@ pub fn render_error(py: Python<'_>, e: RenderError, sources: &[(PathBuf, String)
         | RenderError::Gpu(_)
         | RenderError::Limits(_)
         | RenderError::OutOfMemory { .. }
+        | RenderError::OverBudget(_)
         | RenderError::DeviceLost(_)) => gpu_error(py, e.to_string()),
         other => exception(py, "VolgraphError", (other.to_string(),)),
     }

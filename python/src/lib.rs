@@ -276,16 +276,22 @@ type VolumeArg<'py> = (Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, 
 /// `size` is (width, height) (default: the graph's); `set` a dict of
 /// `NAME: value` or a list of `"NAME=VALUE"` applied first; `volumes` a list
 /// of `(key, array, affine, slope, intercept, label_intent)` held as the
-/// volumes of the nodes the keys name (see `volgraph.render`).
+/// volumes of the nodes the keys name (see `volgraph.render`); `gpu_memory`
+/// the budget as `--gpu-memory` takes it (`"512M"`, or bytes). Returns the pixels and a sentence per volume drawn
+/// at a coarser level to fit it.
 #[pyfunction]
-#[pyo3(signature = (graph, size = None, set = None, volumes = None))]
+#[pyo3(signature = (graph, size = None, set = None, volumes = None, gpu_memory = None))]
 fn render<'py>(
     py: Python<'py>,
     graph: &Bound<'py, PyAny>,
     size: Option<(u32, u32)>,
     set: Option<&Bound<'py, PyAny>>,
     volumes: Option<Vec<VolumeArg<'py>>>,
-) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    gpu_memory: Option<String>,
+) -> PyResult<(Bound<'py, PyArray3<u8>>, Vec<String>)> {
+    let gpu_memory = gpu_memory
+        .map(|s| volgraph::render::budget::parse_size(&s).map_err(|e| PyValueError::new_err(format!("gpu_memory {e}"))))
+        .transpose()?;
     let mut g = graph_arg(py, graph)?;
     let sets = convert::assignments(set)?;
     volgraph::graph::apply_sets(&mut g, &sets).map_err(|e| PyValueError::new_err(e.to_string()))?;
@@ -317,8 +323,9 @@ fn render<'py>(
         arrays.push((file, v));
     }
     let sources = g.sources();
-    let ([w, h], rgba) = py.detach(move || shared::render(&g, arrays)).map_err(|e| errors::render_error(py, e, &sources))?;
-    PyArray1::from_vec(py, rgba).reshape([h as usize, w as usize, 4])
+    let ([w, h], rgba, notices) =
+        py.detach(move || shared::render(&g, arrays, gpu_memory)).map_err(|e| errors::render_error(py, e, &sources))?;
+    Ok((PyArray1::from_vec(py, rgba).reshape([h as usize, w as usize, 4])?, notices))
 }
 
 /// Empties the renderer's caches (volumes read from files, GPU textures,

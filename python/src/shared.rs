@@ -69,10 +69,14 @@ fn renderer(state: &mut State) -> Result<&mut Renderer, RenderError> {
     Ok(state.renderer.as_mut().expect("created above"))
 }
 
+/// What [`render`] gives: the image's width and height, its RGBA bytes row
+/// by row from the top, and a sentence per volume drawn at a coarser level.
+pub type Rendered = ([u32; 2], Vec<u8>, Vec<String>);
+
 /// Renders `g` as `volgraph render` does (`prepare`, then `render_image` at
-/// `g.scene.size`), with `arrays` held as the volumes at their paths; the
-/// image's width and height, and its RGBA bytes row by row from the top.
-pub fn render(g: &SceneGraph, arrays: Vec<(PathBuf, Volume)>) -> Result<([u32; 2], Vec<u8>), RenderError> {
+/// `g.scene.size`), with `arrays` held as the volumes at their paths, on a
+/// GPU memory `budget` (`--gpu-memory`) when one is given.
+pub fn render(g: &SceneGraph, arrays: Vec<(PathBuf, Volume)>, budget: Option<u64>) -> Result<Rendered, RenderError> {
     let reg = registry().map_err(RenderError::Graph)?;
     let mut state = lock();
     if let Some(r) = &state.renderer
@@ -85,9 +89,10 @@ pub fn render(g: &SceneGraph, arrays: Vec<(PathBuf, Volume)>) -> Result<([u32; 2
     for (path, v) in arrays {
         renderer.volumes.insert(path, Arc::new(v));
     }
+    renderer.budget = budget;
     let prepared = renderer.prepare(g, &reg)?;
     let img = renderer.render_image(&prepared, g, g.scene.size)?;
-    Ok(([img.width(), img.height()], img.into_raw()))
+    Ok(([img.width(), img.height()], img.into_raw(), prepared.level_notices().to_vec()))
 }
 
 /// Empties the renderer's caches (volumes read from files, textures,

@@ -36,9 +36,13 @@ def read_png(path: Path) -> np.ndarray:
         return np.asarray(im).copy()
 
 
-def cli_render(graph: Path | str, out: Path, size: tuple[int, int] | None = None, sets: list[str] = ()) -> np.ndarray:
-    """`volgraph render GRAPH -o OUT [--size WxH] [--set ...]`, read back as (H, W, 4) uint8."""
+def cli_render(
+    graph: Path | str, out: Path, size: tuple[int, int] | None = None, sets: list[str] = (), budget: str | None = None
+) -> np.ndarray:
+    """`volgraph render GRAPH -o OUT [--size WxH] [--set ...] [--gpu-memory B]`, read back as (H, W, 4) uint8."""
     args = ["render", str(graph), "-o", str(out)]
+    if budget is not None:
+        args += ["--gpu-memory", budget]
     if size is not None:
         args += ["--size", f"{size[0]}x{size[1]}"]
     for s in sets:

@@ -178,3 +178,20 @@ def test_a_lost_device_is_a_gpu_error_and_the_next_render_opens_a_new_one(tmp_pa
     lines = p.stdout.strip().splitlines()
     assert lines[0].startswith("lost: the GPU device was lost"), p.stdout
     assert lines[1].startswith("second: (16, 16, 4)") and int(lines[1].split()[-1]) > 0, p.stdout
+
+
+def test_a_small_gpu_memory_budget_draws_coarser_and_warns(tmp_path: Path) -> None:
+    """As ``--gpu-memory``: the demo's volumes drawn coarser, each named in a
+    CoarserLevelWarning, the picture the CLI's on the same budget; room for
+    nothing at all raises GpuError; a bad size is a ValueError."""
+    expected = cli_render(DEMO, tmp_path / "cli.png", size=(48, 48), sets=[], budget="4M")
+    with pytest.warns(volgraph.CoarserLevelWarning, match="is drawn at a coarser level") as caught:
+        got = volgraph.render(DEMO, size=(48, 48), gpu_memory="4M")
+    assert all("--gpu-memory" in str(w.message) for w in caught)
+    assert max_diff(got, expected) <= 1
+    full = volgraph.render(DEMO, size=(48, 48), gpu_memory=1 << 30)
+    assert max_diff(full, got) > 2, "the coarse levels drew the full picture"
+    with pytest.raises(volgraph.GpuError, match="over the budget"):
+        volgraph.render(DEMO, size=(48, 48), gpu_memory=2048)
+    with pytest.raises(ValueError, match="gpu_memory"):
+        volgraph.render(DEMO, size=(48, 48), gpu_memory="lots")

@@ -18,16 +18,18 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Iterable, Mapping
 from typing import Any, Union
 
 import numpy as np
 
 from . import _volgraph
-from ._types import Compiled, Diagnostic, GpuError, GraphError, VolgraphError, VolumeError
+from ._types import Compiled, CoarserLevelWarning, Diagnostic, GpuError, GraphError, VolgraphError, VolumeError
 from ._volgraph import Graph, clear_cache, gpu, load_graph
 
 __all__ = [
+    "CoarserLevelWarning",
     "Compiled",
     "Diagnostic",
     "GpuError",
@@ -71,6 +73,7 @@ def render(
     size: tuple[int, int] | None = None,
     set: Mapping[str, Any] | Iterable[str] | str | None = None,  # noqa: A002 (the CLI's --set)
     volumes: Mapping[int | str, Any] | None = None,
+    gpu_memory: int | str | None = None,
 ) -> np.ndarray:
     """Renders the graph as ``volgraph render`` does; returns RGBA pixels.
 
@@ -93,6 +96,12 @@ def render(
     naming no volume node, a non-3D array, an affine that is not 4×4 or an
     unsupported dtype.
 
+    ``gpu_memory``: the GPU memory the case may take, in bytes or as the
+    CLI's ``--gpu-memory`` takes it (``"512M"``, ``"2G"``). A case over it
+    is drawn with its largest volumes at coarser levels, each named in a
+    ``CoarserLevelWarning``; one that cannot fit at any level raises
+    ``GpuError`` naming what it needs.
+
     Renders share one renderer per process (a lock serialises them; the GIL
     is released while drawing). It keeps volumes read from files and their
     GPU textures for later renders; ``clear_cache()`` drops them.
@@ -101,7 +110,13 @@ def render(
     if size is not None and len(size) != 2:
         raise ValueError(f"size {size!r}: expected (width, height)")
     wh = None if size is None else (int(size[0]), int(size[1]))
-    return _volgraph.render(graph, wh, set, vols)
+    if isinstance(gpu_memory, bool) or not isinstance(gpu_memory, (int, str, type(None))):
+        raise ValueError(f"gpu_memory {gpu_memory!r}: expected bytes (int) or a size such as '512M'")
+    budget = None if gpu_memory is None else str(gpu_memory)
+    rgba, notices = _volgraph.render(graph, wh, set, vols, budget)
+    for notice in notices:
+        warnings.warn(notice, CoarserLevelWarning, stacklevel=2)
+    return rgba
 
 
 def _volume_arg(key: int | str, value: Any) -> tuple[Any, np.ndarray, np.ndarray, float, float, bool]:

@@ -69,3 +69,9 @@ class VolumeError(VolgraphError):
 
 class GpuError(VolgraphError):
     """No GPU adapter (the message says which package gives a software one), or a device or GPU error."""
+
+
+class CoarserLevelWarning(UserWarning):
+    """A volume was drawn at a coarser level than its file (halved along some
+    axes) to fit the GPU memory budget or the GPU's 3D texture limit; the
+    message names the volume, the level and why."""

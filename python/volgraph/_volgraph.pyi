@@ -42,7 +42,8 @@ def render(
     size: tuple[int, int] | None = None,
     set: Any = None,
     volumes: list[tuple[Any, np.ndarray, np.ndarray, float, float, bool]] | None = None,
-) -> np.ndarray: ...
+    gpu_memory: str | None = None,
+) -> tuple[np.ndarray, list[str]]: ...
 def clear_cache() -> None:
     """Empties the renderer's caches (volumes, textures, pipelines), keeping its device."""
 
