@@ -14,7 +14,7 @@ use crate::graph::SceneGraph;
 use crate::registry::Registry;
 use crate::volume::Volume;
 use crate::volume::level::{self, Factor};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -110,19 +110,19 @@ pub fn choose_levels(
     max_dim: usize,
 ) -> Result<BTreeMap<PathBuf, Level>, RenderError> {
     let mut factors: BTreeMap<PathBuf, Factor> = volumes.iter().map(|v| (v.source.clone(), level::FULL)).collect();
-    let mut limited = BTreeMap::new();
+    let mut limited = BTreeSet::new();
     for v in volumes {
         let f = factors.get_mut(&v.source).expect("every source has a factor");
         for (d, x) in v.dims.iter().zip(f.iter_mut()) {
             while d.div_ceil(*x as usize) > max_dim {
                 *x *= 2;
-                limited.insert(v.source.clone(), ());
+                limited.insert(v.source.clone());
             }
         }
     }
     let need_at = |factors: &BTreeMap<PathBuf, Factor>| estimate_at(plan, g, reg, volumes, r16, &|v| factors[&v.source]);
     let full = need_at(&BTreeMap::from_iter(factors.keys().map(|p| (p.clone(), level::FULL))))?;
-    let mut budget_halved = BTreeMap::<PathBuf, ()>::new();
+    let mut budget_halved = BTreeSet::new();
     if let Some(budget) = budget {
         loop {
             let need = need_at(&factors)?;
@@ -153,7 +153,7 @@ pub fn choose_levels(
                     f[a] *= 2;
                 }
             }
-            budget_halved.insert(path, ());
+            budget_halved.insert(path);
         }
     }
     let final_need = need_at(&factors)?;
@@ -169,13 +169,13 @@ pub fn choose_levels(
             path.display()
         );
         let mut why = Vec::new();
-        if limited.contains_key(path) {
+        if limited.contains(path) {
             why.push(format!(
                 "its {}×{}×{} voxels exceed this GPU's 3D texture limit of {max_dim} per axis",
                 v.dims[0], v.dims[1], v.dims[2]
             ));
         }
-        if budget_halved.contains_key(path) {
+        if budget_halved.contains(path) {
             why.push(format!(
                 "the case needs {} at full resolution, over the GPU memory budget of {} (--gpu-memory; it takes {} now)",
                 mb(full.total_bytes),
