@@ -171,7 +171,8 @@ impl Viewer {
                 egui::RichText::new(notices.join("\n")).color(egui::Color32::YELLOW).background_color(egui::Color32::from_black_alpha(180));
             let area = egui::Rect::from_min_max(rect.left_top() + egui::vec2(6.0, 6.0), rect.right_bottom() - egui::vec2(6.0, 6.0));
             ui.scope_builder(egui::UiBuilder::new().max_rect(area).layout(egui::Layout::top_down(egui::Align::LEFT)), |ui| {
-                ui.add(egui::Label::new(text).wrap());
+                // Not selectable: a drag over the notice still turns the view.
+                ui.add(egui::Label::new(text).wrap().selectable(false));
             });
         }
         if interacting {

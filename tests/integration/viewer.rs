@@ -864,8 +864,24 @@ fn the_viewer_holds_volumes_at_their_width_and_says_when_it_draws_coarser() {
     assert_eq!(notices.len(), 1);
     assert!(notices[0].contains("ct.nii) is drawn at a coarser level, 2× coarser (20×18×16 voxels of 40×36×32)"), "{notices:?}");
     let _ = h.render();
-    let shown = h.query_by_label_contains("is drawn at a coarser level");
-    assert!(shown.is_some(), "the 3D view does not say that it draws a coarser level");
+    let shown = h.query_by_label_contains("is drawn at a coarser level").map(|n| n.rect());
+    let Some(label) = shown else { panic!("the 3D view does not say that it draws a coarser level") };
+    // The notice lies over the view and does not take its drags: one that
+    // starts on it still orbits the camera.
+    let eye = h.state().graph().unwrap().camera.eye;
+    let start = label.center();
+    assert!(h.state().view3d_rect().contains(start), "the notice {label:?} is not over the 3D view");
+    h.hover_at(start);
+    h.step();
+    h.drag_at(start);
+    h.step();
+    for k in 1..=5 {
+        h.hover_at(start + egui::vec2(10.0 * k as f32, 6.0 * k as f32));
+        h.step();
+    }
+    h.drop_at(start + egui::vec2(50.0, 30.0));
+    h.step();
+    assert_ne!(h.state().graph().unwrap().camera.eye, eye, "a drag over the notice did not orbit the camera");
 }
 
 #[test]
