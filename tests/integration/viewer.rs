@@ -25,6 +25,18 @@ fn harness_with(source: Source, reg: volgraph::registry::Registry) -> Option<Har
     harness_opts(source, reg, ViewerOptions { max_res: 96, ..Default::default() })
 }
 
+/// Presses the primary button at `start` and moves `moves` steps of `step`
+/// with it held, a UI frame each; returns where the pointer is (to drop there).
+fn press_and_move(h: &mut Harness<'static, Viewer>, start: egui::Pos2, step: egui::Vec2, moves: u32) -> egui::Pos2 {
+    h.drag_at(start);
+    h.step();
+    for k in 1..=moves {
+        h.hover_at(start + step * k as f32);
+        h.step();
+    }
+    start + step * moves as f32
+}
+
 fn harness_opts(source: Source, reg: volgraph::registry::Registry, opts: ViewerOptions) -> Option<Harness<'static, Viewer>> {
     if std::env::var_os("VOLGRAPH_SKIP_GPU").is_some() {
         eprintln!("skipping viewer test (VOLGRAPH_SKIP_GPU is set)");
@@ -104,15 +116,10 @@ fn viewer_drag_slider_and_node_editor() {
     let c = h.state().view3d_rect().center();
     h.hover_at(c);
     h.step();
-    h.drag_at(c);
-    h.step();
-    for k in 1..=6 {
-        h.hover_at(c + egui::vec2(12.0 * k as f32, 4.0 * k as f32));
-        h.step();
-    }
+    let end = press_and_move(&mut h, c, egui::vec2(12.0, 4.0), 6);
     let moving = h.state().render_size();
     assert!(moving[0] < still_size[0] && moving[1] < still_size[1], "reduced resolution while dragging: {moving:?} < {still_size:?}");
-    h.drop_at(c + egui::vec2(72.0, 24.0));
+    h.drop_at(end);
     h.step();
     assert_ne!(h.state().graph().unwrap().camera.eye, eye, "the drag moved the camera");
     settle(&mut h);
@@ -873,13 +880,8 @@ fn the_viewer_holds_volumes_at_their_width_and_says_when_it_draws_coarser() {
     assert!(h.state().view3d_rect().contains(start), "the notice {label:?} is not over the 3D view");
     h.hover_at(start);
     h.step();
-    h.drag_at(start);
-    h.step();
-    for k in 1..=5 {
-        h.hover_at(start + egui::vec2(10.0 * k as f32, 6.0 * k as f32));
-        h.step();
-    }
-    h.drop_at(start + egui::vec2(50.0, 30.0));
+    let end = press_and_move(&mut h, start, egui::vec2(10.0, 6.0), 5);
+    h.drop_at(end);
     h.step();
     assert_ne!(h.state().graph().unwrap().camera.eye, eye, "a drag over the notice did not orbit the camera");
 }
@@ -951,13 +953,8 @@ fn fly_navigation_moves_the_eye_and_looks_around() {
     assert!((d - forward).length() < 1e-5, "A changed the view direction");
     assert!((v(cam2.eye) - v(cam1.eye)).dot(forward).abs() < 1e-3, "A moved along the view");
     // Mouse-look: the eye stays, the view turns.
-    h.drag_at(c);
-    h.step();
-    for k in 1..=4 {
-        h.hover_at(c + egui::vec2(10.0 * k as f32, 0.0));
-        h.step();
-    }
-    h.drop_at(c + egui::vec2(40.0, 0.0));
+    let end = press_and_move(&mut h, c, egui::vec2(10.0, 0.0), 4);
+    h.drop_at(end);
     h.step();
     let cam3 = h.state().graph().unwrap().camera.clone();
     assert!((v(cam3.eye) - v(cam2.eye)).length() < 1e-3, "mouse-look moved the eye");
