@@ -50,23 +50,19 @@ impl Phantom {
 
     /// Writes a NIfTI-1 single file (`.nii`), float32, with the affine as sform.
     pub fn write_nifti(&self, path: &Path) -> std::io::Result<()> {
-        let mut f = std::fs::File::create(path)?;
-        f.write_all(&self.nifti_bytes(false))?;
-        f.sync_all()
+        write_synced(path, &self.nifti_bytes(false))
     }
 
-    /// Writes a gzip-compressed NIfTI-1 (`.nii.gz`) quantized to uint8 with
-    /// `scl_slope` = max / 255: small enough to commit as sample data.
     /// Writes an uncompressed NIfTI-1 of int16 samples (values rounded and
     /// clamped, no scaling): a CT in Hounsfield units as scanners store it.
     pub fn write_nifti_i16(&self, path: &Path) -> std::io::Result<()> {
         let mut bytes = self.nifti_header(4, 16, 1.0);
         bytes.extend(self.values.iter().flat_map(|v| (v.round().clamp(-32768.0, 32767.0) as i16).to_le_bytes()));
-        let mut f = std::fs::File::create(path)?;
-        f.write_all(&bytes)?;
-        f.sync_all()
+        write_synced(path, &bytes)
     }
 
+    /// Writes a gzip-compressed NIfTI-1 (`.nii.gz`) quantized to uint8 with
+    /// `scl_slope` = max / 255: small enough to commit as sample data.
     pub fn write_nifti_u8_gz(&self, path: &Path) -> std::io::Result<()> {
         let mut enc = flate2::write::GzEncoder::new(std::fs::File::create(path)?, flate2::Compression::best());
         enc.write_all(&self.nifti_bytes(true))?;
@@ -101,17 +97,14 @@ impl Phantom {
     /// If `frames` is empty or the grids differ.
     pub fn write_nifti_4d(frames: &[Phantom], path: &Path) -> std::io::Result<()> {
         assert!(!frames.is_empty() && frames.iter().all(|f| f.dims == frames[0].dims), "4D frames must share one grid");
-        let mut h = frames[0].nifti_bytes(false);
-        h.truncate(352);
+        let mut h = frames[0].nifti_header(16, 32, 1.0); // float32
         h[40..42].copy_from_slice(&4i16.to_le_bytes()); // dim[0]: 4D
         h[48..50].copy_from_slice(&(frames.len() as i16).to_le_bytes()); // dim[4]: frames
         h[92..96].copy_from_slice(&1.0f32.to_le_bytes()); // pixdim[4]: one time unit per frame
         for f in frames {
             h.extend(f.values.iter().flat_map(|v| v.to_le_bytes()));
         }
-        let mut file = std::fs::File::create(path)?;
-        file.write_all(&h)?;
-        file.sync_all()
+        write_synced(path, &h)
     }
 
     fn nifti_bytes(&self, as_u8: bool) -> Vec<u8> {
@@ -157,6 +150,13 @@ impl Phantom {
         h[344..348].copy_from_slice(b"n+1\0");
         h
     }
+}
+
+/// Writes `bytes` to a new file at `path` and waits until they are on disk.
+fn write_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut f = std::fs::File::create(path)?;
+    f.write_all(bytes)?;
+    f.sync_all()
 }
 
 /// Distance from `p` to the segment `a`–`b`.

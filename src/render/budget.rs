@@ -90,8 +90,8 @@ pub const MAX_HALVINGS: u32 = 5;
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct Level {
     pub factor: Factor,
-    /// The sentence a user sees (render's stderr, the viewer's status,
-    /// `bench`); `None` at the full level.
+    /// The sentence a user sees (render's stderr, over the viewer's 3D
+    /// view, `bench`, Python's warning); `None` at the full level.
     pub notice: Option<String>,
 }
 
@@ -109,57 +109,51 @@ pub fn choose_levels(
     budget: Option<u64>,
     max_dim: usize,
 ) -> Result<BTreeMap<PathBuf, Level>, RenderError> {
-    let mut factors: BTreeMap<PathBuf, Factor> = volumes.iter().map(|v| (v.source.clone(), level::FULL)).collect();
+    // One full volume per file (slots of one file share it).
+    let files: BTreeMap<&PathBuf, &Volume> = volumes.iter().map(|v| (&v.source, v.as_ref())).collect();
+    let mut factors: BTreeMap<PathBuf, Factor> = files.keys().map(|p| ((*p).clone(), level::FULL)).collect();
     let mut limited = BTreeSet::new();
-    for v in volumes {
-        let f = factors.get_mut(&v.source).expect("every source has a factor");
+    for (path, v) in &files {
+        let f = factors.get_mut(*path).expect("every file has a factor");
         for (d, x) in v.dims.iter().zip(f.iter_mut()) {
             while d.div_ceil(*x as usize) > max_dim {
                 *x *= 2;
-                limited.insert(v.source.clone());
+                limited.insert((*path).clone());
             }
         }
     }
     let need_at = |factors: &BTreeMap<PathBuf, Factor>| estimate_at(plan, g, reg, volumes, r16, &|v| factors[&v.source]);
-    let full = need_at(&BTreeMap::from_iter(factors.keys().map(|p| (p.clone(), level::FULL))))?;
+    let full = estimate(plan, g, reg, volumes, r16)?;
+    let mut need = need_at(&factors)?;
     let mut budget_halved = BTreeSet::new();
-    if let Some(budget) = budget {
-        loop {
-            let need = need_at(&factors)?;
-            if need.total_bytes <= budget {
-                break;
-            }
-            // The file taking the most memory that can still be halved.
-            let mut by_file: BTreeMap<&PathBuf, u64> = BTreeMap::new();
-            for (n, v) in need.volumes.iter().zip(volumes) {
-                *by_file.entry(&v.source).or_default() += n.texture_bytes + n.gradient_bytes;
-            }
-            let halvable = |p: &PathBuf| {
-                let v = volumes.iter().find(|v| &v.source == p).expect("a slot's volume");
-                let f = factors[p];
-                f.iter().map(|x| x.trailing_zeros()).max().unwrap_or(0) < MAX_HALVINGS && level::dims_at(v.dims, f).iter().any(|d| *d > 1)
-            };
-            let Some((path, _)) =
-                by_file.into_iter().filter(|(p, _)| halvable(p)).max_by_key(|(p, b)| (*b, std::cmp::Reverse((*p).clone())))
-            else {
-                return Err(RenderError::OverBudget(over_budget_message(&full, budget)));
-            };
-            let path = path.clone();
-            let v = volumes.iter().find(|v| v.source == path).expect("a slot's volume");
-            let f = factors.get_mut(&path).expect("every source has a factor");
-            let dims = level::dims_at(v.dims, *f);
-            for a in 0..3 {
-                if dims[a] > 1 {
-                    f[a] *= 2;
-                }
-            }
-            budget_halved.insert(path);
+    while let Some(budget) = budget.filter(|b| need.total_bytes > *b) {
+        // The file taking the most memory that can still be halved.
+        let mut by_file: BTreeMap<&PathBuf, u64> = BTreeMap::new();
+        for (n, v) in need.volumes.iter().zip(volumes) {
+            *by_file.entry(&v.source).or_default() += n.texture_bytes + n.gradient_bytes;
         }
+        let halvable = |p: &PathBuf| {
+            let f = factors[p];
+            f.iter().map(|x| x.trailing_zeros()).max().unwrap_or(0) < MAX_HALVINGS
+                && level::dims_at(files[p].dims, f).iter().any(|d| *d > 1)
+        };
+        let Some((path, _)) = by_file.into_iter().filter(|(p, _)| halvable(p)).max_by_key(|(p, b)| (*b, std::cmp::Reverse((*p).clone())))
+        else {
+            return Err(RenderError::OverBudget(over_budget_message(&full, budget)));
+        };
+        let f = factors.get_mut(path).expect("every file has a factor");
+        let dims = level::dims_at(files[path].dims, *f);
+        for (x, d) in f.iter_mut().zip(dims) {
+            if d > 1 {
+                *x *= 2;
+            }
+        }
+        budget_halved.insert(path.clone());
+        need = need_at(&factors)?;
     }
-    let final_need = need_at(&factors)?;
     let mut levels = BTreeMap::new();
     for (path, factor) in &factors {
-        let v = volumes.iter().find(|v| &v.source == path).expect("a slot's volume");
+        let v = files[path];
         let nodes: Vec<String> =
             plan.volumes.iter().zip(volumes).filter(|(_, v)| &v.source == path).map(|(s, _)| s.node.to_string()).collect();
         let d = level::dims_at(v.dims, *factor);
@@ -180,7 +174,7 @@ pub fn choose_levels(
                 "the case needs {} at full resolution, over the GPU memory budget of {} (--gpu-memory; it takes {} now)",
                 mb(full.total_bytes),
                 mb(budget.unwrap_or(0)),
-                mb(final_need.total_bytes)
+                mb(need.total_bytes)
             ));
         }
         let notice = (*factor != level::FULL).then(|| {

@@ -211,6 +211,14 @@ pub(super) struct SlotTexture {
 }
 
 impl Renderer {
+    /// The volume file at `path` at the level `factor` (`volume::level`):
+    /// what a slot of that file draws, and what its derived volume or mask
+    /// is made from.
+    pub(super) fn volume_at(&mut self, path: &Path, factor: level::Factor) -> Result<Arc<Volume>, VolumeError> {
+        let full = self.volumes.get(path)?;
+        Ok(self.coarse.get(&full, factor))
+    }
+
     /// The texture for a slot holding `v` at `time`, and the clamped time it
     /// holds for a 4D volume.
     pub(super) fn slot_texture(&mut self, v: &Volume, time: f32, is_mask: bool, is_derived: bool) -> Result<SlotTexture, RenderError> {
@@ -269,8 +277,7 @@ impl Renderer {
             let vols: Vec<&Volume> = p.volumes.iter().map(|v| v.as_ref()).collect();
             let key = crate::crop::key_for(&p.compiled.plan, g, reg, &vols, node, times[k])?;
             if p.slots[k].derived_key.as_ref() != Some(&key) {
-                let source = self.volumes.get(&g.resolve_path(&slot.file))?;
-                let source = self.coarse.get(&source, p.factors[k]);
+                let source = self.volume_at(&g.resolve_path(&slot.file), p.factors[k])?;
                 let v = Arc::new(crate::crop::depth_volume(&source, node, &key));
                 write_3d(&self.gpu, &p.slots[k].texture, bytemuck::cast_slice(&v.frame_f32(0)));
                 p.volumes[k] = v;

@@ -123,9 +123,8 @@ impl Renderer {
             // A newer key replaces a readback still on its way (its texture is overwritten too).
             p.masks[i].pending = None;
             // The grid volume as loaded: the mask's `source` derives from its path.
-            let grid = self.volumes.get(&g.resolve_path(&p.compiled.plan.volumes[slot].file))?;
             // At the level the slot is drawn at (`volume::level`): the mask's grid is its slot's.
-            let grid = self.coarse.get(&grid, p.factors[slot]);
+            let grid = self.volume_at(&g.resolve_path(&p.compiled.plan.volumes[slot].file), p.factors[slot])?;
             if let Some(mask) = crate::mask::stored(g, node, &grid, &key)? {
                 // A computed mask is in the texture already (the pass writes it there); a loaded one is not.
                 resources::write_3d(&self.gpu, &p.slots[slot].texture, bytemuck::cast_slice(&mask.frame_f32(0)));
@@ -154,8 +153,7 @@ impl Renderer {
             // Counted even when saving it then fails: the GPU did compute it.
             p.mask_computes += 1;
             arrived += 1;
-            let grid = self.volumes.get(&pending.graph.resolve_path(&p.compiled.plan.volumes[slot].file))?;
-            let grid = self.coarse.get(&grid, p.factors[slot]);
+            let grid = self.volume_at(&pending.graph.resolve_path(&p.compiled.plan.volumes[slot].file), p.factors[slot])?;
             let mask = crate::mask::computed(&pending.graph, node, &grid, &pending.key, bytemuck::pod_collect_to_vec(&bytes))?;
             p.volumes[slot] = Arc::new(mask);
             p.masks[i].key = Some(pending.key);

@@ -16,7 +16,7 @@
 //! same colours.
 
 use super::{ModalityHint, ToF64, Volume, Voxels};
-use glam::{DMat4, DVec4};
+use glam::DMat4;
 
 /// A per-axis coarsening: each factor a power of two, `[1, 1, 1]` the full volume.
 pub type Factor = [u32; 3];
@@ -27,6 +27,11 @@ pub const FULL: Factor = [1, 1, 1];
 /// The grid a volume of `dims` has at `factor`: each axis `⌈d / f⌉`.
 pub fn dims_at(dims: [usize; 3], factor: Factor) -> [usize; 3] {
     [0, 1, 2].map(|a| dims[a].div_ceil(factor[a] as usize))
+}
+
+/// The factor of one halving of the axes in `halve`.
+fn halving(halve: [bool; 3]) -> Factor {
+    halve.map(|h| if h { 2 } else { 1 })
 }
 
 /// Conversion back from an average to a stored sample type.
@@ -62,9 +67,8 @@ impl FromF64 for f64 {
 /// averaged (NaN samples left out of a mean unless all are NaN), or with
 /// `pick`, each block's first sample kept.
 fn halve_samples<T: FromF64>(src: &[T], dims: [usize; 3], frames: usize, halve: [bool; 3], pick: bool) -> Vec<T> {
-    let out_dims = [0, 1, 2].map(|a| if halve[a] { dims[a].div_ceil(2) } else { dims[a] });
     let [nx, ny, nz] = dims;
-    let [ox, oy, oz] = out_dims;
+    let [ox, oy, oz] = dims_at(dims, halving(halve));
     let pair = |a: usize, i: usize| -> [usize; 2] { if halve[a] { [2 * i, (2 * i + 1).min(dims[a] - 1)] } else { [i, i] } };
     let mut out = Vec::with_capacity(ox * oy * oz * frames);
     for t in 0..frames {
@@ -127,7 +131,7 @@ impl Volume {
         let range = self.value_range();
         let coarse = Volume {
             source: self.source.clone(),
-            dims: [0, 1, 2].map(|a| if halve[a] { dims[a].div_ceil(2) } else { dims[a] }),
+            dims: dims_at(dims, halving(halve)),
             frames,
             spacing: [0, 1, 2].map(|a| if halve[a] { 2.0 * self.spacing[a] } else { self.spacing[a] }),
             affine: self.affine * to_fine,
@@ -143,32 +147,34 @@ impl Volume {
     }
 
     /// This volume at `factor` (each a power of two): repeated [`Volume::halved`].
+    /// The first halving reads `self` (no copy of the full voxels); each
+    /// keeps the full value range.
     pub fn at_level(&self, factor: Factor) -> Volume {
-        let mut v = self.clone();
-        let _ = v.range_cache.0.set(self.value_range());
-        let mut f = FULL;
+        let next = |f: Factor| [0, 1, 2].map(|a| f[a] < factor[a]);
+        if factor == FULL {
+            return self.clone();
+        }
+        let mut f = halving(next(FULL));
+        let mut v = self.halved(next(FULL));
         while f != factor {
-            let halve = [0, 1, 2].map(|a| f[a] < factor[a]);
+            let halve = next(f);
             v = v.halved(halve);
-            for a in 0..3 {
-                if halve[a] {
-                    f[a] *= 2;
-                }
-            }
+            f = [0, 1, 2].map(|a| f[a] * halving(halve)[a]);
         }
         v
     }
 }
 
-/// World position of voxel index `i` of `v` (a test and message helper).
-pub fn world_of(v: &Volume, i: [f64; 3]) -> glam::DVec3 {
-    (v.affine * DVec4::new(i[0], i[1], i[2], 1.0)).truncate()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::DVec4;
     use std::path::PathBuf;
+
+    /// World position of voxel index `i` of `v`.
+    fn world_of(v: &Volume, i: [f64; 3]) -> glam::DVec3 {
+        (v.affine * DVec4::new(i[0], i[1], i[2], 1.0)).truncate()
+    }
 
     fn volume(dims: [usize; 3], voxels: Voxels, hint: ModalityHint) -> Volume {
         let mut affine = DMat4::from_scale(glam::DVec3::new(0.5, 1.0, 2.0));
